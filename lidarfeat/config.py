@@ -1,0 +1,127 @@
+"""Parameters of the structure-tensor detector, with their defaults and units."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+__all__ = ["Config"]
+
+
+@dataclass(frozen=True)
+class Config:
+    """Every parameter of :func:`lidarfeat.extract`, in metres and radians.
+
+    The defaults suit a 2D LIDAR of about 1 cm range noise at 0.25-1 degree
+    resolution, indoors and outdoors; ``docs/parameters.md`` says how each
+    one was chosen and what it trades.
+
+    Parameters
+    ----------
+    sigma_r : float, default 0.01
+        Standard deviation of the range noise, metres. Weighs the data term
+        of the smoothing and scales the feature covariances.
+    beta : float, default 2e-4
+        Weight of the smoothness prior, m^2: the cost of a unit squared
+        curvature (1/m^2) at one point, against one point's squared range
+        error in units of `sigma_r`. The smoothing acts over a length of
+        about ``(beta * sigma_r**2) ** 0.25``. ``0`` turns smoothing off.
+    robust : {"huber", "quadratic"}, default "huber"
+        Penalty on the curvature: ``"huber"`` keeps true corners sharp,
+        ``"quadratic"`` is the plain least-squares prior.
+    huber_curvature : float, default 3.0
+        Curvature (1/m) beyond which the Huber penalty grows linearly.
+    smoothing_iterations : int, default 3
+        Re-linearisations of the smoothing (each one banded solve).
+    join_angle : float, default 0.175 (10 degrees)
+        Contours: two consecutive returns join when their distance is below
+        what a surface seen at this grazing angle (radians) would give,
+        plus three `sigma_r`; the threshold grows with range.
+    join_min : float, default 0.05
+        Contours: distance (metres) below which consecutive returns always
+        join.
+    min_contour_points : int, default 4
+        Contours with fewer returns are dropped.
+    scales : tuple of float, default (0.2, 0.4, 0.8, 1.6)
+        Radii of the circular windows, metres.
+    min_strength : float, default 0.06
+        Candidates weaker than this (lambda_min / (2 rho)) are dropped.
+    min_window_points : int, default 6
+        Windows holding fewer contour points are rejected.
+    min_arc : float, default 1.0
+        Windows whose contour length inside is below ``min_arc * rho`` are
+        rejected (partial data).
+
+    Examples
+    --------
+    >>> Config().scales
+    (0.2, 0.4, 0.8, 1.6)
+    >>> Config(scales=(0.3, 0.6)).scales
+    (0.3, 0.6)
+    >>> Config(sigma_r=-1)
+    Traceback (most recent call last):
+    ...
+    ValueError: Config.sigma_r must be > 0, got -1
+    """
+
+    sigma_r: float = 0.01
+    beta: float = 2e-4
+    robust: str = "huber"
+    huber_curvature: float = 3.0
+    smoothing_iterations: int = 3
+    join_angle: float = math.radians(10.0)
+    join_min: float = 0.05
+    min_contour_points: int = 4
+    scales: tuple = (0.2, 0.4, 0.8, 1.6)
+    min_strength: float = 0.06
+    min_window_points: int = 6
+    min_arc: float = 1.0
+
+    def __post_init__(self):
+        def need(name, ok, what):
+            if not ok:
+                raise ValueError(f"Config.{name} must be {what}, got {getattr(self, name)!r}")
+
+        num = (int, float)
+        for name in ("sigma_r", "join_min", "huber_curvature"):
+            need(name, isinstance(getattr(self, name), num) and getattr(self, name) > 0, "> 0")
+        for name in ("beta", "min_strength", "min_arc"):
+            need(name, isinstance(getattr(self, name), num) and getattr(self, name) >= 0, ">= 0")
+        need("join_angle", isinstance(self.join_angle, num) and 0 < self.join_angle < math.pi / 2,
+             "an angle in (0, pi/2) radians")
+        need("robust", self.robust in ("huber", "quadratic"), "'huber' or 'quadratic'")
+        for name in ("smoothing_iterations", "min_contour_points", "min_window_points"):
+            need(name, isinstance(getattr(self, name), int) and getattr(self, name) >= 1,
+                 "an integer >= 1")
+        try:
+            scales = tuple(float(s) for s in self.scales)
+        except (TypeError, ValueError):
+            scales = ()
+        need("scales", len(scales) > 0 and all(s > 0 and math.isfinite(s) for s in scales),
+             "a non-empty sequence of positive radii in metres")
+        object.__setattr__(self, "scales", tuple(sorted(scales)))
+
+    @classmethod
+    def from_mapping(cls, values: dict, source: str = "config") -> "Config":
+        """A config from a mapping (e.g. a parsed TOML file); unknown keys are an error.
+
+        Examples
+        --------
+        >>> Config.from_mapping({"min_strength": 0.1}).min_strength
+        0.1
+        >>> Config.from_mapping({"min_strenght": 0.1}, source="my.toml")
+        Traceback (most recent call last):
+        ...
+        ValueError: my.toml: unknown config key(s) 'min_strenght'; known: sigma_r, beta, robust, huber_curvature, smoothing_iterations, join_angle, join_min, min_contour_points, scales, min_strength, min_window_points, min_arc
+        """
+        known = [f.name for f in dataclasses.fields(cls)]
+        unknown = [k for k in values if k not in known]
+        if unknown:
+            raise ValueError(
+                f"{source}: unknown config key(s) {', '.join(repr(k) for k in unknown)}; "
+                f"known: {', '.join(known)}")
+        try:
+            return cls(**values)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{source}: {exc}") from None
