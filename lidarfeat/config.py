@@ -19,25 +19,34 @@ class Config:
 
     Parameters
     ----------
-    sigma_r : float, default 0.01
-        Standard deviation of the range noise, metres. Weighs the data term
-        of the smoothing and scales the feature covariances.
-    beta : float, default 2e-4
-        Weight of the smoothness prior, m^2: the cost of a unit squared
-        curvature (1/m^2) at one point, against one point's squared range
-        error in units of `sigma_r`. The smoothing acts over a length of
-        about ``(beta * sigma_r**2) ** 0.25``. ``0`` turns smoothing off.
+    sigma_r : float or None, default None
+        Standard deviation of the range noise, metres. Sets the contour
+        threshold, weighs the data term of the smoothing and floors the
+        covariances. ``None`` measures it on every scan
+        (:func:`lidarfeat.noise.estimate_range_noise`).
+    beta : float, default 0.03
+        Weight of the smoothness prior against one return's squared range
+        error in units of `sigma_r`: m^4 for the curvature-change prior,
+        m^2 for the turning-angle one. The smoothing acts over about
+        ``(beta * sigma_r**2) ** (1/6)`` (``** (1/4)``) metres: 0.12 m at
+        1 cm noise. ``0`` turns smoothing off.
+    prior : {"curvature-change", "turning-angle"}, default "curvature-change"
+        What the smoothness prior penalises: the change of curvature along
+        the contour (lines and circles are free: trunks keep their shape),
+        or the paper's turning angle between consecutive segments (which
+        flattens small trunks). See :mod:`lidarfeat.smoothing`.
     robust : {"huber", "quadratic"}, default "huber"
-        Penalty on the curvature: ``"huber"`` keeps true corners sharp,
+        Penalty of the prior: ``"huber"`` keeps true corners sharp,
         ``"quadratic"`` is the plain least-squares prior.
-    huber_curvature : float, default 3.0
-        Curvature (1/m) beyond which the Huber penalty grows linearly.
+    huber_threshold : float, default 100.0
+        The Huber penalty turns linear beyond ``huber_threshold * sigma_r``
+        (1/m^2 for the curvature-change prior, 1/m for the turning angle).
     smoothing_iterations : int, default 3
         Re-linearisations of the smoothing (each one banded solve).
     join_angle : float, default 0.175 (10 degrees)
         Contours: two consecutive returns join when their distance is below
         what a surface seen at this grazing angle (radians) would give,
-        plus three `sigma_r`; the threshold grows with range.
+        plus five `sigma_r`; the threshold grows with range.
     join_min : float, default 0.05
         Contours: distance (metres) below which consecutive returns always
         join.
@@ -47,7 +56,7 @@ class Config:
         Radii of the circular windows, metres.
     min_strength : float, default 0.06
         Candidates weaker than this (lambda_min / (2 rho)) are dropped.
-    min_window_points : int, default 6
+    min_window_points : int, default 5
         Windows holding fewer contour points are rejected.
     min_arc : float, default 1.0
         Windows whose contour length inside is below ``min_arc * rho`` are
@@ -65,17 +74,18 @@ class Config:
     ValueError: Config.sigma_r must be > 0, got -1
     """
 
-    sigma_r: float = 0.01
-    beta: float = 2e-4
+    sigma_r: float | None = None
+    beta: float = 0.03
+    prior: str = "curvature-change"
     robust: str = "huber"
-    huber_curvature: float = 3.0
+    huber_threshold: float = 100.0
     smoothing_iterations: int = 3
     join_angle: float = math.radians(10.0)
     join_min: float = 0.05
     min_contour_points: int = 4
     scales: tuple = (0.2, 0.4, 0.8, 1.6)
     min_strength: float = 0.06
-    min_window_points: int = 6
+    min_window_points: int = 5
     min_arc: float = 1.0
 
     def __post_init__(self):
@@ -84,13 +94,17 @@ class Config:
                 raise ValueError(f"Config.{name} must be {what}, got {getattr(self, name)!r}")
 
         num = (int, float)
-        for name in ("sigma_r", "join_min", "huber_curvature"):
+        need("sigma_r", self.sigma_r is None
+             or (isinstance(self.sigma_r, num) and self.sigma_r > 0), "None or > 0")
+        for name in ("join_min", "huber_threshold"):
             need(name, isinstance(getattr(self, name), num) and getattr(self, name) > 0, "> 0")
         for name in ("beta", "min_strength", "min_arc"):
             need(name, isinstance(getattr(self, name), num) and getattr(self, name) >= 0, ">= 0")
         need("join_angle", isinstance(self.join_angle, num) and 0 < self.join_angle < math.pi / 2,
              "an angle in (0, pi/2) radians")
         need("robust", self.robust in ("huber", "quadratic"), "'huber' or 'quadratic'")
+        need("prior", self.prior in ("curvature-change", "turning-angle"),
+             "'curvature-change' or 'turning-angle'")
         for name in ("smoothing_iterations", "min_contour_points", "min_window_points"):
             need(name, isinstance(getattr(self, name), int) and getattr(self, name) >= 1,
                  "an integer >= 1")
@@ -113,7 +127,7 @@ class Config:
         >>> Config.from_mapping({"min_strenght": 0.1}, source="my.toml")
         Traceback (most recent call last):
         ...
-        ValueError: my.toml: unknown config key(s) 'min_strenght'; known: sigma_r, beta, robust, huber_curvature, smoothing_iterations, join_angle, join_min, min_contour_points, scales, min_strength, min_window_points, min_arc
+        ValueError: my.toml: unknown config key(s) 'min_strenght'; known: sigma_r, beta, prior, robust, huber_threshold, smoothing_iterations, join_angle, join_min, min_contour_points, scales, min_strength, min_window_points, min_arc
         """
         known = [f.name for f in dataclasses.fields(cls)]
         unknown = [k for k in values if k not in known]

@@ -1,0 +1,73 @@
+"""Noise: the range noise of a scan, estimated from the scan itself.
+
+Where ``Config.sigma_r`` is None (the default), the detector measures the
+range noise of every scan, so that one configuration serves a 1 cm indoor
+sensor and a 3 cm outdoor one alike: the contour threshold, the smoothing
+and the covariances all follow the noise actually present.
+
+The estimate is the median absolute second difference of the ranges of
+beam-adjacent returns, scaled to a standard deviation. Triples that span a
+range jump larger than a surface at the grazing angle ``join_angle`` could
+make (plus 5 cm) are left out. On a smooth surface the true second
+difference is far below the noise at the angular resolutions of 2D LIDARs;
+corners and small, coarsely sampled trunks are a minority that the median
+mostly ignores (in a simulated park of trunks the estimate errs high by
+up to a centimetre at 1 degree resolution).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .scan import Scan
+
+__all__ = ["estimate_range_noise", "NOISE_FLOOR", "NOISE_FALLBACK"]
+
+#: Smallest noise ever assumed (metres): quantisation of most sensors, and
+#: what keeps noise-free simulated scans well-posed.
+NOISE_FLOOR = 0.002
+#: Noise assumed (metres) when a scan has too few returns to measure it.
+NOISE_FALLBACK = 0.01
+_MIN_TRIPLES = 20
+
+
+def estimate_range_noise(scan: Scan, join_angle: float = np.radians(10.0)) -> float:
+    """Standard deviation of the range noise of `scan`, metres.
+
+    Parameters
+    ----------
+    scan : Scan
+    join_angle : float, default 10 degrees
+        Grazing angle (radians) below which a range step counts as a jump.
+
+    Returns
+    -------
+    float
+        At least ``NOISE_FLOOR``; ``NOISE_FALLBACK`` when fewer than 20
+        triples of beam-adjacent returns exist.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from lidarfeat import simulate
+    >>> scan = simulate.square_room_scan(side=8.0, resolution=np.radians(0.5),
+    ...                                  noise=0.03, rng=0)
+    >>> round(estimate_range_noise(scan), 2)
+    0.03
+    """
+    r, beam = scan.ranges, scan.beam
+    if r.size < 3:
+        return NOISE_FALLBACK
+    dphi = np.diff(scan.angles)
+    step = np.abs(np.diff(r))
+    with np.errstate(invalid="ignore"):
+        limit = np.minimum(r[:-1], r[1:]) * np.sin(dphi) / np.sin(np.maximum(join_angle - dphi, 1e-6))
+    smooth = (np.diff(beam) == 1) & (step < limit + 0.05)
+    usable = smooth[:-1] & smooth[1:]
+    if np.count_nonzero(usable) < _MIN_TRIPLES:
+        return NOISE_FALLBACK
+    second = (r[:-2] - 2.0 * r[1:-1] + r[2:])[usable]
+    # For independent noise the second difference has variance 6 sigma^2;
+    # 1.4826 turns a median absolute value into a Gaussian deviation.
+    sigma = 1.4826 * float(np.median(np.abs(second))) / np.sqrt(6.0)
+    return max(sigma, NOISE_FLOOR)

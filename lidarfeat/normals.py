@@ -1,0 +1,59 @@
+"""Normals: unit normal, length and midpoint of every segment of the smoothed contours."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["Segments", "segment_normals"]
+
+
+@dataclass(frozen=True)
+class Segments:
+    """The segments between consecutive points of the contours.
+
+    Segment k joins point k to point k+1; only those with both points in
+    one contour are used. All arrays have n-1 rows for n points.
+
+    Attributes
+    ----------
+    normal : ndarray, shape (n-1, 2)
+        Unit normal, on the sensor's side of the surface.
+    length : ndarray, shape (n-1,)
+        Segment length, metres.
+    midpoint : ndarray, shape (n-1, 2)
+        Segment midpoint, metres.
+    """
+
+    normal: np.ndarray
+    length: np.ndarray
+    midpoint: np.ndarray
+
+
+def segment_normals(points: np.ndarray) -> Segments:
+    """Normals of the segments between consecutive `points`.
+
+    Parameters
+    ----------
+    points : ndarray, shape (n, 2)
+        Smoothed points in beam order, metres.
+
+    Returns
+    -------
+    Segments
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> pts = np.array([[2.0, -1.0], [2.0, 0.0], [2.0, 1.0]])
+    >>> seg = segment_normals(pts)
+    >>> seg.normal.tolist(), seg.length.tolist()
+    ([[-1.0, 0.0], [-1.0, 0.0]], [1.0, 1.0])
+    """
+    d = np.diff(points, axis=0)
+    length = np.linalg.norm(d, axis=1)
+    # Beams sweep counter-clockwise, so the tangent turned left faces the sensor.
+    # A segment of zero length (two identical returns) weighs nothing in a window.
+    normal = np.column_stack((-d[:, 1], d[:, 0])) / np.maximum(length, 1e-300)[:, None]
+    return Segments(normal=normal, length=length, midpoint=points[:-1] + 0.5 * d)

@@ -1,0 +1,249 @@
+"""Structure tensor: feature strength of circular windows slid along the contours.
+
+For a window of radius rho centred at contour point c, the structure tensor
+of the normals is
+
+    A(c, rho) = sum_k l_k n_k n_k^T
+
+over the segments k of the same contour inside the disk, reached from c
+without leaving it. Weighting by the segment length l_k makes A approximate
+the integral of n n^T along the surface, whatever the sampling density.
+The strength is lambda_min(A) / (2 rho): 0 on a straight wall, 0.5 at a
+right-angle corner whose arms cross the disk.
+
+A window is rejected when it holds fewer than ``min_window_points``
+returns, when the contour inside is shorter than ``min_arc * rho``, or when
+the contour ends inside the disk on one side only: that end is an
+occlusion boundary or the edge of the field of view, where the tensor sees
+partial data (missing-data challenge). A contour that lies inside the disk
+as a whole (a trunk, a pillar, a box) is kept: all of it is seen.
+
+Candidates are the windows that reach ``min_strength`` and are local maxima
+along their contour at their scale. Every window sum is a difference of
+prefix sums, so the whole detection is O(n * scales).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from .config import Config
+from .normals import Segments
+
+__all__ = ["Candidates", "window_candidates", "N_SUMS"]
+
+#: Window sums kept per candidate, in the candidate's own frame (origin at
+#: the window centre): sum l, sum l n n^T (xx, xy, yy), sum l m (x, y),
+#: sum l n (n.m) (x, y), sum l (n.m)^2, sum l |m|^2.
+N_SUMS = 10
+
+
+@dataclass(frozen=True)
+class Candidates:
+    """Feature candidates: windows that are strong local maxima along a contour.
+
+    Attributes
+    ----------
+    centre : ndarray, shape (K, 2)
+        Window centre (a smoothed contour point), metres.
+    scale : ndarray, shape (K,)
+        Window radius rho, metres.
+    strength : ndarray, shape (K,)
+        lambda_min / (2 rho).
+    points : ndarray of int, shape (K,)
+        Number of returns inside the window.
+    sums : ndarray, shape (K, N_SUMS)
+        Window sums relative to the centre (see ``N_SUMS``).
+    """
+
+    centre: np.ndarray
+    scale: np.ndarray
+    strength: np.ndarray
+    points: np.ndarray
+    sums: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.scale.shape[0])
+
+    def select(self, keep) -> "Candidates":
+        """The candidates at `keep` (mask or indices)."""
+        return Candidates(self.centre[keep], self.scale[keep], self.strength[keep],
+                          self.points[keep], self.sums[keep])
+
+
+def window_candidates(points: np.ndarray, segments: Segments, bounds: np.ndarray,
+                      config: Config) -> Candidates:
+    """Strong windows of every scale in `config.scales` along the contours.
+
+    Parameters
+    ----------
+    points : ndarray, shape (n, 2)
+        Smoothed contour points, metres.
+    segments : Segments
+        Their normals (see :func:`lidarfeat.normals.segment_normals`).
+    bounds : ndarray of int, shape (C, 2)
+        Contours as ``[start, stop)``.
+    config : Config
+        Uses `scales`, `min_strength`, `min_window_points`, `min_arc`.
+
+    Returns
+    -------
+    Candidates
+
+    Examples
+    --------
+    Two 1 m arms meeting at a right angle: the strongest window sits on the
+    vertex with strength 0.5.
+
+    >>> import numpy as np
+    >>> from lidarfeat import Config
+    >>> from lidarfeat.normals import segment_normals
+    >>> t = np.linspace(0.0, 1.0, 51)
+    >>> pts = np.r_[np.c_[2.0 - t[::-1], 1.0 + 0 * t][:-1], np.c_[1.0 + 0 * t, 1.0 - t]]
+    >>> pts = pts[::-1]  # beam order: counter-clockwise around the origin
+    >>> bounds = np.array([[0, len(pts)]])
+    >>> c = window_candidates(pts, segment_normals(pts), bounds, Config(scales=(0.4,)))
+    >>> c.centre.round(3).tolist(), c.strength.round(3).tolist()
+    ([[1.0, 1.0]], [0.5])
+    """
+    scales = np.asarray(config.scales, dtype=np.float64)
+    if points.shape[0] < 2 or len(bounds) == 0:
+        idx = np.empty(0, dtype=np.int64)
+        return _gather(points, scales, idx, idx, np.empty(0), idx, np.empty((0, N_SUMS)))
+    centre, scale_index, strength, count, sums = _windows(
+        points, segments.normal, segments.length, segments.midpoint,
+        bounds.astype(np.int64), scales, float(config.min_strength),
+        int(config.min_window_points), float(config.min_arc))
+    return _gather(points, scales, centre, scale_index, strength, count, sums)
+
+
+def _gather(points, scales, centre, scale_index, strength, count, sums):
+    return Candidates(centre=points[centre].reshape(-1, 2), scale=scales[scale_index],
+                      strength=strength, points=count, sums=sums)
+
+
+@numba.njit(cache=True)
+def _prefix(normal, length, midpoint, start, stop):
+    """Prefix sums of the window terms of segments start..stop-1, origin at midpoint[start]."""
+    m = stop - start
+    out = np.zeros((m + 1, N_SUMS))
+    ox, oy = midpoint[start, 0], midpoint[start, 1]
+    for k in range(m):
+        s = start + k
+        l = length[s]
+        nx, ny = normal[s, 0], normal[s, 1]
+        mx, my = midpoint[s, 0] - ox, midpoint[s, 1] - oy
+        nm = nx * mx + ny * my
+        out[k + 1, 0] = out[k, 0] + l
+        out[k + 1, 1] = out[k, 1] + l * nx * nx
+        out[k + 1, 2] = out[k, 2] + l * nx * ny
+        out[k + 1, 3] = out[k, 3] + l * ny * ny
+        out[k + 1, 4] = out[k, 4] + l * mx
+        out[k + 1, 5] = out[k, 5] + l * my
+        out[k + 1, 6] = out[k, 6] + l * nx * nm
+        out[k + 1, 7] = out[k, 7] + l * ny * nm
+        out[k + 1, 8] = out[k, 8] + l * nm * nm
+        out[k + 1, 9] = out[k, 9] + l * (mx * mx + my * my)
+    return out
+
+
+@numba.njit(cache=True)
+def _shift(raw, dx, dy, out):
+    """Window sums moved from the prefix origin to an origin at (dx, dy) from it."""
+    l, axx, axy, ayy = raw[0], raw[1], raw[2], raw[3]
+    mx, my, bx, by = raw[4], raw[5], raw[6], raw[7]
+    # With m' = m - d: n.m' = n.m - n.d, so each sum expands in powers of d.
+    bdx = axx * dx + axy * dy
+    bdy = axy * dx + ayy * dy
+    out[0] = l
+    out[1], out[2], out[3] = axx, axy, ayy
+    out[4] = mx - l * dx
+    out[5] = my - l * dy
+    out[6] = bx - bdx
+    out[7] = by - bdy
+    out[8] = raw[8] - 2.0 * (bx * dx + by * dy) + (bdx * dx + bdy * dy)
+    out[9] = raw[9] - 2.0 * (mx * dx + my * dy) + l * (dx * dx + dy * dy)
+
+
+@numba.njit(cache=True)
+def _windows(points, normal, length, midpoint, bounds, scales, min_strength,
+             min_points, min_arc):
+    n_scales = scales.shape[0]
+    n = points.shape[0]
+    strength = np.full((n, n_scales), -1.0)
+    count = np.zeros((n, n_scales), dtype=np.int64)
+    sums = np.zeros((n, n_scales, N_SUMS))
+    raw = np.zeros(N_SUMS)
+    for ci in range(bounds.shape[0]):
+        start, stop = bounds[ci, 0], bounds[ci, 1]
+        first, last = start, stop - 2  # segments of this contour
+        if last < first:
+            continue
+        pre = _prefix(normal, length, midpoint, first, last + 1)
+        ox, oy = midpoint[first, 0], midpoint[first, 1]
+        for si in range(n_scales):
+            rho = scales[si]
+            r2 = rho * rho
+            for c in range(start, stop):
+                px, py = points[c, 0], points[c, 1]
+                lo = c
+                while lo - 1 >= first and (midpoint[lo - 1, 0] - px) ** 2 + (midpoint[lo - 1, 1] - py) ** 2 < r2:
+                    lo -= 1
+                hi = c - 1
+                while hi + 1 <= last and (midpoint[hi + 1, 0] - px) ** 2 + (midpoint[hi + 1, 1] - py) ** 2 < r2:
+                    hi += 1
+                if hi < lo:
+                    continue
+                left_end = lo == first
+                right_end = hi == last
+                if left_end != right_end:
+                    continue
+                npts = hi - lo + 2
+                if npts < min_points:
+                    continue
+                for q in range(N_SUMS):
+                    raw[q] = pre[hi + 1 - first, q] - pre[lo - first, q]
+                if raw[0] < min_arc * rho:
+                    continue
+                a, b, d = raw[1], raw[2], raw[3]
+                half_tr = 0.5 * (a + d)
+                disc = np.sqrt(0.25 * (a - d) ** 2 + b * b)
+                s = (half_tr - disc) / (2.0 * rho)
+                strength[c, si] = s
+                count[c, si] = npts
+                _shift(raw, px - ox, py - oy, sums[c, si])
+    # Candidates: strong windows that are local maxima along their contour.
+    k = 0
+    keep = np.zeros((n, n_scales), dtype=np.bool_)
+    for ci in range(bounds.shape[0]):
+        start, stop = bounds[ci, 0], bounds[ci, 1]
+        for si in range(n_scales):
+            for c in range(start, stop):
+                s = strength[c, si]
+                if s < min_strength:
+                    continue
+                if c > start and strength[c - 1, si] > s:
+                    continue
+                if c + 1 < stop and strength[c + 1, si] >= s:
+                    continue
+                keep[c, si] = True
+                k += 1
+    centre = np.empty(k, dtype=np.int64)
+    scale_index = np.empty(k, dtype=np.int64)
+    out_strength = np.empty(k)
+    out_count = np.empty(k, dtype=np.int64)
+    out_sums = np.empty((k, N_SUMS))
+    j = 0
+    for c in range(n):
+        for si in range(n_scales):
+            if keep[c, si]:
+                centre[j] = c
+                scale_index[j] = si
+                out_strength[j] = strength[c, si]
+                out_count[j] = count[c, si]
+                out_sums[j] = sums[c, si]
+                j += 1
+    return centre, scale_index, out_strength, out_count, out_sums
