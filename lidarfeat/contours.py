@@ -10,6 +10,7 @@ no-return between two returns always breaks the contour.
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 from .config import Config
@@ -42,19 +43,28 @@ def find_contours(scan: Scan, config: Config) -> np.ndarray:
     >>> find_contours(scan, Config(sigma_r=0.01)).tolist()
     [[0, 10], [10, 20], [20, 30]]
     """
-    n = len(scan)
-    if n == 0:
-        return np.empty((0, 2), dtype=np.int64)
-    xy = scan.xy
-    gap = np.linalg.norm(np.diff(xy, axis=0), axis=1)
-    dphi = np.diff(scan.angles)
-    near = np.minimum(scan.ranges[:-1], scan.ranges[1:])
-    with np.errstate(invalid="ignore"):
-        limit = near * np.sin(dphi) / np.sin(np.maximum(config.join_angle - dphi, 1e-6))
-    limit = np.maximum(limit + 5.0 * config.sigma_r, config.join_min)
-    joined = (gap <= limit) & (np.diff(scan.beam) == 1)
-    cuts = np.flatnonzero(~joined) + 1
-    starts = np.r_[0, cuts]
-    stops = np.r_[cuts, n]
-    keep = stops - starts >= config.min_contour_points
-    return np.column_stack((starts[keep], stops[keep])).astype(np.int64)
+    return _bounds(scan.ranges, scan.angles, scan.beam, float(config.join_angle),
+                   5.0 * float(config.sigma_r), float(config.join_min),
+                   int(config.min_contour_points))
+
+
+@numba.njit(cache=True)
+def _bounds(r, angles, beam, join_angle, slack, join_min, min_points):
+    n = r.shape[0]
+    out = np.empty((n, 2), dtype=np.int64)
+    k = 0
+    start = 0
+    for i in range(1, n + 1):
+        joined = False
+        if i < n and beam[i] - beam[i - 1] == 1:
+            dphi = angles[i] - angles[i - 1]
+            gap = np.sqrt(r[i] ** 2 + r[i - 1] ** 2 - 2.0 * r[i] * r[i - 1] * np.cos(dphi))
+            limit = min(r[i], r[i - 1]) * np.sin(dphi) / np.sin(max(join_angle - dphi, 1e-6))
+            joined = gap <= max(limit + slack, join_min)
+        if not joined:
+            if i - start >= min_points:
+                out[k, 0] = start
+                out[k, 1] = i
+                k += 1
+            start = i
+    return out[:k].copy()

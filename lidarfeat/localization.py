@@ -1,4 +1,4 @@
-"""Localization: position, kind and covariance of each candidate (Förstner's two estimates).
+"""Localization: position and kind of each candidate (Förstner's two estimates).
 
 From the window sums of a candidate, two least-squares points are solved in
 closed form:
@@ -12,96 +12,97 @@ closed form:
 
 The feature takes the one with the smaller residual. Candidates whose
 point lies further than ``MAX_OFFSET`` radii from the window centre, or
-whose system is singular, are dropped: their position is not determined
-by the data in the window.
-
-The covariance is the least-squares one, ``v * l_eff * M^-1`` with M the
-normal matrix (A or B), v the residual variance per unit length and l_eff
-the length over which residuals are correlated: the segment length, or the
-smoothing length when that is longer, since smoothing makes neighbouring
-normals share their noise. ``docs/covariance.md`` shows the NEES check.
+whose system is singular, are not features: their position is not
+determined by the data in the window.
 """
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
-from .config import Config
-from .features import Features
-from .smoothing import smoothing_length
 from .tensor import Candidates
 
-__all__ = ["localize", "CORRELATION_FACTOR", "MAX_OFFSET"]
+__all__ = ["localize", "solve_window", "MAX_OFFSET"]
 
 #: A feature's point may lie at most this many window radii from the window
 #: centre: a trunk's centre lies a radius behind its surface, and a point
 #: further out is not determined by the data in the window.
 MAX_OFFSET = 1.5
 
-#: Residuals of smoothed contours are correlated over about this many
-#: smoothing lengths (calibrated by NEES on simulated corners, see
-#: docs/covariance.md).
-CORRELATION_FACTOR = 2.0
 
-
-def localize(candidates: Candidates, config: Config):
-    """Positions, kinds and covariances of `candidates`.
+def localize(candidates: Candidates):
+    """Positions and kinds of `candidates`.
 
     Parameters
     ----------
     candidates : Candidates
-    config : Config
-        Uses `sigma_r` and `beta` (the smoothing length).
 
     Returns
     -------
-    features : Features
-        One per candidate kept, in the same order.
-    kept : ndarray of int
-        Indices of the kept candidates.
+    xy : ndarray, shape (K, 2)
+        Positions, metres (NaN where not valid).
+    corner : ndarray of bool, shape (K,)
+        True for a junction (``"corner"``), False for a circle centre.
+    valid : ndarray of bool, shape (K,)
+        Whether the candidate's position is determined by its window.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from lidarfeat import Config
+    >>> from lidarfeat.normals import segment_normals
+    >>> from lidarfeat.tensor import window_candidates
+    >>> a = np.radians(np.arange(-60.0, 60.5, 1.0))
+    >>> ring = np.c_[3.0 - 0.3 * np.cos(a), 0.3 * np.sin(a)]  # front of a trunk
+    >>> bounds = np.array([[0, len(ring)]])
+    >>> c = window_candidates(ring, segment_normals(ring), bounds, Config(scales=(0.3,)))
+    >>> xy, corner, valid = localize(c)
+    >>> np.round(xy[valid], 3).tolist(), corner[valid].tolist()
+    [[[3.0, 0.0]], [False]]
     """
-    s = candidates.sums
-    rho = candidates.scale
-    arc = s[:, 0]
-    a, b, d = s[:, 1], s[:, 2], s[:, 3]
-    corner, corner_res = _solve2(a, b, d, s[:, 6], s[:, 7], s[:, 8])
-    circle, circle_res = _solve2(arc - a, -b, arc - d, s[:, 4] - s[:, 6], s[:, 5] - s[:, 7],
-                                 s[:, 9] - s[:, 8])
-    is_corner = corner_res <= circle_res
-    x = np.where(is_corner[:, None], corner, circle)
-    res = np.where(is_corner, corner_res, circle_res)
-    ma = np.where(is_corner, a, arc - a)
-    mb = np.where(is_corner, b, -b)
-    md = np.where(is_corner, d, arc - d)
+    xy, corner, valid = _localize(candidates.centre, candidates.scale, candidates.sums,
+                                  MAX_OFFSET)
+    return xy, corner, valid
 
-    n_pts = candidates.points
-    spacing = arc / np.maximum(n_pts - 1, 1)
-    l_eff = np.maximum(spacing, CORRELATION_FACTOR * smoothing_length(config, config.sigma_r))
-    # Two coordinates are fitted; a noise floor keeps noise-free data finite.
-    dof = np.maximum(n_pts - 2, 1) / np.maximum(n_pts, 1)
-    v = np.maximum(res / (arc * dof), (0.1 * config.sigma_r) ** 2)
+
+@numba.njit(cache=True)
+def solve_window(sums, corner):
+    """The junction (`corner`) or circle point of window `sums`, relative to their origin.
+
+    Returns ``(x, y, residual, ok)``; see :data:`lidarfeat.tensor.N_SUMS`
+    for the layout of `sums`.
+    """
+    arc, a, b, d = sums[0], sums[1], sums[2], sums[3]
+    if corner:
+        ma, mb, md = a, b, d
+        ux, uy, c0 = sums[6], sums[7], sums[8]
+    else:
+        ma, mb, md = arc - a, -b, arc - d
+        ux, uy, c0 = sums[4] - sums[6], sums[5] - sums[7], sums[9] - sums[8]
     det = ma * md - mb * mb
-    with np.errstate(divide="ignore", invalid="ignore"):
-        scale = v * l_eff / det
-    cov = np.empty((len(candidates), 2, 2))
-    cov[:, 0, 0] = scale * md
-    cov[:, 0, 1] = cov[:, 1, 0] = -scale * mb
-    cov[:, 1, 1] = scale * ma
-
-    ok = (np.all(np.isfinite(x), axis=1) & np.all(np.isfinite(cov), axis=(1, 2))
-          & (np.einsum("ij,ij->i", x, x) < (MAX_OFFSET * rho)**2) & (det > 0))
-    kept = np.flatnonzero(ok)
-    feats = Features(xy=candidates.centre[kept] + x[kept], scale=rho[kept].copy(),
-                     strength=candidates.strength[kept].copy(), cov=cov[kept],
-                     kind=np.where(is_corner[kept], "corner", "circle"))
-    return feats, kept
+    if not det > 1e-12 * max(ma * md, 1e-300):
+        return np.nan, np.nan, np.inf, False
+    x = (md * ux - mb * uy) / det
+    y = (ma * uy - mb * ux) / det
+    # At the optimum x^T M x = x^T u, so the residual is c0 - x^T u.
+    return x, y, max(c0 - (x * ux + y * uy), 0.0), True
 
 
-def _solve2(a, b, d, ux, uy, c0):
-    """Solve [[a, b], [b, d]] x = u per row; also the residual x^T M x - 2 x^T u + c0."""
-    det = a * d - b * b
-    with np.errstate(divide="ignore", invalid="ignore"):
-        x0 = (d * ux - b * uy) / det
-        x1 = (a * uy - b * ux) / det
-    res = c0 - (x0 * ux + x1 * uy)  # at the optimum x^T M x = x^T u
-    return np.column_stack((x0, x1)), np.maximum(res, 0.0)
+@numba.njit(cache=True)
+def _localize(centre, scale, sums, max_offset):
+    k = scale.shape[0]
+    xy = np.full((k, 2), np.nan)
+    corner = np.zeros(k, dtype=np.bool_)
+    valid = np.zeros(k, dtype=np.bool_)
+    for i in range(k):
+        cx, cy, cres, cok = solve_window(sums[i], True)
+        ox, oy, ores, ook = solve_window(sums[i], False)
+        is_corner = cok and (not ook or cres <= ores)
+        x, y = (cx, cy) if is_corner else (ox, oy)
+        corner[i] = is_corner
+        if (cok or ook) and x * x + y * y < (max_offset * scale[i]) ** 2:
+            valid[i] = True
+            xy[i, 0] = centre[i, 0] + x
+            xy[i, 1] = centre[i, 1] + y
+    return xy, corner, valid

@@ -17,6 +17,7 @@ up to a centimetre at 1 degree resolution).
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 from .scan import Scan
@@ -55,19 +56,29 @@ def estimate_range_noise(scan: Scan, join_angle: float = np.radians(10.0)) -> fl
     >>> round(estimate_range_noise(scan), 2)
     0.03
     """
-    r, beam = scan.ranges, scan.beam
-    if r.size < 3:
+    return _estimate(scan.ranges, scan.angles, scan.beam, float(join_angle))
+
+
+@numba.njit(cache=True)
+def _estimate(r, angles, beam, join_angle):
+    n = r.shape[0]
+    if n < 3:
         return NOISE_FALLBACK
-    dphi = np.diff(scan.angles)
-    step = np.abs(np.diff(r))
-    with np.errstate(invalid="ignore"):
-        limit = np.minimum(r[:-1], r[1:]) * np.sin(dphi) / np.sin(np.maximum(join_angle - dphi, 1e-6))
-    smooth = (np.diff(beam) == 1) & (step < limit + 0.05)
-    usable = smooth[:-1] & smooth[1:]
-    if np.count_nonzero(usable) < _MIN_TRIPLES:
+    second = np.empty(n - 2)
+    m = 0
+    for i in range(1, n - 1):
+        ok = True
+        for a, b in ((i - 1, i), (i, i + 1)):
+            dphi = angles[b] - angles[a]
+            limit = min(r[a], r[b]) * np.sin(dphi) / np.sin(max(join_angle - dphi, 1e-6))
+            if beam[b] - beam[a] != 1 or not abs(r[b] - r[a]) < limit + 0.05:
+                ok = False
+        if ok:
+            second[m] = r[i - 1] - 2.0 * r[i] + r[i + 1]
+            m += 1
+    if m < _MIN_TRIPLES:
         return NOISE_FALLBACK
-    second = (r[:-2] - 2.0 * r[1:-1] + r[2:])[usable]
     # For independent noise the second difference has variance 6 sigma^2;
     # 1.4826 turns a median absolute value into a Gaussian deviation.
-    sigma = 1.4826 * float(np.median(np.abs(second))) / np.sqrt(6.0)
+    sigma = 1.4826 * np.median(np.abs(second[:m])) / np.sqrt(6.0)
     return max(sigma, NOISE_FLOOR)

@@ -1,4 +1,5 @@
-"""The whole detector: contours, smoothing, normals, structure tensor, localization, suppression."""
+"""The whole detector: contours, smoothing, normals, structure tensor, localization,
+suppression, covariance."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ import numpy as np
 
 from .config import Config
 from .contours import find_contours
+from .covariance import covariances
 from .features import Features
 from .localization import localize
 from .noise import estimate_range_noise
@@ -67,9 +69,13 @@ import numpy as np
     points = ranges[:, None] * np.column_stack((np.cos(scan.angles), np.sin(scan.angles)))
     segments = segment_normals(points)
     candidates = window_candidates(points, segments, bounds, config)
-    features, kept = localize(candidates, config)
-    survivors = suppress(candidates.centre[kept], features.scale, features.strength)
-    return features[survivors]
+    xy, corner, valid = localize(candidates)
+    candidates, xy, corner = candidates.select(valid), xy[valid], corner[valid]
+    keep = suppress(candidates.centre, candidates.scale, candidates.strength)
+    candidates, xy, corner = candidates.select(keep), xy[keep], corner[keep]
+    cov = covariances(candidates, corner, ranges, scan.angles, bounds, config)
+    return Features(xy=xy, scale=candidates.scale, strength=candidates.strength, cov=cov,
+                    kind=np.where(corner, "corner", "circle"))
 
 
 class StructureTensorDetector:

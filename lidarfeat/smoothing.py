@@ -34,8 +34,8 @@ corners sharp.
 
 from __future__ import annotations
 
+import numba
 import numpy as np
-from scipy.linalg import solveh_banded
 
 from .config import Config
 
@@ -93,85 +93,164 @@ def smooth_ranges(ranges: np.ndarray, angles: np.ndarray, bounds: np.ndarray,
                          "(lidarfeat.noise.estimate_range_noise)")
     if config.beta == 0 or len(bounds) == 0:
         return r_hat
-    change = config.prior == "curvature-change"
-    lengths = bounds[:, 1] - bounds[:, 0]
-    first = np.repeat(bounds[:, 0], lengths)
-    last = np.repeat(bounds[:, 1] - 1, lengths)
-    idx = np.concatenate([np.arange(a, b) for a, b in bounds])
-    # Rows of the prior: interior points (curvature), or pairs of consecutive
-    # interior points (its change); j indexes the contour points `idx`.
-    j = np.flatnonzero((idx > first) & (idx < last))
-    pair = np.flatnonzero(np.diff(j) == 1) if change else None
-    if j.size == 0 or (change and pair.size == 0):
-        return r_hat
-    u = np.column_stack((np.cos(angles[idx]), np.sin(angles[idx])))
-    r = r_hat[idx]
-    lam = config.beta * config.sigma_r**2
-    # Normals and spacings for the linearisation come from the estimate
-    # averaged over about one smoothing length: where the noise exceeds the
-    # spacing of the returns (dense scans of near walls), those of single
-    # points point anywhere and the iteration would fold the contour.
-    spacing = r * np.gradient(angles)[idx]
-    half = np.minimum(np.minimum(idx - first, last - idx),
-                      np.ceil(smoothing_length(config, config.sigma_r)
-                              / np.maximum(spacing, 1e-6))).astype(np.int64)
-    threshold = config.huber_threshold * config.sigma_r
-    weight = None
-    for _ in range(config.smoothing_iterations):
-        geometry = _box_mean(r[:, None] * u, half)
-        rows, start = _curvature_rows(geometry, u, j), j - 1
-        if change:
-            step = np.linalg.norm(geometry[j[pair] + 1] - geometry[j[pair]], axis=1)
-            rows = ((np.pad(rows[pair + 1], ((0, 0), (1, 0)))
-                     - np.pad(rows[pair], ((0, 0), (0, 1))))
-                    / np.maximum(step, 1e-6)[:, None])
-            start = start[pair]
-        if weight is None or config.robust == "quadratic":
-            weight = np.ones(rows.shape[0])
-        else:
-            value = np.einsum("ij,ij->i", rows, r[start[:, None] + np.arange(rows.shape[1])])
-            weight = np.minimum(1.0, threshold / np.maximum(np.abs(value), 1e-300))
-        r = _solve(r_hat[idx], start, rows, lam * weight)
-    r_hat[idx] = r
+    _smooth(r_hat, np.asarray(angles, dtype=np.float64), np.asarray(bounds, dtype=np.int64),
+            config.beta * config.sigma_r**2, smoothing_length(config, config.sigma_r),
+            config.prior == "curvature-change", config.robust == "huber",
+            config.huber_threshold * config.sigma_r, int(config.smoothing_iterations))
     return r_hat
 
 
-def _box_mean(p, half):
-    """Mean of p[k - half[k] .. k + half[k]] for every k (half keeps inside the contour)."""
-    c = np.vstack((np.zeros((1, 2)), np.cumsum(p, axis=0)))
-    k = np.arange(p.shape[0])
-    return (c[k + half + 1] - c[k - half]) / (2 * half + 1)[:, None]
+@numba.njit(cache=True)
+def _smooth(r_hat, angles, bounds, lam, length, change, huber, threshold, iterations):
+    """Smooth every contour of `r_hat` in place (see the module docstring)."""
+    for c in range(bounds.shape[0]):
+        start, stop = bounds[c, 0], bounds[c, 1]
+        if stop - start < (4 if change else 3):
+            continue
+        r0 = r_hat[start:stop].copy()
+        ux, uy, half = contour_frame(r0, angles[start:stop], length)
+        rows = np.empty((stop - start - (3 if change else 2), 4 if change else 3))
+        weight = np.ones(rows.shape[0])
+        r = r0.copy()
+        for it in range(iterations):
+            prior_rows(r, ux, uy, half, change, rows)
+            if it > 0 and huber:
+                huber_weights(rows, r, threshold, weight)
+            band, inv = factor(rows, lam * weight)
+            substitute(band, inv, r0, r)
+        r_hat[start:stop] = r
 
 
-def _curvature_rows(geometry, u, j):
-    """Coefficients of the curvature at j on r_hat[j-1], r_hat[j], r_hat[j+1], shape (len(j), 3).
+@numba.njit(cache=True)
+def contour_frame(r0, angles, length):
+    """Beam directions and averaging half-widths of one contour.
+
+    Normals and spacings for the linearisation come from the estimate
+    averaged over about one smoothing `length`: where the noise exceeds the
+    spacing of the returns (dense scans of near walls), those of single
+    points point anywhere and the iteration would fold the contour.
+    """
+    n = r0.shape[0]
+    half = np.empty(n, dtype=np.int64)
+    for k in range(n):
+        a, b = max(k - 1, 0), min(k + 1, n - 1)
+        spacing = r0[k] * (angles[b] - angles[a]) / (b - a)
+        half[k] = min(k, n - 1 - k, np.ceil(length / max(spacing, 1e-6)))
+    return np.cos(angles), np.sin(angles), half
+
+
+@numba.njit(cache=True)
+def prior_rows(r, ux, uy, half, change, rows):
+    """Fill `rows`: row q holds the prior's coefficients on r[q], r[q+1], ..."""
+    n = r.shape[0]
+    gx = np.empty(n)
+    gy = np.empty(n)
+    _box_mean(r, ux, uy, half, gx, gy)
+    if change:
+        for q in range(rows.shape[0]):
+            j = q + 1
+            c0, c1, c2 = _curvature_row(gx, gy, ux, uy, j)
+            d0, d1, d2 = _curvature_row(gx, gy, ux, uy, j + 1)
+            step = max(np.hypot(gx[j + 1] - gx[j], gy[j + 1] - gy[j]), 1e-6)
+            rows[q, 0] = -c0 / step
+            rows[q, 1] = (d0 - c1) / step
+            rows[q, 2] = (d1 - c2) / step
+            rows[q, 3] = d2 / step
+    else:
+        for q in range(rows.shape[0]):
+            rows[q, 0], rows[q, 1], rows[q, 2] = _curvature_row(gx, gy, ux, uy, q + 1)
+
+
+@numba.njit(cache=True)
+def huber_weights(rows, r, threshold, weight):
+    """IRLS weights of the Huber penalty at the current estimate `r`."""
+    for q in range(rows.shape[0]):
+        v = 0.0
+        for a in range(rows.shape[1]):
+            v += rows[q, a] * r[q + a]
+        weight[q] = min(1.0, threshold / max(abs(v), 1e-300))
+
+
+@numba.njit(cache=True)
+def _box_mean(r, ux, uy, half, gx, gy):
+    """Mean of the points r*u over k - half[k] .. k + half[k], for every k."""
+    n = r.shape[0]
+    cx = np.zeros(n + 1)
+    cy = np.zeros(n + 1)
+    for k in range(n):
+        cx[k + 1] = cx[k] + r[k] * ux[k]
+        cy[k + 1] = cy[k] + r[k] * uy[k]
+    for k in range(n):
+        h = half[k]
+        gx[k] = (cx[k + h + 1] - cx[k - h]) / (2 * h + 1)
+        gy[k] = (cy[k + h + 1] - cy[k - h]) / (2 * h + 1)
+
+
+@numba.njit(cache=True)
+def _curvature_row(gx, gy, ux, uy, j):
+    """Coefficients of the curvature at j on r[j-1], r[j], r[j+1].
 
     The curvature is the normal component of the three-point second
-    derivative for uneven spacing; normal and spacings come from `geometry`.
+    derivative for uneven spacing; normal and spacings come from the
+    averaged geometry (gx, gy).
     """
-    prev, here, nxt = geometry[j - 1], geometry[j], geometry[j + 1]
-    a = np.maximum(np.linalg.norm(here - prev, axis=1), 1e-6)
-    b = np.maximum(np.linalg.norm(nxt - here, axis=1), 1e-6)
-    chord = nxt - prev
-    normal = np.column_stack((-chord[:, 1], chord[:, 0]))
-    normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
-    coef = np.column_stack((2.0 / (a * (a + b)), -2.0 / (a * b), 2.0 / (b * (a + b))))
-    proj = np.column_stack([np.einsum("ij,ij->i", normal, u[j + k]) for k in (-1, 0, 1)])
-    return coef * proj
+    a = max(np.hypot(gx[j] - gx[j - 1], gy[j] - gy[j - 1]), 1e-6)
+    b = max(np.hypot(gx[j + 1] - gx[j], gy[j + 1] - gy[j]), 1e-6)
+    nx = -(gy[j + 1] - gy[j - 1])
+    ny = gx[j + 1] - gx[j - 1]
+    norm = max(np.hypot(nx, ny), 1e-12)
+    nx /= norm
+    ny /= norm
+    return (2.0 / (a * (a + b)) * (nx * ux[j - 1] + ny * uy[j - 1]),
+            -2.0 / (a * b) * (nx * ux[j] + ny * uy[j]),
+            2.0 / (b * (a + b)) * (nx * ux[j + 1] + ny * uy[j + 1]))
 
 
-def _solve(ranges, start, g, weight):
-    """Solve (I + G^T diag(weight) G) r_hat = r in upper banded form.
+@numba.njit(cache=True)
+def factor(rows, weight):
+    """Banded Cholesky factor of H = I + G^T diag(weight) G; row q of G starts at q.
 
-    Row i of G has the coefficients ``g[i]`` on ``r_hat[start[i]:start[i] + width]``.
+    Returns ``(band, inv)`` with ``band[i, d] = L[i, i - d]`` and
+    ``inv[i] = 1 / L[i, i]``, for :func:`substitute`.
     """
-    n = ranges.size
-    width = g.shape[1]
-    ab = np.zeros((width, n))
-    ab[-1] = 1.0
-    for a in range(width):
-        for b in range(a, width):
-            # Entry (start+a, start+b) lies on super-diagonal b-a, column
-            # start+b; the columns are distinct for distinct rows, so += is safe.
-            ab[width - 1 - (b - a), start + b] += weight * g[:, a] * g[:, b]
-    return solveh_banded(ab, ranges, check_finite=False)
+    width = rows.shape[1]
+    n = rows.shape[0] + width - 1
+    p = width - 1  # bandwidth
+    band = np.zeros((n, width))  # first A[i, i - d], then L in place
+    band[:, 0] = 1.0
+    for q in range(rows.shape[0]):
+        w = weight[q]
+        for a in range(width):
+            wa = w * rows[q, a]
+            for b in range(a + 1):
+                band[q + a, a - b] += wa * rows[q, b]
+    inv = np.empty(n)
+    for i in range(n):
+        for d in range(min(p, i), 0, -1):
+            j = i - d
+            s = band[i, d]
+            for k in range(max(0, i - p), j):
+                s -= band[i, i - k] * band[j, j - k]
+            band[i, d] = s * inv[j]
+        s = band[i, 0]
+        for k in range(max(0, i - p), i):
+            s -= band[i, i - k] * band[i, i - k]
+        inv[i] = 1.0 / np.sqrt(s)
+    return band, inv
+
+
+@numba.njit(cache=True)
+def substitute(band, inv, rhs, out):
+    """Solve H x = rhs into `out`, H factored by :func:`factor`."""
+    n = rhs.shape[0]
+    p = band.shape[1] - 1
+    for i in range(n):
+        s = rhs[i]
+        for k in range(max(0, i - p), i):
+            s -= band[i, i - k] * out[k]
+        out[i] = s * inv[i]
+    for i in range(n - 1, -1, -1):
+        s = out[i]
+        for k in range(i + 1, min(n, i + p + 1)):
+            s -= band[k, k - i] * out[k]
+        out[i] = s * inv[i]

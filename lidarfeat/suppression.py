@@ -8,6 +8,7 @@ two strong corners further apart than the smaller window both survive.
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 __all__ = ["suppress"]
@@ -36,9 +37,20 @@ def suppress(centre: np.ndarray, scale: np.ndarray, strength: np.ndarray) -> np.
     >>> suppress(c, np.array([0.2, 0.2, 0.2]), np.array([0.3, 0.5, 0.4])).tolist()
     [1, 2]
     """
-    order = np.argsort(-strength, kind="stable")
-    c = centre[order]
-    d2 = np.sum((c[:, None, :] - c[None, :, :]) ** 2, axis=-1)
-    stronger = np.tri(len(order), k=-1, dtype=bool)  # row i: candidates ranked above i
-    beaten = np.any(stronger & (d2 < scale[order, None] ** 2), axis=1)
-    return order[~beaten]
+    order = np.argsort(-np.asarray(strength, dtype=np.float64), kind="stable")
+    return order[_survivors(np.asarray(centre, dtype=np.float64)[order],
+                            np.asarray(scale, dtype=np.float64)[order])]
+
+
+@numba.njit(cache=True)
+def _survivors(centre, scale):
+    """Mask of the candidates (sorted strongest first) with no stronger one within their radius."""
+    k = scale.shape[0]
+    keep = np.ones(k, dtype=np.bool_)
+    for i in range(k):
+        r2 = scale[i] * scale[i]
+        for j in range(i):
+            if (centre[i, 0] - centre[j, 0]) ** 2 + (centre[i, 1] - centre[j, 1]) ** 2 < r2:
+                keep[i] = False
+                break
+    return keep

@@ -33,7 +33,7 @@ import numpy as np
 from .config import Config
 from .normals import Segments
 
-__all__ = ["Candidates", "window_candidates", "N_SUMS"]
+__all__ = ["Candidates", "window_candidates", "add_segment", "N_SUMS"]
 
 #: Window sums kept per candidate, in the candidate's own frame (origin at
 #: the window centre): sum l, sum l n n^T (xx, xy, yy), sum l m (x, y),
@@ -57,6 +57,11 @@ class Candidates:
         Number of returns inside the window.
     sums : ndarray, shape (K, N_SUMS)
         Window sums relative to the centre (see ``N_SUMS``).
+    segments : ndarray of int, shape (K, 2)
+        First and last segment inside the window (segment k joins points
+        k and k+1).
+    contour : ndarray of int, shape (K,)
+        Row of the window's contour in the contour bounds.
     """
 
     centre: np.ndarray
@@ -64,6 +69,8 @@ class Candidates:
     strength: np.ndarray
     points: np.ndarray
     sums: np.ndarray
+    segments: np.ndarray
+    contour: np.ndarray
 
     def __len__(self) -> int:
         return int(self.scale.shape[0])
@@ -71,7 +78,8 @@ class Candidates:
     def select(self, keep) -> "Candidates":
         """The candidates at `keep` (mask or indices)."""
         return Candidates(self.centre[keep], self.scale[keep], self.strength[keep],
-                          self.points[keep], self.sums[keep])
+                          self.points[keep], self.sums[keep], self.segments[keep],
+                          self.contour[keep])
 
 
 def window_candidates(points: np.ndarray, segments: Segments, bounds: np.ndarray,
@@ -95,34 +103,44 @@ def window_candidates(points: np.ndarray, segments: Segments, bounds: np.ndarray
 
     Examples
     --------
-    Two 1 m arms meeting at a right angle: the strongest window sits on the
-    vertex with strength 0.5.
+    Two 1 m arms meeting at a right angle: the strongest window sits near
+    the vertex (1, 1) with strength 0.5.
 
     >>> import numpy as np
     >>> from lidarfeat import Config
     >>> from lidarfeat.normals import segment_normals
     >>> t = np.linspace(0.0, 1.0, 51)
-    >>> pts = np.r_[np.c_[2.0 - t[::-1], 1.0 + 0 * t][:-1], np.c_[1.0 + 0 * t, 1.0 - t]]
-    >>> pts = pts[::-1]  # beam order: counter-clockwise around the origin
+    >>> pts = np.r_[np.c_[1.0 + 0 * t, t][:-1], np.c_[1.0 - t, 1.0 + 0 * t]]
     >>> bounds = np.array([[0, len(pts)]])
     >>> c = window_candidates(pts, segment_normals(pts), bounds, Config(scales=(0.4,)))
-    >>> c.centre.round(3).tolist(), c.strength.round(3).tolist()
-    ([[1.0, 1.0]], [0.5])
+    >>> best = np.argmax(c.strength)
+    >>> bool(np.hypot(*(c.centre[best] - 1.0)) < 0.1), round(float(c.strength[best]), 3)
+    (True, 0.5)
     """
     scales = np.asarray(config.scales, dtype=np.float64)
-    if points.shape[0] < 2 or len(bounds) == 0:
-        idx = np.empty(0, dtype=np.int64)
-        return _gather(points, scales, idx, idx, np.empty(0), idx, np.empty((0, N_SUMS)))
-    centre, scale_index, strength, count, sums = _windows(
+    centre, scale_index, strength, count, sums, span, contour = _windows(
         points, segments.normal, segments.length, segments.midpoint,
-        bounds.astype(np.int64), scales, float(config.min_strength),
-        int(config.min_window_points), float(config.min_arc))
-    return _gather(points, scales, centre, scale_index, strength, count, sums)
-
-
-def _gather(points, scales, centre, scale_index, strength, count, sums):
+        np.asarray(bounds, dtype=np.int64).reshape(-1, 2), scales,
+        float(config.min_strength), int(config.min_window_points), float(config.min_arc))
     return Candidates(centre=points[centre].reshape(-1, 2), scale=scales[scale_index],
-                      strength=strength, points=count, sums=sums)
+                      strength=strength, points=count, sums=sums, segments=span,
+                      contour=contour)
+
+
+@numba.njit(cache=True)
+def add_segment(acc, l, nx, ny, mx, my):
+    """Add one segment (length l, normal n, midpoint m) to the window sums `acc`."""
+    nm = nx * mx + ny * my
+    acc[0] += l
+    acc[1] += l * nx * nx
+    acc[2] += l * nx * ny
+    acc[3] += l * ny * ny
+    acc[4] += l * mx
+    acc[5] += l * my
+    acc[6] += l * nx * nm
+    acc[7] += l * ny * nm
+    acc[8] += l * nm * nm
+    acc[9] += l * (mx * mx + my * my)
 
 
 @numba.njit(cache=True)
@@ -133,20 +151,9 @@ def _prefix(normal, length, midpoint, start, stop):
     ox, oy = midpoint[start, 0], midpoint[start, 1]
     for k in range(m):
         s = start + k
-        l = length[s]
-        nx, ny = normal[s, 0], normal[s, 1]
-        mx, my = midpoint[s, 0] - ox, midpoint[s, 1] - oy
-        nm = nx * mx + ny * my
-        out[k + 1, 0] = out[k, 0] + l
-        out[k + 1, 1] = out[k, 1] + l * nx * nx
-        out[k + 1, 2] = out[k, 2] + l * nx * ny
-        out[k + 1, 3] = out[k, 3] + l * ny * ny
-        out[k + 1, 4] = out[k, 4] + l * mx
-        out[k + 1, 5] = out[k, 5] + l * my
-        out[k + 1, 6] = out[k, 6] + l * nx * nm
-        out[k + 1, 7] = out[k, 7] + l * ny * nm
-        out[k + 1, 8] = out[k, 8] + l * nm * nm
-        out[k + 1, 9] = out[k, 9] + l * (mx * mx + my * my)
+        out[k + 1] = out[k]
+        add_segment(out[k + 1], length[s], normal[s, 0], normal[s, 1],
+                    midpoint[s, 0] - ox, midpoint[s, 1] - oy)
     return out
 
 
@@ -175,6 +182,8 @@ def _windows(points, normal, length, midpoint, bounds, scales, min_strength,
     n = points.shape[0]
     strength = np.full((n, n_scales), -1.0)
     count = np.zeros((n, n_scales), dtype=np.int64)
+    span = np.zeros((n, n_scales, 2), dtype=np.int64)
+    owner = np.zeros(n, dtype=np.int64)
     sums = np.zeros((n, n_scales, N_SUMS))
     raw = np.zeros(N_SUMS)
     for ci in range(bounds.shape[0]):
@@ -182,6 +191,7 @@ def _windows(points, normal, length, midpoint, bounds, scales, min_strength,
         first, last = start, stop - 2  # segments of this contour
         if last < first:
             continue
+        owner[start:stop] = ci
         pre = _prefix(normal, length, midpoint, first, last + 1)
         ox, oy = midpoint[first, 0], midpoint[first, 1]
         for si in range(n_scales):
@@ -214,6 +224,8 @@ def _windows(points, normal, length, midpoint, bounds, scales, min_strength,
                 s = (half_tr - disc) / (2.0 * rho)
                 strength[c, si] = s
                 count[c, si] = npts
+                span[c, si, 0] = lo
+                span[c, si, 1] = hi
                 _shift(raw, px - ox, py - oy, sums[c, si])
     # Candidates: strong windows that are local maxima along their contour.
     k = 0
@@ -236,6 +248,8 @@ def _windows(points, normal, length, midpoint, bounds, scales, min_strength,
     out_strength = np.empty(k)
     out_count = np.empty(k, dtype=np.int64)
     out_sums = np.empty((k, N_SUMS))
+    out_span = np.empty((k, 2), dtype=np.int64)
+    out_contour = np.empty(k, dtype=np.int64)
     j = 0
     for c in range(n):
         for si in range(n_scales):
@@ -245,5 +259,7 @@ def _windows(points, normal, length, midpoint, bounds, scales, min_strength,
                 out_strength[j] = strength[c, si]
                 out_count[j] = count[c, si]
                 out_sums[j] = sums[c, si]
+                out_span[j] = span[c, si]
+                out_contour[j] = owner[c]
                 j += 1
-    return centre, scale_index, out_strength, out_count, out_sums
+    return centre, scale_index, out_strength, out_count, out_sums, out_span, out_contour

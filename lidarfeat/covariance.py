@@ -1,0 +1,143 @@
+"""Covariance: the uncertainty of each feature's position, propagated from the range noise.
+
+A feature's position x is a function of the smoothed ranges in its window,
+and the smoothed ranges are a linear function of the raw ones,
+``r_hat = H^-1 r`` with ``H = I + beta sigma_r^2 G^T W G`` the normal
+matrix of the smoothing (weights frozen at the solution). To first order
+
+    cov(x) = sigma_r^2 J H^-2 J^T,     J = d x / d r_hat,
+
+so the covariance accounts for what the smoothing does: it averages the
+noise over the smoothing length, and correlates neighbouring normals,
+which the window sums alone cannot see. J is taken by central differences
+of the closed-form junction / circle solution (a few dozen window
+re-evaluations per feature, only for the features that survive
+suppression); ``H^-1 J^T`` is two banded solves per feature.
+``docs/covariance.md`` shows the consistency check (NEES) on simulated
+scans.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from .config import Config
+from .localization import solve_window
+from .smoothing import contour_frame, factor, huber_weights, prior_rows, smoothing_length, substitute
+from .tensor import Candidates, N_SUMS, add_segment
+
+__all__ = ["covariances"]
+
+_STEP = 1e-5  # metres: central-difference step on a range
+
+
+def covariances(candidates: Candidates, corner: np.ndarray, ranges: np.ndarray,
+                angles: np.ndarray, bounds: np.ndarray, config: Config) -> np.ndarray:
+    """Position covariances (m^2) of `candidates`, shape (K, 2, 2).
+
+    Parameters
+    ----------
+    candidates : Candidates
+        Windows whose features need a covariance.
+    corner : ndarray of bool, shape (K,)
+        Which estimate each feature uses (junction or circle centre).
+    ranges, angles : ndarray, shape (n,)
+        Smoothed ranges (metres) and bearings (radians) of the scan.
+    bounds : ndarray of int, shape (C, 2)
+        Contour bounds, as given to the smoothing.
+    config : Config
+        The configuration the smoothing ran with (`sigma_r` set).
+    """
+    return _covariances(candidates.centre, candidates.sums, candidates.segments, candidates.contour,
+                        np.asarray(corner, dtype=np.bool_), ranges, angles,
+                        np.asarray(bounds, dtype=np.int64).reshape(-1, 2),
+                        float(config.sigma_r), config.beta * config.sigma_r**2,
+                        smoothing_length(config, config.sigma_r) if config.beta > 0 else 0.0,
+                        config.beta > 0, config.prior == "curvature-change",
+                        config.robust == "huber", config.huber_threshold * config.sigma_r)
+
+
+@numba.njit(cache=True)
+def _position(r, ux, uy, first, last, ox, oy, corner, acc):
+    """The feature point from ranges r[first..last] (window points), origin (ox, oy)."""
+    acc[:] = 0.0
+    for k in range(first, last):
+        ax, ay = r[k] * ux[k], r[k] * uy[k]
+        bx, by = r[k + 1] * ux[k + 1], r[k + 1] * uy[k + 1]
+        dx, dy = bx - ax, by - ay
+        l = np.hypot(dx, dy)
+        if l > 0:
+            add_segment(acc, l, -dy / l, dx / l, 0.5 * (ax + bx) - ox, 0.5 * (ay + by) - oy)
+    x, y, _, _ = solve_window(acc, corner)
+    return x, y
+
+
+@numba.njit(cache=True)
+def _covariances(centre, sums, segments, contour, corner, ranges, angles, bounds, sigma, lam, length,
+                 smoothed, change, huber, threshold):
+    k = centre.shape[0]
+    cov = np.full((k, 2, 2), np.nan)
+    acc = np.zeros(N_SUMS)
+    order = np.argsort(contour)
+    current = -1
+    band = np.zeros((1, 1))
+    inv = np.zeros(1)
+    for oi in range(k):
+        i = order[oi]
+        ci = contour[i]
+        start, stop = bounds[ci, 0], bounds[ci, 1]
+        n = stop - start
+        r = ranges[start:stop].copy()
+        ux, uy, half = contour_frame(r, angles[start:stop], max(length, 1e-9))
+        has_prior = smoothed and n >= (4 if change else 3)
+        if ci != current and has_prior:
+            rows = np.empty((n - (3 if change else 2), 4 if change else 3))
+            prior_rows(r, ux, uy, half, change, rows)
+            weight = np.ones(rows.shape[0])
+            if huber:
+                huber_weights(rows, r, threshold, weight)
+            band, inv = factor(rows, lam * weight)
+            current = ci
+        # Window points: segment lo joins points lo and lo+1, hi joins hi and hi+1.
+        first = segments[i, 0] - start
+        last = segments[i, 1] + 1 - start
+        gx = np.zeros(n)
+        gy = np.zeros(n)
+        for t in range(first, last + 1):
+            keep = r[t]
+            r[t] = keep + _STEP
+            px, py = _position(r, ux, uy, first, last, centre[i, 0], centre[i, 1], corner[i], acc)
+            r[t] = keep - _STEP
+            mx, my = _position(r, ux, uy, first, last, centre[i, 0], centre[i, 1], corner[i], acc)
+            r[t] = keep
+            gx[t] = (px - mx) / (2 * _STEP)
+            gy[t] = (py - my) / (2 * _STEP)
+        if has_prior:
+            # J H^-2 J^T = (H^-1 J^T)^T (H^-1 J^T), H symmetric.
+            hx = np.empty(n)
+            hy = np.empty(n)
+            substitute(band, inv, gx, hx)
+            substitute(band, inv, gy, hy)
+            gx, gy = hx, hy
+        sxx = sigma * sigma * np.sum(gx * gx)
+        sxy = sigma * sigma * np.sum(gx * gy)
+        syy = sigma * sigma * np.sum(gy * gy)
+        # Model error: what the fit leaves unexplained (a segment cutting
+        # across a coarsely sampled corner, a surface that is not quite a
+        # line or a circle) adds the residual-based least-squares covariance.
+        w = sums[i]
+        _, _, res, _ = solve_window(w, corner[i])
+        arc = w[0]
+        ma, mb, md = (w[1], w[2], w[3]) if corner[i] else (arc - w[1], -w[2], arc - w[3])
+        det = ma * md - mb * mb
+        if det > 0 and arc > 0:
+            f = res / arc * arc / max(last - first, 1) / det
+            sxx += f * md
+            sxy -= f * mb
+            syy += f * ma
+        cov[i, 0, 0] = sxx
+        cov[i, 0, 1] = sxy
+        cov[i, 1, 0] = sxy
+        cov[i, 1, 1] = syy
+    return cov
