@@ -16,7 +16,11 @@ import numpy as np
 from .config import Config
 from .scan import Scan
 
-__all__ = ["find_contours"]
+__all__ = ["find_contours", "contour_kernel", "NOISE_SLACK"]
+
+#: Range-noise deviations added to the join threshold: a split by noise
+#: alone is then rarer than one in a thousand pairs.
+NOISE_SLACK = 5.0
 
 
 def find_contours(scan: Scan, config: Config) -> np.ndarray:
@@ -43,13 +47,13 @@ def find_contours(scan: Scan, config: Config) -> np.ndarray:
     >>> find_contours(scan, Config(sigma_r=0.01)).tolist()
     [[0, 10], [10, 20], [20, 30]]
     """
-    return _bounds(scan.ranges, scan.angles, scan.beam, float(config.join_angle),
-                   5.0 * float(config.sigma_r), float(config.join_min),
+    return contour_kernel(scan.ranges, scan.angles, scan.beam, float(config.join_angle),
+                   NOISE_SLACK * float(config.sigma_r), float(config.join_min),
                    int(config.min_contour_points))
 
 
 @numba.njit(cache=True)
-def _bounds(r, angles, beam, join_angle, slack, join_min, min_points):
+def contour_kernel(r, angles, beam, join_angle, slack, join_min, min_points):
     n = r.shape[0]
     out = np.empty((n, 2), dtype=np.int64)
     k = 0

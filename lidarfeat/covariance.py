@@ -10,9 +10,10 @@ matrix of the smoothing (weights frozen at the solution). To first order
 so the covariance accounts for what the smoothing does: it averages the
 noise over the smoothing length, and correlates neighbouring normals,
 which the window sums alone cannot see. J is taken by central differences
-of the closed-form junction / circle solution (a few dozen window
-re-evaluations per feature, only for the features that survive
-suppression); ``H^-1 J^T`` is two banded solves per feature.
+of the closed-form junction / circle solution, moving one range at a time
+(only the two segments at that return change, so each step is O(1)), for
+the features that survive suppression; ``H^-1 J^T`` is two banded solves
+per feature.
 ``docs/covariance.md`` shows the consistency check (NEES) on simulated
 scans.
 """
@@ -49,7 +50,7 @@ def covariances(candidates: Candidates, corner: np.ndarray, ranges: np.ndarray,
     config : Config
         The configuration the smoothing ran with (`sigma_r` set).
     """
-    return _covariances(candidates.centre, candidates.sums, candidates.segments, candidates.contour,
+    return covariance_kernel(candidates.centre, candidates.sums, candidates.segments, candidates.contour,
                         np.asarray(corner, dtype=np.bool_), ranges, angles,
                         np.asarray(bounds, dtype=np.int64).reshape(-1, 2),
                         float(config.sigma_r), config.beta * config.sigma_r**2,
@@ -59,26 +60,44 @@ def covariances(candidates: Candidates, corner: np.ndarray, ranges: np.ndarray,
 
 
 @numba.njit(cache=True)
-def _position(r, ux, uy, first, last, ox, oy, corner, acc):
-    """The feature point from ranges r[first..last] (window points), origin (ox, oy)."""
-    acc[:] = 0.0
-    for k in range(first, last):
-        ax, ay = r[k] * ux[k], r[k] * uy[k]
-        bx, by = r[k + 1] * ux[k + 1], r[k + 1] * uy[k + 1]
-        dx, dy = bx - ax, by - ay
-        l = np.hypot(dx, dy)
-        if l > 0:
-            add_segment(acc, l, -dy / l, dx / l, 0.5 * (ax + bx) - ox, 0.5 * (ay + by) - oy)
+def _add_segment_of(acc, r, ux, uy, k, ox, oy, sign):
+    """Add (sign=1) or remove (sign=-1) segment k of ranges r to the window sums `acc`."""
+    ax, ay = r[k] * ux[k], r[k] * uy[k]
+    bx, by = r[k + 1] * ux[k + 1], r[k + 1] * uy[k + 1]
+    dx, dy = bx - ax, by - ay
+    l = np.hypot(dx, dy)
+    if l > 0:
+        add_segment(acc, sign * l, -dy / l, dx / l, 0.5 * (ax + bx) - ox, 0.5 * (ay + by) - oy)
+
+
+@numba.njit(cache=True)
+def _moved(base, r, ux, uy, t, value, first, last, ox, oy, corner, acc):
+    """The feature point when range t (a window point) takes `value`.
+
+    Only the two segments that touch point t change, so the window sums are
+    updated rather than recomputed: O(1) per perturbation.
+    """
+    acc[:] = base
+    keep = r[t]
+    for k in (t - 1, t):
+        if first <= k < last:
+            _add_segment_of(acc, r, ux, uy, k, ox, oy, -1.0)
+    r[t] = value
+    for k in (t - 1, t):
+        if first <= k < last:
+            _add_segment_of(acc, r, ux, uy, k, ox, oy, 1.0)
+    r[t] = keep
     x, y, _, _ = solve_window(acc, corner)
     return x, y
 
 
 @numba.njit(cache=True)
-def _covariances(centre, sums, segments, contour, corner, ranges, angles, bounds, sigma, lam, length,
+def covariance_kernel(centre, sums, segments, contour, corner, ranges, angles, bounds, sigma, lam, length,
                  smoothed, change, huber, threshold):
     k = centre.shape[0]
     cov = np.full((k, 2, 2), np.nan)
     acc = np.zeros(N_SUMS)
+    base = np.zeros(N_SUMS)
     order = np.argsort(contour)
     current = -1
     band = np.zeros((1, 1))
@@ -102,15 +121,15 @@ def _covariances(centre, sums, segments, contour, corner, ranges, angles, bounds
         # Window points: segment lo joins points lo and lo+1, hi joins hi and hi+1.
         first = segments[i, 0] - start
         last = segments[i, 1] + 1 - start
+        ox, oy = centre[i, 0], centre[i, 1]
+        base[:] = 0.0
+        for k in range(first, last):
+            _add_segment_of(base, r, ux, uy, k, ox, oy, 1.0)
         gx = np.zeros(n)
         gy = np.zeros(n)
         for t in range(first, last + 1):
-            keep = r[t]
-            r[t] = keep + _STEP
-            px, py = _position(r, ux, uy, first, last, centre[i, 0], centre[i, 1], corner[i], acc)
-            r[t] = keep - _STEP
-            mx, my = _position(r, ux, uy, first, last, centre[i, 0], centre[i, 1], corner[i], acc)
-            r[t] = keep
+            px, py = _moved(base, r, ux, uy, t, r[t] + _STEP, first, last, ox, oy, corner[i], acc)
+            mx, my = _moved(base, r, ux, uy, t, r[t] - _STEP, first, last, ox, oy, corner[i], acc)
             gx[t] = (px - mx) / (2 * _STEP)
             gy[t] = (py - my) / (2 * _STEP)
         if has_prior:

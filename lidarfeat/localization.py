@@ -61,7 +61,7 @@ def localize(candidates: Candidates):
     >>> np.round(xy[valid], 3).tolist(), corner[valid].tolist()
     [[[3.0, 0.0]], [False]]
     """
-    xy, corner, valid = _localize(candidates.centre, candidates.scale, candidates.sums,
+    xy, corner, valid = localize_kernel(candidates.centre, candidates.scale, candidates.sums,
                                   MAX_OFFSET)
     return xy, corner, valid
 
@@ -90,7 +90,7 @@ def solve_window(sums, corner):
 
 
 @numba.njit(cache=True)
-def _localize(centre, scale, sums, max_offset):
+def localize_kernel(centre, scale, sums, max_offset):
     k = scale.shape[0]
     xy = np.full((k, 2), np.nan)
     corner = np.zeros(k, dtype=np.bool_)

@@ -56,11 +56,11 @@ def estimate_range_noise(scan: Scan, join_angle: float = np.radians(10.0)) -> fl
     >>> round(estimate_range_noise(scan), 2)
     0.03
     """
-    return _estimate(scan.ranges, scan.angles, scan.beam, float(join_angle))
+    return noise_kernel(scan.ranges, scan.angles, scan.beam, float(join_angle))
 
 
 @numba.njit(cache=True)
-def _estimate(r, angles, beam, join_angle):
+def noise_kernel(r, angles, beam, join_angle):
     n = r.shape[0]
     if n < 3:
         return NOISE_FALLBACK

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 __all__ = ["Segments", "segment_normals"]
@@ -51,9 +52,25 @@ def segment_normals(points: np.ndarray) -> Segments:
     >>> seg.normal.tolist(), seg.length.tolist()
     ([[-1.0, 0.0], [-1.0, 0.0]], [1.0, 1.0])
     """
-    d = np.diff(points, axis=0)
-    length = np.linalg.norm(d, axis=1)
-    # Beams sweep counter-clockwise, so the tangent turned left faces the sensor.
-    # A segment of zero length (two identical returns) weighs nothing in a window.
-    normal = np.column_stack((-d[:, 1], d[:, 0])) / np.maximum(length, 1e-300)[:, None]
-    return Segments(normal=normal, length=length, midpoint=points[:-1] + 0.5 * d)
+    return Segments(*segment_kernel(np.ascontiguousarray(points, dtype=np.float64)))
+
+
+@numba.njit(cache=True)
+def segment_kernel(points):
+    m = max(points.shape[0] - 1, 0)
+    normal = np.zeros((m, 2))
+    length = np.zeros(m)
+    midpoint = np.empty((m, 2))
+    for k in range(m):
+        dx = points[k + 1, 0] - points[k, 0]
+        dy = points[k + 1, 1] - points[k, 1]
+        length[k] = np.hypot(dx, dy)
+        # Beams sweep counter-clockwise, so the tangent turned left faces the
+        # sensor. A segment of zero length (two identical returns) weighs
+        # nothing in a window and keeps a zero normal.
+        if length[k] > 0:
+            normal[k, 0] = -dy / length[k]
+            normal[k, 1] = dx / length[k]
+        midpoint[k, 0] = points[k, 0] + 0.5 * dx
+        midpoint[k, 1] = points[k, 1] + 0.5 * dy
+    return normal, length, midpoint

@@ -1,29 +1,41 @@
 """The whole detector: contours, smoothing, normals, structure tensor, localization,
-suppression, covariance."""
+suppression, covariance.
+
+Each stage lives in its own module with a plain NumPy function for use on
+its own (:func:`lidarfeat.contours.find_contours`, ...) around a compiled
+kernel. :func:`extract` chains the kernels inside one compiled function,
+so a scan costs no Python work between the stages.
+"""
 
 from __future__ import annotations
 
-from dataclasses import replace
-
+import numba
 import numpy as np
 
 from .config import Config
-from .contours import find_contours
-from .covariance import covariances
+from .contours import NOISE_SLACK, contour_kernel
+from .covariance import covariance_kernel
 from .features import Features
-from .localization import localize
-from .noise import estimate_range_noise
-from .normals import segment_normals
+from .localization import MAX_OFFSET, localize_kernel
+from .noise import noise_kernel
+from .normals import segment_kernel
 from .scan import Scan
-from .smoothing import smooth_ranges
-from .suppression import suppress
-from .tensor import window_candidates
+from .smoothing import prior_length, smooth_kernel
+from .suppression import suppress_kernel
+from .tensor import window_kernel
 
 __all__ = ["extract", "StructureTensorDetector"]
 
 
 def extract(scan: Scan, config: Config | None = None) -> Features:
     """Features of one scan by structure tensors of surface normals (Li & Olson, 2011).
+
+    The stages, in order: estimate the range noise (unless
+    ``config.sigma_r`` is set), group the returns into contours, smooth
+    them, take the segment normals, slide the windows of every scale and
+    keep the strong local maxima, place each as a junction or a circle
+    centre, suppress the weaker of neighbouring candidates, and propagate
+    the range noise into a covariance for each feature.
 
     Parameters
     ----------
@@ -43,9 +55,7 @@ def extract(scan: Scan, config: Config | None = None) -> Features:
     --------
     The corners of a room seen from its middle:
 
-    >>> from dataclasses import replace
-
-import numpy as np
+    >>> import numpy as np
     >>> from lidarfeat import simulate
     >>> scan = simulate.square_room_scan(side=4.0, resolution=np.radians(0.5),
     ...                                  noise=0.01, rng=1)
@@ -60,22 +70,50 @@ import numpy as np
         raise TypeError(f"extract() needs a lidarfeat.Scan, got {type(scan).__name__}")
     if not isinstance(config, Config):
         raise TypeError(f"extract() needs a lidarfeat.Config, got {type(config).__name__}")
-    if config.sigma_r is None:
-        config = replace(config, sigma_r=estimate_range_noise(scan, config.join_angle))
-    bounds = find_contours(scan, config)
-    if len(bounds) == 0:
-        return Features.empty()
-    ranges = smooth_ranges(scan.ranges, scan.angles, bounds, config)
-    points = ranges[:, None] * np.column_stack((np.cos(scan.angles), np.sin(scan.angles)))
-    segments = segment_normals(points)
-    candidates = window_candidates(points, segments, bounds, config)
-    xy, corner, valid = localize(candidates)
-    candidates, xy, corner = candidates.select(valid), xy[valid], corner[valid]
-    keep = suppress(candidates.centre, candidates.scale, candidates.strength)
-    candidates, xy, corner = candidates.select(keep), xy[keep], corner[keep]
-    cov = covariances(candidates, corner, ranges, scan.angles, bounds, config)
-    return Features(xy=xy, scale=candidates.scale, strength=candidates.strength, cov=cov,
+    xy, scale, strength, cov, corner = _detect(
+        scan.ranges, scan.angles, scan.beam,
+        -1.0 if config.sigma_r is None else float(config.sigma_r),
+        float(config.join_angle), float(config.join_min), int(config.min_contour_points),
+        float(config.beta), config.prior == "curvature-change", config.robust == "huber",
+        float(config.huber_threshold), int(config.smoothing_iterations),
+        np.asarray(config.scales, dtype=np.float64), float(config.min_strength),
+        int(config.min_window_points), float(config.min_arc))
+    return Features(xy=xy, scale=scale, strength=strength, cov=cov,
                     kind=np.where(corner, "corner", "circle"))
+
+
+@numba.njit(cache=True)
+def _detect(ranges, angles, beam, sigma, join_angle, join_min, min_contour_points, beta,
+            change, huber, huber_threshold, iterations, scales, min_strength,
+            min_window_points, min_arc):
+    if sigma < 0:
+        sigma = noise_kernel(ranges, angles, beam, join_angle)
+    bounds = contour_kernel(ranges, angles, beam, join_angle, NOISE_SLACK * sigma, join_min,
+                            min_contour_points)
+    lam = beta * sigma * sigma
+    length = prior_length(beta, sigma, change) if beta > 0 else 0.0
+    r_hat = ranges.copy()
+    if beta > 0:
+        smooth_kernel(r_hat, angles, bounds, lam, length, change, huber,
+                      huber_threshold * sigma, iterations)
+    points = np.empty((r_hat.shape[0], 2))
+    points[:, 0] = r_hat * np.cos(angles)
+    points[:, 1] = r_hat * np.sin(angles)
+    normal, seg_length, midpoint = segment_kernel(points)
+    centre, scale_index, strength, _, sums, span, contour = window_kernel(
+        points, normal, seg_length, midpoint, bounds, scales, min_strength,
+        min_window_points, min_arc)
+    centre_xy = points[centre]
+    scale = scales[scale_index]
+    xy, corner, valid = localize_kernel(centre_xy, scale, sums, MAX_OFFSET)
+    # Strongest first; suppression keeps a candidate when no stronger one is near.
+    order = np.argsort(-strength, kind="mergesort")
+    order = order[valid[order]]
+    order = order[suppress_kernel(centre_xy[order], scale[order])]
+    cov = covariance_kernel(centre_xy[order], sums[order], span[order], contour[order],
+                            corner[order], r_hat, angles, bounds, sigma, lam, length,
+                            beta > 0, change, huber, huber_threshold * sigma)
+    return xy[order], scale[order], strength[order], cov, corner[order]
 
 
 class StructureTensorDetector:

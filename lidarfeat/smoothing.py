@@ -39,7 +39,7 @@ import numpy as np
 
 from .config import Config
 
-__all__ = ["smooth_ranges", "smoothing_length"]
+__all__ = ["smooth_ranges", "smoothing_length", "prior_length", "smooth_kernel"]
 
 
 def smoothing_length(config: Config, sigma_r: float) -> float:
@@ -50,8 +50,13 @@ def smoothing_length(config: Config, sigma_r: float) -> float:
     >>> round(smoothing_length(Config(beta=0.03), 0.01), 3)
     0.121
     """
-    power = 1 / 6 if config.prior == "curvature-change" else 1 / 4
-    return (config.beta * sigma_r**2) ** power
+    return prior_length(config.beta, sigma_r, config.prior == "curvature-change")
+
+
+@numba.njit(cache=True)
+def prior_length(beta, sigma_r, change):
+    """Reach (metres) of a prior of weight `beta`: the curvature change or the turning angle."""
+    return (beta * sigma_r**2) ** (1 / 6 if change else 1 / 4)
 
 
 def smooth_ranges(ranges: np.ndarray, angles: np.ndarray, bounds: np.ndarray,
@@ -93,7 +98,7 @@ def smooth_ranges(ranges: np.ndarray, angles: np.ndarray, bounds: np.ndarray,
                          "(lidarfeat.noise.estimate_range_noise)")
     if config.beta == 0 or len(bounds) == 0:
         return r_hat
-    _smooth(r_hat, np.asarray(angles, dtype=np.float64), np.asarray(bounds, dtype=np.int64),
+    smooth_kernel(r_hat, np.asarray(angles, dtype=np.float64), np.asarray(bounds, dtype=np.int64),
             config.beta * config.sigma_r**2, smoothing_length(config, config.sigma_r),
             config.prior == "curvature-change", config.robust == "huber",
             config.huber_threshold * config.sigma_r, int(config.smoothing_iterations))
@@ -101,7 +106,7 @@ def smooth_ranges(ranges: np.ndarray, angles: np.ndarray, bounds: np.ndarray,
 
 
 @numba.njit(cache=True)
-def _smooth(r_hat, angles, bounds, lam, length, change, huber, threshold, iterations):
+def smooth_kernel(r_hat, angles, bounds, lam, length, change, huber, threshold, iterations):
     """Smooth every contour of `r_hat` in place (see the module docstring)."""
     for c in range(bounds.shape[0]):
         start, stop = bounds[c, 0], bounds[c, 1]

@@ -38,12 +38,12 @@ def suppress(centre: np.ndarray, scale: np.ndarray, strength: np.ndarray) -> np.
     [1, 2]
     """
     order = np.argsort(-np.asarray(strength, dtype=np.float64), kind="stable")
-    return order[_survivors(np.asarray(centre, dtype=np.float64)[order],
+    return order[suppress_kernel(np.asarray(centre, dtype=np.float64)[order],
                             np.asarray(scale, dtype=np.float64)[order])]
 
 
 @numba.njit(cache=True)
-def _survivors(centre, scale):
+def suppress_kernel(centre, scale):
     """Mask of the candidates (sorted strongest first) with no stronger one within their radius."""
     k = scale.shape[0]
     keep = np.ones(k, dtype=np.bool_)

@@ -118,7 +118,7 @@ def window_candidates(points: np.ndarray, segments: Segments, bounds: np.ndarray
     (True, 0.5)
     """
     scales = np.asarray(config.scales, dtype=np.float64)
-    centre, scale_index, strength, count, sums, span, contour = _windows(
+    centre, scale_index, strength, count, sums, span, contour = window_kernel(
         points, segments.normal, segments.length, segments.midpoint,
         np.asarray(bounds, dtype=np.int64).reshape(-1, 2), scales,
         float(config.min_strength), int(config.min_window_points), float(config.min_arc))
@@ -176,7 +176,7 @@ def _shift(raw, dx, dy, out):
 
 
 @numba.njit(cache=True)
-def _windows(points, normal, length, midpoint, bounds, scales, min_strength,
+def window_kernel(points, normal, length, midpoint, bounds, scales, min_strength,
              min_points, min_arc):
     n_scales = scales.shape[0]
     n = points.shape[0]

@@ -224,7 +224,7 @@ class ParquetWriter(FeatureWriter):
 
 
 class NpzWriter(FeatureWriter):
-    """Arrays ``scan``, ``stamp``, ``xy`` (N, 2), ``scale``, ``strength``, ``cov`` (N, 2, 2), ``kind``.
+    """Arrays ``scan, stamp, xy (N, 2), scale, strength, cov (N, 2, 2), kind``.
 
     One entry per feature, like a :class:`~lidarfeat.Features` with the scan
     index and stamp of each. Columns go to temporary files as they come and
