@@ -54,13 +54,22 @@ class Config:
         Contours with fewer returns are dropped.
     scales : tuple of float, default (0.2, 0.4, 0.8, 1.6)
         Radii of the circular windows, metres.
-    min_strength : float, default 0.06
+    min_strength : float, default 0.02
         Candidates weaker than this (lambda_min / (2 rho)) are dropped.
+        Low on purpose: suppression and the window rules reject most weak
+        windows, and a high threshold makes features flicker in and out
+        between scans (docs/tuning.md).
     min_window_points : int, default 5
         Windows holding fewer contour points are rejected.
     min_arc : float, default 1.0
         Windows whose contour length inside is below ``min_arc * rho`` are
         rejected (partial data).
+    free_ends : bool, default True
+        Windows may hold a contour end that the sensor sees past (the next
+        beam returns from further away, or not at all): a real edge of the
+        surface. Ends hidden by something in front, and ends at the edge of
+        the field of view, always reject the window. ``False`` rejects
+        every window holding one end of its contour.
 
     Examples
     --------
@@ -71,7 +80,7 @@ class Config:
     >>> Config(sigma_r=-1)
     Traceback (most recent call last):
     ...
-    ValueError: Config.sigma_r must be > 0, got -1
+    ValueError: Config.sigma_r must be None or > 0, got -1
     """
 
     sigma_r: float | None = None
@@ -84,9 +93,10 @@ class Config:
     join_min: float = 0.05
     min_contour_points: int = 4
     scales: tuple = (0.2, 0.4, 0.8, 1.6)
-    min_strength: float = 0.06
+    min_strength: float = 0.02
     min_window_points: int = 5
     min_arc: float = 1.0
+    free_ends: bool = True
 
     def __post_init__(self):
         def need(name, ok, what):
@@ -105,6 +115,7 @@ class Config:
         need("robust", self.robust in ("huber", "quadratic"), "'huber' or 'quadratic'")
         need("prior", self.prior in ("curvature-change", "turning-angle"),
              "'curvature-change' or 'turning-angle'")
+        need("free_ends", isinstance(self.free_ends, bool), "True or False")
         for name in ("smoothing_iterations", "min_contour_points", "min_window_points"):
             need(name, isinstance(getattr(self, name), int) and getattr(self, name) >= 1,
                  "an integer >= 1")
@@ -127,7 +138,7 @@ class Config:
         >>> Config.from_mapping({"min_strenght": 0.1}, source="my.toml")
         Traceback (most recent call last):
         ...
-        ValueError: my.toml: unknown config key(s) 'min_strenght'; known: sigma_r, beta, prior, robust, huber_threshold, smoothing_iterations, join_angle, join_min, min_contour_points, scales, min_strength, min_window_points, min_arc
+        ValueError: my.toml: unknown config key(s) 'min_strenght'; known: sigma_r, beta, prior, robust, huber_threshold, smoothing_iterations, join_angle, join_min, min_contour_points, scales, min_strength, min_window_points, min_arc, free_ends
         """
         known = [f.name for f in dataclasses.fields(cls)]
         unknown = [k for k in values if k not in known]

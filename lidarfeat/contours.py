@@ -53,6 +53,31 @@ def find_contours(scan: Scan, config: Config) -> np.ndarray:
 
 
 @numba.njit(cache=True)
+def free_ends(r, beam, n_beams, bounds):
+    """Which contour ends are free, shape (C, 2): seen past, not occluded.
+
+    An end is free when the sensor sees past it: the next beam returns from
+    further away, or returns nothing. It is occluded when the next return
+    is nearer (something in front hides the rest of the surface), and so is
+    an end at the edge of the field of view.
+    """
+    free = np.zeros((bounds.shape[0], 2), dtype=np.bool_)
+    for c in range(bounds.shape[0]):
+        for side in range(2):
+            i = bounds[c, 0] if side == 0 else bounds[c, 1] - 1
+            step = -1 if side == 0 else 1
+            b = beam[i] + step
+            if b < 0 or b >= n_beams:
+                continue
+            j = i + step
+            if j < 0 or j >= r.shape[0] or beam[j] != b:
+                free[c, side] = True  # the next beam is a no-return
+            else:
+                free[c, side] = r[j] > r[i]
+    return free
+
+
+@numba.njit(cache=True)
 def contour_kernel(r, angles, beam, join_angle, slack, join_min, min_points):
     n = r.shape[0]
     out = np.empty((n, 2), dtype=np.int64)

@@ -10,7 +10,8 @@ closed form:
   the point closest to every normal line, ``B x = sum l t t^T m`` with
   ``B = (sum l) I - A``: the centre of a trunk or pillar.
 
-The feature takes the one with the smaller residual. Candidates whose
+The feature is a circle when the circle's residual is less than
+``1 / CIRCLE_EVIDENCE`` of the junction's, a corner otherwise. Candidates whose
 point lies further than ``MAX_OFFSET`` radii from the window centre, or
 whose system is singular, are not features: their position is not
 determined by the data in the window.
@@ -23,7 +24,15 @@ import numpy as np
 
 from .tensor import Candidates
 
-__all__ = ["localize", "solve_window", "MAX_OFFSET"]
+__all__ = ["localize", "solve_window", "MAX_OFFSET", "CIRCLE_EVIDENCE"]
+
+#: How many times better the circle must fit than the junction for a feature
+#: to be a circle. Smoothing rounds a corner into a short arc that fits a
+#: circle nearly as well; without this margin such features flip kind (and
+#: position, by the arc's radius) from scan to scan. 2 raised Intel k=1
+#: repeatability from 0.762 to 0.773 and office corner recall to 1.0, at a
+#: cost of 0.003 in park trunk recall (docs/tuning.md).
+CIRCLE_EVIDENCE = 2.0
 
 #: A feature's point may lie at most this many window radii from the window
 #: centre: a trunk's centre lies a radius behind its surface, and a point
@@ -59,7 +68,7 @@ def localize(candidates: Candidates):
     >>> c = window_candidates(ring, segment_normals(ring), bounds, Config(scales=(0.3,)))
     >>> xy, corner, valid = localize(c)
     >>> np.round(xy[valid], 3).tolist(), corner[valid].tolist()
-    [[[3.0, 0.0]], [False]]
+    ([[3.0, 0.0]], [False])
     """
     xy, corner, valid = localize_kernel(candidates.centre, candidates.scale, candidates.sums,
                                   MAX_OFFSET)
@@ -98,7 +107,7 @@ def localize_kernel(centre, scale, sums, max_offset):
     for i in range(k):
         cx, cy, cres, cok = solve_window(sums[i], True)
         ox, oy, ores, ook = solve_window(sums[i], False)
-        is_corner = cok and (not ook or cres <= ores)
+        is_corner = cok and (not ook or cres <= CIRCLE_EVIDENCE * ores)
         x, y = (cx, cy) if is_corner else (ox, oy)
         corner[i] = is_corner
         if (cok or ook) and x * x + y * y < (max_offset * scale[i]) ** 2:

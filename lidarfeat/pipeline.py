@@ -13,7 +13,7 @@ import numba
 import numpy as np
 
 from .config import Config
-from .contours import NOISE_SLACK, contour_kernel
+from .contours import NOISE_SLACK, contour_kernel, free_ends
 from .covariance import covariance_kernel
 from .features import Features
 from .localization import MAX_OFFSET, localize_kernel
@@ -71,7 +71,7 @@ def extract(scan: Scan, config: Config | None = None) -> Features:
     if not isinstance(config, Config):
         raise TypeError(f"extract() needs a lidarfeat.Config, got {type(config).__name__}")
     xy, scale, strength, cov, corner = _detect(
-        scan.ranges, scan.angles, scan.beam,
+        scan.ranges, scan.angles, scan.beam, scan.n_beams, bool(config.free_ends),
         -1.0 if config.sigma_r is None else float(config.sigma_r),
         float(config.join_angle), float(config.join_min), int(config.min_contour_points),
         float(config.beta), config.prior == "curvature-change", config.robust == "huber",
@@ -83,7 +83,7 @@ def extract(scan: Scan, config: Config | None = None) -> Features:
 
 
 @numba.njit(cache=True)
-def _detect(ranges, angles, beam, sigma, join_angle, join_min, min_contour_points, beta,
+def _detect(ranges, angles, beam, n_beams, allow_free, sigma, join_angle, join_min, min_contour_points, beta,
             change, huber, huber_threshold, iterations, scales, min_strength,
             min_window_points, min_arc):
     if sigma < 0:
@@ -100,8 +100,11 @@ def _detect(ranges, angles, beam, sigma, join_angle, join_min, min_contour_point
     points[:, 0] = r_hat * np.cos(angles)
     points[:, 1] = r_hat * np.sin(angles)
     normal, seg_length, midpoint = segment_kernel(points)
+    free = free_ends(ranges, beam, n_beams, bounds)
+    if not allow_free:
+        free[:] = False
     centre, scale_index, strength, _, sums, span, contour = window_kernel(
-        points, normal, seg_length, midpoint, bounds, scales, min_strength,
+        points, normal, seg_length, midpoint, bounds, free, scales, min_strength,
         min_window_points, min_arc)
     centre_xy = points[centre]
     scale = scales[scale_index]

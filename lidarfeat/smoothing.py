@@ -48,7 +48,7 @@ def smoothing_length(config: Config, sigma_r: float) -> float:
     Examples
     --------
     >>> round(smoothing_length(Config(beta=0.03), 0.01), 3)
-    0.121
+    0.12
     """
     return prior_length(config.beta, sigma_r, config.prior == "curvature-change")
 

@@ -83,7 +83,7 @@ class Candidates:
 
 
 def window_candidates(points: np.ndarray, segments: Segments, bounds: np.ndarray,
-                      config: Config) -> Candidates:
+                      config: Config, free: np.ndarray | None = None) -> Candidates:
     """Strong windows of every scale in `config.scales` along the contours.
 
     Parameters
@@ -96,6 +96,9 @@ def window_candidates(points: np.ndarray, segments: Segments, bounds: np.ndarray
         Contours as ``[start, stop)``.
     config : Config
         Uses `scales`, `min_strength`, `min_window_points`, `min_arc`.
+    free : ndarray of bool, shape (C, 2), optional
+        Which contour ends are free (see
+        :func:`lidarfeat.contours.free_ends`); none if omitted.
 
     Returns
     -------
@@ -118,9 +121,10 @@ def window_candidates(points: np.ndarray, segments: Segments, bounds: np.ndarray
     (True, 0.5)
     """
     scales = np.asarray(config.scales, dtype=np.float64)
+    bounds = np.asarray(bounds, dtype=np.int64).reshape(-1, 2)
+    free = np.zeros(bounds.shape, dtype=np.bool_) if free is None else np.asarray(free, dtype=np.bool_)
     centre, scale_index, strength, count, sums, span, contour = window_kernel(
-        points, segments.normal, segments.length, segments.midpoint,
-        np.asarray(bounds, dtype=np.int64).reshape(-1, 2), scales,
+        points, segments.normal, segments.length, segments.midpoint, bounds, free, scales,
         float(config.min_strength), int(config.min_window_points), float(config.min_arc))
     return Candidates(centre=points[centre].reshape(-1, 2), scale=scales[scale_index],
                       strength=strength, points=count, sums=sums, segments=span,
@@ -176,8 +180,8 @@ def _shift(raw, dx, dy, out):
 
 
 @numba.njit(cache=True)
-def window_kernel(points, normal, length, midpoint, bounds, scales, min_strength,
-             min_points, min_arc):
+def window_kernel(points, normal, length, midpoint, bounds, free, scales, min_strength,
+                  min_points, min_arc):
     n_scales = scales.shape[0]
     n = points.shape[0]
     strength = np.full((n, n_scales), -1.0)
@@ -209,7 +213,8 @@ def window_kernel(points, normal, length, midpoint, bounds, scales, min_strength
                     continue
                 left_end = lo == first
                 right_end = hi == last
-                if left_end != right_end:
+                if left_end != right_end and ((left_end and not free[ci, 0])
+                                              or (right_end and not free[ci, 1])):
                     continue
                 npts = hi - lo + 2
                 if npts < min_points:
