@@ -52,18 +52,24 @@ class Config:
         join.
     min_contour_points : int, default 4
         Contours with fewer returns are dropped.
-    scales : tuple of float, default (0.2, 0.4, 0.8, 1.6)
-        Radii of the circular windows, metres.
-    min_strength : float, default 0.02
-        Candidates weaker than this (lambda_min / (2 rho)) are dropped.
-        Low on purpose: suppression and the window rules reject most weak
-        windows, and a high threshold makes features flicker in and out
-        between scans (docs/tuning.md).
+    scales : tuple of float, default (0.1, 0.2, 0.4, 0.8, 1.6)
+        Radii of the circular windows, metres: an octave apart, from the
+        size of a chair leg to that of a room corner.
+    min_isotropy : float, default 0.05
+        Candidates whose isotropy 2 lambda_min / trace(A) is below this are
+        dropped (0 on a straight wall, 1 for normals spread evenly). Low on
+        purpose: suppression and the window rules reject most weak windows,
+        and a high threshold makes features flicker in and out between
+        scans (docs/tuning.md).
     min_window_points : int, default 5
         Windows holding fewer contour points are rejected.
     min_arc : float, default 1.0
         Windows whose contour length inside is below ``min_arc * rho`` are
         rejected (partial data).
+    max_position_std : float, default 0.2
+        Features whose position standard deviation (the larger axis of the
+        covariance ellipse) exceeds this many metres are not reported: they
+        are not located precisely enough to be landmarks. ``inf`` keeps all.
     free_ends : bool, default True
         Windows may hold a contour end that the sensor sees past (the next
         beam returns from further away, or not at all): a real edge of the
@@ -74,7 +80,7 @@ class Config:
     Examples
     --------
     >>> Config().scales
-    (0.2, 0.4, 0.8, 1.6)
+    (0.1, 0.2, 0.4, 0.8, 1.6)
     >>> Config(scales=(0.3, 0.6)).scales
     (0.3, 0.6)
     >>> Config(sigma_r=-1)
@@ -92,10 +98,11 @@ class Config:
     join_angle: float = math.radians(10.0)
     join_min: float = 0.05
     min_contour_points: int = 4
-    scales: tuple = (0.2, 0.4, 0.8, 1.6)
-    min_strength: float = 0.02
+    scales: tuple = (0.1, 0.2, 0.4, 0.8, 1.6)
+    min_isotropy: float = 0.05
     min_window_points: int = 5
     min_arc: float = 1.0
+    max_position_std: float = 0.2
     free_ends: bool = True
 
     def __post_init__(self):
@@ -108,7 +115,9 @@ class Config:
              or (isinstance(self.sigma_r, num) and self.sigma_r > 0), "None or > 0")
         for name in ("join_min", "huber_threshold"):
             need(name, isinstance(getattr(self, name), num) and getattr(self, name) > 0, "> 0")
-        for name in ("beta", "min_strength", "min_arc"):
+        need("max_position_std", isinstance(self.max_position_std, num)
+             and self.max_position_std > 0, "> 0 metres")
+        for name in ("beta", "min_isotropy", "min_arc"):
             need(name, isinstance(getattr(self, name), num) and getattr(self, name) >= 0, ">= 0")
         need("join_angle", isinstance(self.join_angle, num) and 0 < self.join_angle < math.pi / 2,
              "an angle in (0, pi/2) radians")
@@ -133,12 +142,12 @@ class Config:
 
         Examples
         --------
-        >>> Config.from_mapping({"min_strength": 0.1}).min_strength
+        >>> Config.from_mapping({"min_isotropy": 0.1}).min_isotropy
         0.1
-        >>> Config.from_mapping({"min_strenght": 0.1}, source="my.toml")
+        >>> Config.from_mapping({"min_isotropi": 0.1}, source="my.toml")
         Traceback (most recent call last):
         ...
-        ValueError: my.toml: unknown config key(s) 'min_strenght'; known: sigma_r, beta, prior, robust, huber_threshold, smoothing_iterations, join_angle, join_min, min_contour_points, scales, min_strength, min_window_points, min_arc, free_ends
+        ValueError: my.toml: unknown config key(s) 'min_isotropi'; known: sigma_r, beta, prior, robust, huber_threshold, smoothing_iterations, join_angle, join_min, min_contour_points, scales, min_isotropy, min_window_points, min_arc, max_position_std, free_ends
         """
         known = [f.name for f in dataclasses.fields(cls)]
         unknown = [k for k in values if k not in known]

@@ -1,11 +1,16 @@
 """Contours: runs of consecutive returns that lie on one surface.
 
 Consecutive returns join when the distance between them is below what a
-surface seen at the grazing angle ``join_angle`` would give at that range
-(the adaptive breakpoint rule of Borges & Aldon, 2004), plus five range
-noise deviations. A fixed threshold would break distant walls, whose
-returns spread apart with range, or merge separate objects close by. A
-no-return between two returns always breaks the contour.
+surface seen at a grazing angle would give at that range (the adaptive
+breakpoint rule of Borges & Aldon, 2004), plus five range noise
+deviations. A fixed threshold would break distant walls, whose returns
+spread apart with range, or merge separate objects close by. Steps that a
+surface seen at 30 degrees or more explains always join; longer ones, up
+to a grazing angle of ``join_angle``, join only where the step before or
+after runs the same way: a wall seen edge-on continues, while the jump
+from a board to the wall behind it is a single long step between two
+surfaces that face the sensor, and must not become a corner. A no-return
+between two returns always breaks the contour.
 """
 
 from __future__ import annotations
@@ -21,6 +26,11 @@ __all__ = ["find_contours", "contour_kernel", "NOISE_SLACK"]
 #: Range-noise deviations added to the join threshold: a split by noise
 #: alone is then rarer than one in a thousand pairs.
 NOISE_SLACK = 5.0
+#: Grazing angle (radians) down to which consecutive returns always join.
+#: Between it and ``Config.join_angle`` they join only where a neighbouring
+#: step runs the same way (within ``STEP_ALIGNMENT`` radians).
+STEEP = np.radians(30.0)
+STEP_ALIGNMENT = np.radians(30.0)
 
 
 def find_contours(scan: Scan, config: Config) -> np.ndarray:
@@ -78,6 +88,32 @@ def free_ends(r, beam, n_beams, bounds):
 
 
 @numba.njit(cache=True)
+def _gap_limit(r, angles, i, grazing, slack, join_min):
+    """Largest distance (metres) between returns i-1 and i of a surface seen at `grazing`."""
+    dphi = angles[i] - angles[i - 1]
+    limit = min(r[i], r[i - 1]) * np.sin(dphi) / np.sin(max(grazing - dphi, 1e-6))
+    return max(limit + slack, join_min)
+
+
+@numba.njit(cache=True)
+def _step(r, angles, i):
+    """Vector from return i-1 to return i."""
+    return (r[i] * np.cos(angles[i]) - r[i - 1] * np.cos(angles[i - 1]),
+            r[i] * np.sin(angles[i]) - r[i - 1] * np.sin(angles[i - 1]))
+
+
+@numba.njit(cache=True)
+def _continues(r, angles, beam, i, j):
+    """Whether step j (beam-adjacent returns) runs within STEP_ALIGNMENT of step i."""
+    if j < 1 or j >= r.shape[0] or beam[j] - beam[j - 1] != 1:
+        return False
+    ax, ay = _step(r, angles, i)
+    bx, by = _step(r, angles, j)
+    norm = np.hypot(ax, ay) * np.hypot(bx, by)
+    return norm > 0 and (ax * bx + ay * by) > np.cos(STEP_ALIGNMENT) * norm
+
+
+@numba.njit(cache=True)
 def contour_kernel(r, angles, beam, join_angle, slack, join_min, min_points):
     n = r.shape[0]
     out = np.empty((n, 2), dtype=np.int64)
@@ -88,8 +124,14 @@ def contour_kernel(r, angles, beam, join_angle, slack, join_min, min_points):
         if i < n and beam[i] - beam[i - 1] == 1:
             dphi = angles[i] - angles[i - 1]
             gap = np.sqrt(r[i] ** 2 + r[i - 1] ** 2 - 2.0 * r[i] * r[i - 1] * np.cos(dphi))
-            limit = min(r[i], r[i - 1]) * np.sin(dphi) / np.sin(max(join_angle - dphi, 1e-6))
-            joined = gap <= max(limit + slack, join_min)
+            if gap <= _gap_limit(r, angles, i, STEEP, slack, join_min):
+                joined = True
+            elif gap <= _gap_limit(r, angles, i, join_angle, slack, join_min):
+                # A long step joins only where the surface goes on the same way
+                # (a wall seen at a grazing angle); an isolated one is the
+                # jump from a near surface to one behind it.
+                joined = (_continues(r, angles, beam, i, i - 1)
+                          or _continues(r, angles, beam, i, i + 1))
         if not joined:
             if i - start >= min_points:
                 out[k, 0] = start

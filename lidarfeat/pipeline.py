@@ -34,8 +34,9 @@ def extract(scan: Scan, config: Config | None = None) -> Features:
     ``config.sigma_r`` is set), group the returns into contours, smooth
     them, take the segment normals, slide the windows of every scale and
     keep the strong local maxima, place each as a junction or a circle
-    centre, suppress the weaker of neighbouring candidates, and propagate
-    the range noise into a covariance for each feature.
+    centre, suppress the weaker of neighbouring candidates, propagate the
+    range noise into a covariance for each feature, and drop the features
+    located less precisely than ``config.max_position_std``.
 
     Parameters
     ----------
@@ -76,15 +77,19 @@ def extract(scan: Scan, config: Config | None = None) -> Features:
         float(config.join_angle), float(config.join_min), int(config.min_contour_points),
         float(config.beta), config.prior == "curvature-change", config.robust == "huber",
         float(config.huber_threshold), int(config.smoothing_iterations),
-        np.asarray(config.scales, dtype=np.float64), float(config.min_strength),
+        np.asarray(config.scales, dtype=np.float64), float(config.min_isotropy),
         int(config.min_window_points), float(config.min_arc))
-    return Features(xy=xy, scale=scale, strength=strength, cov=cov,
-                    kind=np.where(corner, "corner", "circle"))
+    features = Features(xy=xy, scale=scale, strength=strength, cov=cov,
+                        kind=np.where(corner, "corner", "circle"))
+    # The larger eigenvalue of each 2x2 covariance, in closed form.
+    half_trace = 0.5 * (cov[:, 0, 0] + cov[:, 1, 1])
+    spread = np.hypot(0.5 * (cov[:, 0, 0] - cov[:, 1, 1]), cov[:, 0, 1])
+    return features[half_trace + spread <= config.max_position_std**2]
 
 
 @numba.njit(cache=True)
 def _detect(ranges, angles, beam, n_beams, allow_free, sigma, join_angle, join_min, min_contour_points, beta,
-            change, huber, huber_threshold, iterations, scales, min_strength,
+            change, huber, huber_threshold, iterations, scales, min_isotropy,
             min_window_points, min_arc):
     if sigma < 0:
         sigma = noise_kernel(ranges, angles, beam, join_angle)
@@ -103,14 +108,14 @@ def _detect(ranges, angles, beam, n_beams, allow_free, sigma, join_angle, join_m
     free = free_ends(ranges, beam, n_beams, bounds)
     if not allow_free:
         free[:] = False
-    centre, scale_index, strength, _, sums, span, contour = window_kernel(
-        points, normal, seg_length, midpoint, bounds, free, scales, min_strength,
+    centre, scale_index, strength, score, _, sums, span, contour = window_kernel(
+        points, normal, seg_length, midpoint, bounds, free, scales, min_isotropy,
         min_window_points, min_arc)
     centre_xy = points[centre]
     scale = scales[scale_index]
     xy, corner, valid = localize_kernel(centre_xy, scale, sums, MAX_OFFSET)
-    # Strongest first; suppression keeps a candidate when no stronger one is near.
-    order = np.argsort(-strength, kind="mergesort")
+    # Most isotropic first; suppression keeps a candidate when no better one is near.
+    order = np.argsort(-score, kind="mergesort")
     order = order[valid[order]]
     order = order[suppress_kernel(centre_xy[order], scale[order])]
     cov = covariance_kernel(centre_xy[order], sums[order], span[order], contour[order],

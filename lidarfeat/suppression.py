@@ -1,6 +1,6 @@
 """Suppression: scale-space non-maximum suppression of feature candidates.
 
-A candidate survives when no stronger candidate, at any scale, has its
+A candidate survives when no better-scoring candidate, at any scale, has its
 window centre within the candidate's own radius rho. Neighbouring features
 that would confuse matching are thus reduced to the strongest one, while
 two strong corners further apart than the smaller window both survive.
@@ -14,7 +14,7 @@ import numpy as np
 __all__ = ["suppress"]
 
 
-def suppress(centre: np.ndarray, scale: np.ndarray, strength: np.ndarray) -> np.ndarray:
+def suppress(centre: np.ndarray, scale: np.ndarray, score: np.ndarray) -> np.ndarray:
     """Indices of the candidates that survive, strongest first.
 
     Parameters
@@ -23,8 +23,9 @@ def suppress(centre: np.ndarray, scale: np.ndarray, strength: np.ndarray) -> np.
         Window centres, metres.
     scale : ndarray, shape (K,)
         Window radii rho, metres.
-    strength : ndarray, shape (K,)
-        Feature strengths.
+    score : ndarray, shape (K,)
+        What candidates are ranked by (the isotropy, see
+        :mod:`lidarfeat.tensor`).
 
     Returns
     -------
@@ -37,7 +38,7 @@ def suppress(centre: np.ndarray, scale: np.ndarray, strength: np.ndarray) -> np.
     >>> suppress(c, np.array([0.2, 0.2, 0.2]), np.array([0.3, 0.5, 0.4])).tolist()
     [1, 2]
     """
-    order = np.argsort(-np.asarray(strength, dtype=np.float64), kind="stable")
+    order = np.argsort(-np.asarray(score, dtype=np.float64), kind="stable")
     return order[suppress_kernel(np.asarray(centre, dtype=np.float64)[order],
                             np.asarray(scale, dtype=np.float64)[order])]
 

@@ -9,7 +9,12 @@ over the segments k of the same contour inside the disk, reached from c
 without leaving it. Weighting by the segment length l_k makes A approximate
 the integral of n n^T along the surface, whatever the sampling density.
 The strength is lambda_min(A) / (2 rho): 0 on a straight wall, 0.5 at a
-right-angle corner whose arms cross the disk.
+right-angle corner whose arms cross the disk. Candidates are chosen and
+ranked by the isotropy 2 lambda_min / trace(A) instead, which is the
+strength divided by the share of the window's diameter that the contour
+fills: the same for a full window, but not penalising a small trunk in a
+large window or a corner whose arm ends at a real edge. On the Intel log
+it raised k=1 repeatability from 0.755 to 0.776 (docs/tuning.md).
 
 A window is rejected when it holds fewer than ``min_window_points``
 returns, when the contour inside is shorter than ``min_arc * rho``, or when
@@ -18,8 +23,8 @@ occlusion boundary or the edge of the field of view, where the tensor sees
 partial data (missing-data challenge). A contour that lies inside the disk
 as a whole (a trunk, a pillar, a box) is kept: all of it is seen.
 
-Candidates are the windows that reach ``min_strength`` and are local maxima
-along their contour at their scale. Every window sum is a difference of
+Candidates are the windows that reach ``min_isotropy`` and are local maxima
+of it along their contour at their scale. Every window sum is a difference of
 prefix sums, so the whole detection is O(n * scales).
 """
 
@@ -53,6 +58,9 @@ class Candidates:
         Window radius rho, metres.
     strength : ndarray, shape (K,)
         lambda_min / (2 rho).
+    score : ndarray, shape (K,)
+        Isotropy 2 lambda_min / trace, in [0, 1]: what candidates are
+        ranked by.
     points : ndarray of int, shape (K,)
         Number of returns inside the window.
     sums : ndarray, shape (K, N_SUMS)
@@ -67,6 +75,7 @@ class Candidates:
     centre: np.ndarray
     scale: np.ndarray
     strength: np.ndarray
+    score: np.ndarray
     points: np.ndarray
     sums: np.ndarray
     segments: np.ndarray
@@ -78,7 +87,7 @@ class Candidates:
     def select(self, keep) -> "Candidates":
         """The candidates at `keep` (mask or indices)."""
         return Candidates(self.centre[keep], self.scale[keep], self.strength[keep],
-                          self.points[keep], self.sums[keep], self.segments[keep],
+                          self.score[keep], self.points[keep], self.sums[keep], self.segments[keep],
                           self.contour[keep])
 
 
@@ -95,7 +104,7 @@ def window_candidates(points: np.ndarray, segments: Segments, bounds: np.ndarray
     bounds : ndarray of int, shape (C, 2)
         Contours as ``[start, stop)``.
     config : Config
-        Uses `scales`, `min_strength`, `min_window_points`, `min_arc`.
+        Uses `scales`, `min_isotropy`, `min_window_points`, `min_arc`.
     free : ndarray of bool, shape (C, 2), optional
         Which contour ends are free (see
         :func:`lidarfeat.contours.free_ends`); none if omitted.
@@ -123,11 +132,11 @@ def window_candidates(points: np.ndarray, segments: Segments, bounds: np.ndarray
     scales = np.asarray(config.scales, dtype=np.float64)
     bounds = np.asarray(bounds, dtype=np.int64).reshape(-1, 2)
     free = np.zeros(bounds.shape, dtype=np.bool_) if free is None else np.asarray(free, dtype=np.bool_)
-    centre, scale_index, strength, count, sums, span, contour = window_kernel(
+    centre, scale_index, strength, score, count, sums, span, contour = window_kernel(
         points, segments.normal, segments.length, segments.midpoint, bounds, free, scales,
-        float(config.min_strength), int(config.min_window_points), float(config.min_arc))
+        float(config.min_isotropy), int(config.min_window_points), float(config.min_arc))
     return Candidates(centre=points[centre].reshape(-1, 2), scale=scales[scale_index],
-                      strength=strength, points=count, sums=sums, segments=span,
+                      strength=strength, score=score, points=count, sums=sums, segments=span,
                       contour=contour)
 
 
@@ -180,11 +189,12 @@ def _shift(raw, dx, dy, out):
 
 
 @numba.njit(cache=True)
-def window_kernel(points, normal, length, midpoint, bounds, free, scales, min_strength,
+def window_kernel(points, normal, length, midpoint, bounds, free, scales, min_isotropy,
                   min_points, min_arc):
     n_scales = scales.shape[0]
     n = points.shape[0]
     strength = np.full((n, n_scales), -1.0)
+    score = np.full((n, n_scales), -1.0)
     count = np.zeros((n, n_scales), dtype=np.int64)
     span = np.zeros((n, n_scales, 2), dtype=np.int64)
     owner = np.zeros(n, dtype=np.int64)
@@ -226,8 +236,8 @@ def window_kernel(points, normal, length, midpoint, bounds, free, scales, min_st
                 a, b, d = raw[1], raw[2], raw[3]
                 half_tr = 0.5 * (a + d)
                 disc = np.sqrt(0.25 * (a - d) ** 2 + b * b)
-                s = (half_tr - disc) / (2.0 * rho)
-                strength[c, si] = s
+                strength[c, si] = (half_tr - disc) / (2.0 * rho)
+                score[c, si] = (half_tr - disc) / max(half_tr, 1e-300)
                 count[c, si] = npts
                 span[c, si, 0] = lo
                 span[c, si, 1] = hi
@@ -239,18 +249,19 @@ def window_kernel(points, normal, length, midpoint, bounds, free, scales, min_st
         start, stop = bounds[ci, 0], bounds[ci, 1]
         for si in range(n_scales):
             for c in range(start, stop):
-                s = strength[c, si]
-                if s < min_strength:
+                s = score[c, si]
+                if s < min_isotropy:
                     continue
-                if c > start and strength[c - 1, si] > s:
+                if c > start and score[c - 1, si] > s:
                     continue
-                if c + 1 < stop and strength[c + 1, si] >= s:
+                if c + 1 < stop and score[c + 1, si] >= s:
                     continue
                 keep[c, si] = True
                 k += 1
     centre = np.empty(k, dtype=np.int64)
     scale_index = np.empty(k, dtype=np.int64)
     out_strength = np.empty(k)
+    out_score = np.empty(k)
     out_count = np.empty(k, dtype=np.int64)
     out_sums = np.empty((k, N_SUMS))
     out_span = np.empty((k, 2), dtype=np.int64)
@@ -262,9 +273,11 @@ def window_kernel(points, normal, length, midpoint, bounds, free, scales, min_st
                 centre[j] = c
                 scale_index[j] = si
                 out_strength[j] = strength[c, si]
+                out_score[j] = score[c, si]
                 out_count[j] = count[c, si]
                 out_sums[j] = sums[c, si]
                 out_span[j] = span[c, si]
                 out_contour[j] = owner[c]
                 j += 1
-    return centre, scale_index, out_strength, out_count, out_sums, out_span, out_contour
+    return (centre, scale_index, out_strength, out_score, out_count, out_sums, out_span,
+            out_contour)

@@ -184,10 +184,10 @@ def test_interrupt_leaves_no_output(tmp_path, log, monkeypatch, capsys):
 
 def test_config_file(tmp_path, log, capsys):
     strict = tmp_path / "strict.toml"
-    strict.write_text("min_strength = 0.49\nscales = [0.4]\n")
+    strict.write_text("min_isotropy = 0.49\nscales = [0.4]\n")
     out = tmp_path / "f.jsonl"
     assert main(["extract", str(log), "-o", str(out), "--config", str(strict), "-q"]) == 0
-    config = lidarfeat.Config(min_strength=0.49, scales=(0.4,))
+    config = lidarfeat.Config(min_isotropy=0.49, scales=(0.4,))
     want = [len(lidarfeat.extract(s, config)) for s in ds.open(log)]
     assert [len(json.loads(x)["features"]) for x in out.read_text().splitlines()] == want
     typo = tmp_path / "typo.toml"
@@ -195,7 +195,7 @@ def test_config_file(tmp_path, log, capsys):
     assert main(["extract", str(log), "-o", str(out), "--config", str(typo)]) == 2
     assert "unknown config key(s) 'min_strenght'" in capsys.readouterr().err
     broken = tmp_path / "broken.toml"
-    broken.write_text("min_strength = \n")
+    broken.write_text("min_isotropy = \n")
     assert main(["extract", str(log), "--config", str(broken)]) == 2
     assert "invalid TOML" in capsys.readouterr().err
 

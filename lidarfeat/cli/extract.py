@@ -74,7 +74,7 @@ def load_config(path) -> Config:
     >>> import os, tempfile
     >>> p = os.path.join(tempfile.mkdtemp(), "c.toml")
     >>> with open(p, "w") as f:
-    ...     _ = f.write("min_strength = 0.1\\nscales = [0.3, 0.6]\\n")
+    ...     _ = f.write("min_isotropy = 0.1\\nscales = [0.3, 0.6]\\n")
     >>> load_config(p).scales
     (0.3, 0.6)
     """
