@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from dataclasses import dataclass
+
+import numpy as np
 
 __all__ = ["Config"]
 
@@ -14,7 +17,7 @@ class Config:
     """Every parameter of :func:`lidarfeat.extract`, in metres and radians.
 
     The defaults suit a 2D LIDAR of about 1 cm range noise at 0.25-1 degree
-    resolution, indoors and outdoors; ``docs/parameters.md`` says how each
+    resolution, indoors and outdoors; ``docs/tuning.md`` says how each
     one was chosen and what it trades.
 
     Parameters
@@ -52,7 +55,7 @@ class Config:
         join.
     min_contour_points : int, default 4
         Contours with fewer returns are dropped.
-    scales : tuple of float, default (0.1, 0.2, 0.4, 0.8, 1.6)
+    scales : tuple of float, default (0.2, 0.4, 0.8, 1.6)
         Radii of the circular windows, metres: an octave apart, from the
         size of a chair leg to that of a room corner.
     min_isotropy : float, default 0.05
@@ -80,13 +83,13 @@ class Config:
     Examples
     --------
     >>> Config().scales
-    (0.1, 0.2, 0.4, 0.8, 1.6)
+    (0.2, 0.4, 0.8, 1.6)
     >>> Config(scales=(0.3, 0.6)).scales
     (0.3, 0.6)
     >>> Config(sigma_r=-1)
     Traceback (most recent call last):
     ...
-    ValueError: Config.sigma_r must be None or > 0, got -1
+    ValueError: Config.sigma_r must be None or a finite number > 0 (metres), got -1
     """
 
     sigma_r: float | None = None
@@ -98,7 +101,7 @@ class Config:
     join_angle: float = math.radians(10.0)
     join_min: float = 0.05
     min_contour_points: int = 4
-    scales: tuple = (0.1, 0.2, 0.4, 0.8, 1.6)
+    scales: tuple = (0.2, 0.4, 0.8, 1.6)
     min_isotropy: float = 0.05
     min_window_points: int = 5
     min_arc: float = 1.0
@@ -110,24 +113,32 @@ class Config:
             if not ok:
                 raise ValueError(f"Config.{name} must be {what}, got {getattr(self, name)!r}")
 
-        num = (int, float)
-        need("sigma_r", self.sigma_r is None
-             or (isinstance(self.sigma_r, num) and self.sigma_r > 0), "None or > 0")
+        def real(name):
+            value = getattr(self, name)
+            return (isinstance(value, numbers.Real) and not isinstance(value, bool)
+                    and math.isfinite(value))
+
+        need("sigma_r", self.sigma_r is None or (real("sigma_r") and self.sigma_r > 0),
+             "None or a finite number > 0 (metres)")
         for name in ("join_min", "huber_threshold"):
-            need(name, isinstance(getattr(self, name), num) and getattr(self, name) > 0, "> 0")
-        need("max_position_std", isinstance(self.max_position_std, num)
-             and self.max_position_std > 0, "> 0 metres")
+            need(name, real(name) and getattr(self, name) > 0, "a finite number > 0")
+        # inf is meaningful here: keep every feature, however imprecise.
+        need("max_position_std", isinstance(self.max_position_std, numbers.Real)
+             and not isinstance(self.max_position_std, bool) and self.max_position_std > 0,
+             "> 0 metres")
         for name in ("beta", "min_isotropy", "min_arc"):
-            need(name, isinstance(getattr(self, name), num) and getattr(self, name) >= 0, ">= 0")
-        need("join_angle", isinstance(self.join_angle, num) and 0 < self.join_angle < math.pi / 2,
+            need(name, real(name) and getattr(self, name) >= 0, "a finite number >= 0")
+        need("join_angle", real("join_angle") and 0 < self.join_angle < math.pi / 2,
              "an angle in (0, pi/2) radians")
         need("robust", self.robust in ("huber", "quadratic"), "'huber' or 'quadratic'")
         need("prior", self.prior in ("curvature-change", "turning-angle"),
              "'curvature-change' or 'turning-angle'")
-        need("free_ends", isinstance(self.free_ends, bool), "True or False")
+        need("free_ends", isinstance(self.free_ends, (bool, np.bool_)), "True or False")
         for name in ("smoothing_iterations", "min_contour_points", "min_window_points"):
-            need(name, isinstance(getattr(self, name), int) and getattr(self, name) >= 1,
-                 "an integer >= 1")
+            value = getattr(self, name)
+            need(name, isinstance(value, numbers.Integral) and not isinstance(value, bool)
+                 and value >= 1, "an integer >= 1")
+            object.__setattr__(self, name, int(value))
         try:
             scales = tuple(float(s) for s in self.scales)
         except (TypeError, ValueError):

@@ -25,7 +25,7 @@ import numpy as np
 
 from .config import Config
 from .localization import solve_window
-from .smoothing import contour_frame, factor, huber_weights, prior_rows, smoothing_length, substitute
+from .smoothing import smooth_kernel, smoothing_length, substitute
 from .tensor import Candidates, N_SUMS, add_segment
 
 __all__ = ["covariances"]
@@ -44,19 +44,27 @@ def covariances(candidates: Candidates, corner: np.ndarray, ranges: np.ndarray,
     corner : ndarray of bool, shape (K,)
         Which estimate each feature uses (junction or circle centre).
     ranges, angles : ndarray, shape (n,)
-        Smoothed ranges (metres) and bearings (radians) of the scan.
+        Raw ranges (metres) and bearings (radians) of the scan's returns:
+        they are smoothed again here to get the smoothing's normal matrix.
     bounds : ndarray of int, shape (C, 2)
         Contour bounds, as given to the smoothing.
     config : Config
-        The configuration the smoothing ran with (`sigma_r` set).
+        The configuration of the smoothing (`sigma_r` set).
     """
-    return covariance_kernel(candidates.centre, candidates.sums, candidates.segments, candidates.contour,
-                        np.asarray(corner, dtype=np.bool_), ranges, angles,
-                        np.asarray(bounds, dtype=np.int64).reshape(-1, 2),
-                        float(config.sigma_r), config.beta * config.sigma_r**2,
-                        smoothing_length(config, config.sigma_r) if config.beta > 0 else 0.0,
-                        config.beta > 0, config.prior == "curvature-change",
-                        config.robust == "huber", config.huber_threshold * config.sigma_r)
+    r_hat = np.array(ranges, dtype=np.float64)
+    band = np.zeros((r_hat.size, 4))
+    band[:, 0] = 1.0
+    inv = np.ones(r_hat.size)
+    bounds = np.asarray(bounds, dtype=np.int64).reshape(-1, 2)
+    change = config.prior == "curvature-change"
+    if config.beta > 0:
+        smooth_kernel(r_hat, angles, bounds, config.beta * config.sigma_r**2,
+                      smoothing_length(config, config.sigma_r), change,
+                      config.robust == "huber", config.huber_threshold * config.sigma_r,
+                      int(config.smoothing_iterations), band, inv)
+    return covariance_kernel(candidates.centre, candidates.sums, candidates.segments,
+                             candidates.contour, np.asarray(corner, dtype=np.bool_), r_hat,
+                             angles, bounds, band, inv, float(config.sigma_r))
 
 
 @numba.njit(cache=True)
@@ -92,39 +100,26 @@ def _moved(base, r, ux, uy, t, value, first, last, ox, oy, corner, acc):
 
 
 @numba.njit(cache=True)
-def covariance_kernel(centre, sums, segments, contour, corner, ranges, angles, bounds, sigma, lam, length,
-                 smoothed, change, huber, threshold):
+def covariance_kernel(centre, sums, segments, contour, corner, ranges, angles, bounds, band, inv,
+                      sigma):
+    """Covariances of the candidates; `band`, `inv` hold each contour's factor of H."""
     k = centre.shape[0]
     cov = np.full((k, 2, 2), np.nan)
     acc = np.zeros(N_SUMS)
     base = np.zeros(N_SUMS)
-    order = np.argsort(contour)
-    current = -1
-    band = np.zeros((1, 1))
-    inv = np.zeros(1)
-    for oi in range(k):
-        i = order[oi]
-        ci = contour[i]
-        start, stop = bounds[ci, 0], bounds[ci, 1]
+    for i in range(k):
+        start, stop = bounds[contour[i], 0], bounds[contour[i], 1]
         n = stop - start
         r = ranges[start:stop].copy()
-        ux, uy, half = contour_frame(r, angles[start:stop], max(length, 1e-9))
-        has_prior = smoothed and n >= (4 if change else 3)
-        if ci != current and has_prior:
-            rows = np.empty((n - (3 if change else 2), 4 if change else 3))
-            prior_rows(r, ux, uy, half, change, rows)
-            weight = np.ones(rows.shape[0])
-            if huber:
-                huber_weights(rows, r, threshold, weight)
-            band, inv = factor(rows, lam * weight)
-            current = ci
+        ux = np.cos(angles[start:stop])
+        uy = np.sin(angles[start:stop])
         # Window points: segment lo joins points lo and lo+1, hi joins hi and hi+1.
         first = segments[i, 0] - start
         last = segments[i, 1] + 1 - start
         ox, oy = centre[i, 0], centre[i, 1]
         base[:] = 0.0
-        for k in range(first, last):
-            _add_segment_of(base, r, ux, uy, k, ox, oy, 1.0)
+        for q in range(first, last):
+            _add_segment_of(base, r, ux, uy, q, ox, oy, 1.0)
         gx = np.zeros(n)
         gy = np.zeros(n)
         for t in range(first, last + 1):
@@ -132,16 +127,14 @@ def covariance_kernel(centre, sums, segments, contour, corner, ranges, angles, b
             mx, my = _moved(base, r, ux, uy, t, r[t] - _STEP, first, last, ox, oy, corner[i], acc)
             gx[t] = (px - mx) / (2 * _STEP)
             gy[t] = (py - my) / (2 * _STEP)
-        if has_prior:
-            # J H^-2 J^T = (H^-1 J^T)^T (H^-1 J^T), H symmetric.
-            hx = np.empty(n)
-            hy = np.empty(n)
-            substitute(band, inv, gx, hx)
-            substitute(band, inv, gy, hy)
-            gx, gy = hx, hy
-        sxx = sigma * sigma * np.sum(gx * gx)
-        sxy = sigma * sigma * np.sum(gx * gy)
-        syy = sigma * sigma * np.sum(gy * gy)
+        # J H^-2 J^T = (H^-1 J^T)^T (H^-1 J^T), H symmetric.
+        hx = np.empty(n)
+        hy = np.empty(n)
+        substitute(band[start:stop], inv[start:stop], gx, hx)
+        substitute(band[start:stop], inv[start:stop], gy, hy)
+        sxx = sigma * sigma * np.sum(hx * hx)
+        sxy = sigma * sigma * np.sum(hx * hy)
+        syy = sigma * sigma * np.sum(hy * hy)
         # Model error: what the fit leaves unexplained (a segment cutting
         # across a coarsely sampled corner, a surface that is not quite a
         # line or a circle) adds the residual-based least-squares covariance.
@@ -151,7 +144,7 @@ def covariance_kernel(centre, sums, segments, contour, corner, ranges, angles, b
         ma, mb, md = (w[1], w[2], w[3]) if corner[i] else (arc - w[1], -w[2], arc - w[3])
         det = ma * md - mb * mb
         if det > 0 and arc > 0:
-            f = res / arc * arc / max(last - first, 1) / det
+            f = res / max(last - first, 1) / det
             sxx += f * md
             sxy -= f * mb
             syy += f * ma

@@ -24,8 +24,10 @@ class Features:
     scale : ndarray, shape (N,)
         Radius of the window the feature was found at, metres.
     strength : ndarray, shape (N,)
-        Feature strength lambda_min / (2 rho), dimensionless (0 on a straight
-        wall, 0.5 at a right-angle corner).
+        Feature strength lambda_min / (2 rho), dimensionless: 0 on a
+        straight wall, 0.5 at a right-angle corner whose arms cross the
+        window; a contour that curls through the window (more than 2 rho
+        of it inside) can exceed 0.5.
     cov : ndarray, shape (N, 2, 2)
         Position covariance in m^2.
     kind : ndarray of str, shape (N,)

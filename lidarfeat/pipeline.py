@@ -98,9 +98,12 @@ def _detect(ranges, angles, beam, n_beams, allow_free, sigma, join_angle, join_m
     lam = beta * sigma * sigma
     length = prior_length(beta, sigma, change) if beta > 0 else 0.0
     r_hat = ranges.copy()
+    band = np.zeros((r_hat.shape[0], 4))
+    band[:, 0] = 1.0
+    inv = np.ones(r_hat.shape[0])
     if beta > 0:
         smooth_kernel(r_hat, angles, bounds, lam, length, change, huber,
-                      huber_threshold * sigma, iterations)
+                      huber_threshold * sigma, iterations, band, inv)
     points = np.empty((r_hat.shape[0], 2))
     points[:, 0] = r_hat * np.cos(angles)
     points[:, 1] = r_hat * np.sin(angles)
@@ -117,10 +120,9 @@ def _detect(ranges, angles, beam, n_beams, allow_free, sigma, join_angle, join_m
     # Most isotropic first; suppression keeps a candidate when no better one is near.
     order = np.argsort(-score, kind="mergesort")
     order = order[valid[order]]
-    order = order[suppress_kernel(centre_xy[order], scale[order])]
+    order = order[suppress_kernel(centre_xy[order], xy[order], scale[order])]
     cov = covariance_kernel(centre_xy[order], sums[order], span[order], contour[order],
-                            corner[order], r_hat, angles, bounds, sigma, lam, length,
-                            beta > 0, change, huber, huber_threshold * sigma)
+                            corner[order], r_hat, angles, bounds, band, inv, sigma)
     return xy[order], scale[order], strength[order], cov, corner[order]
 
 

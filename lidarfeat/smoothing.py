@@ -15,7 +15,7 @@ where ``s_j`` is the prior's measure of roughness at point j:
 - ``prior="turning-angle"``: the paper's prior, the curvature (turning
   angle per unit length, three returns). It flattens whatever is curved:
   in the simulated park it cut trunk recall from 0.93 to 0.10
-  (``docs/smoothing.md``); ``beta`` is in m^2, the length
+  (``docs/tuning.md``); ``beta`` is in m^2, the length
   ``(beta * sigma_r**2) ** (1/4)``.
 
 Curvature is taken along the local normal only: returns on a flat wall are
@@ -99,15 +99,24 @@ def smooth_ranges(ranges: np.ndarray, angles: np.ndarray, bounds: np.ndarray,
     if config.beta == 0 or len(bounds) == 0:
         return r_hat
     smooth_kernel(r_hat, np.asarray(angles, dtype=np.float64), np.asarray(bounds, dtype=np.int64),
-            config.beta * config.sigma_r**2, smoothing_length(config, config.sigma_r),
-            config.prior == "curvature-change", config.robust == "huber",
-            config.huber_threshold * config.sigma_r, int(config.smoothing_iterations))
+                  config.beta * config.sigma_r**2, smoothing_length(config, config.sigma_r),
+                  config.prior == "curvature-change", config.robust == "huber",
+                  config.huber_threshold * config.sigma_r, int(config.smoothing_iterations),
+                  np.zeros((r_hat.size, 4)), np.zeros(r_hat.size))
     return r_hat
 
 
 @numba.njit(cache=True)
-def smooth_kernel(r_hat, angles, bounds, lam, length, change, huber, threshold, iterations):
-    """Smooth every contour of `r_hat` in place (see the module docstring)."""
+def smooth_kernel(r_hat, angles, bounds, lam, length, change, huber, threshold, iterations,
+                  band_out, inv_out):
+    """Smooth every contour of `r_hat` in place (see the module docstring).
+
+    The Cholesky factor of each contour's final normal matrix H is left in
+    ``band_out[start:stop]`` and ``inv_out[start:stop]`` (see :func:`factor`),
+    for the covariance; contours too short to smooth keep H = I.
+    """
+    band_out[:, 0] = 1.0
+    inv_out[:] = 1.0
     for c in range(bounds.shape[0]):
         start, stop = bounds[c, 0], bounds[c, 1]
         if stop - start < (4 if change else 3):
@@ -124,6 +133,8 @@ def smooth_kernel(r_hat, angles, bounds, lam, length, change, huber, threshold, 
             band, inv = factor(rows, lam * weight)
             substitute(band, inv, r0, r)
         r_hat[start:stop] = r
+        band_out[start:stop, :band.shape[1]] = band
+        inv_out[start:stop] = inv
 
 
 @numba.njit(cache=True)
@@ -152,9 +163,10 @@ def prior_rows(r, ux, uy, half, change, rows):
     gy = np.empty(n)
     _box_mean(r, ux, uy, half, gx, gy)
     if change:
+        d0, d1, d2 = _curvature_row(gx, gy, ux, uy, 1)
         for q in range(rows.shape[0]):
             j = q + 1
-            c0, c1, c2 = _curvature_row(gx, gy, ux, uy, j)
+            c0, c1, c2 = d0, d1, d2  # the curvature at j, from the previous row
             d0, d1, d2 = _curvature_row(gx, gy, ux, uy, j + 1)
             step = max(np.hypot(gx[j + 1] - gx[j], gy[j + 1] - gy[j]), 1e-6)
             rows[q, 0] = -c0 / step

@@ -25,7 +25,8 @@ as a whole (a trunk, a pillar, a box) is kept: all of it is seen.
 
 Candidates are the windows that reach ``min_isotropy`` and are local maxima
 of it along their contour at their scale. Every window sum is a difference of
-prefix sums, so the whole detection is O(n * scales).
+prefix sums, and the reach of each window is found by a binary search on
+the arc length, so the detection is O(n log n * scales).
 """
 
 from __future__ import annotations
@@ -208,15 +209,23 @@ def window_kernel(points, normal, length, midpoint, bounds, free, scales, min_is
         owner[start:stop] = ci
         pre = _prefix(normal, length, midpoint, first, last + 1)
         ox, oy = midpoint[first, 0], midpoint[first, 1]
+        # Arc length along the contour to each segment's midpoint. A segment
+        # less than rho away along the contour is inside the disk (a chord is
+        # never longer than its arc), so the walk out of the disk can start
+        # there: exact, and O(log n) on all but curved stretches.
+        arc_mid = pre[:-1, 0] + 0.5 * length[first:last + 1]
         for si in range(n_scales):
             rho = scales[si]
             r2 = rho * rho
             for c in range(start, stop):
                 px, py = points[c, 0], points[c, 1]
-                lo = c
+                at = pre[c - first, 0]
+                lo = first + np.searchsorted(arc_mid, at - rho, side="right")
+                lo = min(lo, c)
                 while lo - 1 >= first and (midpoint[lo - 1, 0] - px) ** 2 + (midpoint[lo - 1, 1] - py) ** 2 < r2:
                     lo -= 1
-                hi = c - 1
+                hi = first + np.searchsorted(arc_mid, at + rho, side="left") - 1
+                hi = max(hi, c - 1)
                 while hi + 1 <= last and (midpoint[hi + 1, 0] - px) ** 2 + (midpoint[hi + 1, 1] - py) ** 2 < r2:
                     hi += 1
                 if hi < lo:

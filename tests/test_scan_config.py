@@ -95,7 +95,7 @@ def test_config_from_mapping_rejects_unknown_keys_by_name():
 
 
 def test_config_from_mapping_reports_bad_values_with_the_source():
-    with pytest.raises(ValueError, match=r"run\.toml: Config\.beta must be >= 0"):
+    with pytest.raises(ValueError, match=r"run\.toml: Config\.beta must be a finite number >= 0"):
         Config.from_mapping({"beta": -1}, source="run.toml")
 
 

@@ -1,0 +1,183 @@
+"""Time per scan of the whole pipeline (``lidarfeat.extract``) on one core.
+
+Measures, in one run and under the same conditions:
+
+1. every scan of the Intel Research Lab log (the paper's indoor dataset):
+   median and 90th percentile microseconds per scan;
+2. how the time grows with the beams per scan: simulated scans of the demo
+   world, 180 degree field of view, at 180, 360, 720 and 1440 beams;
+3. how it grows with the number of scales: 1 to 6 window radii an octave
+   apart from 0.2 m, on every fifth Intel scan.
+
+Beside them it prints the FALKO and FLIRT times from
+``shared/peers/intel_table.tsv``, measured elsewhere (detection only, their
+own builds), for reference.
+
+All scans are loaded or simulated before any timing, the numba kernels are
+compiled by a warm-up call, the process is pinned to one core and every
+thread pool to one thread. Each scan is timed ``--repeats`` times with
+:func:`time.perf_counter` and its median kept, as the peers' times were.
+
+Run::
+
+    python benchmarks/speed.py
+    python benchmarks/speed.py --repeats 9 --json speed.json
+"""
+
+from __future__ import annotations
+
+import os
+
+# Thread pools size themselves when numpy and numba are first imported, so
+# this must come before those imports.
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
+             "NUMBA_NUM_THREADS"):
+    os.environ[_var] = "1"
+
+import argparse  # noqa: E402
+import csv  # noqa: E402
+import gc  # noqa: E402
+import json  # noqa: E402
+import platform  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+import lidarfeat  # noqa: E402
+import lidarfeat.datasets  # noqa: E402
+from lidarfeat import simulate  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+SHARED = ROOT.parent / "shared"
+BEAMS = (180, 360, 720, 1440)
+N_SCALES = (1, 2, 3, 4, 5, 6)
+SIMULATED_SCANS = 40
+
+
+def pin_to_one_core() -> str:
+    """Pin this process to the first core it may use; describe the result."""
+    if not hasattr(os, "sched_setaffinity"):
+        return "not pinned (no sched_setaffinity on this platform)"
+    core = min(os.sched_getaffinity(0))
+    os.sched_setaffinity(0, {core})
+    return f"pinned to core {core}"
+
+
+def time_scans(scans, config, repeats: int) -> np.ndarray:
+    """Median over `repeats` of the seconds ``extract`` takes on each scan."""
+    out = np.empty((len(scans), repeats))
+    # A collection pause inside one timed call would be charged to that scan.
+    gc.disable()
+    try:
+        for i, scan in enumerate(scans):
+            for r in range(repeats):
+                start = time.perf_counter()
+                lidarfeat.extract(scan, config)
+                out[i, r] = time.perf_counter() - start
+    finally:
+        gc.enable()
+    return np.median(out, axis=1)
+
+
+def stats(seconds: np.ndarray) -> dict:
+    """Median, 90th percentile and mean of per-scan times, in microseconds."""
+    us = seconds * 1e6
+    return {"median_us": float(np.median(us)), "p90_us": float(np.percentile(us, 90)),
+            "mean_us": float(np.mean(us))}
+
+
+def simulated_scans(n_beams: int, poses) -> list:
+    """Scans of the demo world from `poses`, `n_beams` beams over 180 degrees, 1 cm noise."""
+    world = simulate.demo_world()
+    rng = np.random.default_rng(n_beams)
+    return [simulate.scan(world, pose, resolution=np.pi / (n_beams - 1), fov=np.pi,
+                          noise=0.01, rng=rng) for pose in poses]
+
+
+def peer_times(path: Path) -> list:
+    """(detector, keypoints per scan, median us, p90 us) of each row of a peers table."""
+    if not path.is_file():
+        return []
+    with open(path, newline="") as f:
+        return [(row["detector"], float(row["kp/scan"]), float(row["med_us"]),
+                 float(row["p90_us"])) for row in csv.DictReader(f, delimiter="\t")]
+
+
+def main(argv=None) -> int:
+    """Run the benchmark; prints the tables and optionally writes them as JSON."""
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--log", type=Path,
+                        default=Path(os.environ.get("LIDARFEAT_DATA", SHARED / "datasets"))
+                        / "intel-corrected.log.gz",
+                        help="the Intel log (default: $LIDARFEAT_DATA or ../shared/datasets)")
+    parser.add_argument("--peers", type=Path, default=SHARED / "peers" / "intel_table.tsv",
+                        help="table of the peers' times on the same log")
+    parser.add_argument("--repeats", type=int, default=5, help="timings per scan (default 5)")
+    parser.add_argument("--json", type=Path, metavar="FILE", help="also write the figures here")
+    args = parser.parse_args(argv)
+    if args.repeats < 1:
+        parser.error("--repeats must be >= 1")
+    if not args.log.is_file():
+        parser.error(f"{args.log}: not found (set LIDARFEAT_DATA or --log)")
+
+    pinning = pin_to_one_core()
+    scans = list(lidarfeat.datasets.open(args.log))
+    poses = simulate.free_poses(simulate.demo_world(), SIMULATED_SCANS, seed=0)
+    by_beams = {n: simulated_scans(n, poses) for n in BEAMS}
+    scale_configs = {k: lidarfeat.Config(scales=tuple(0.2 * 2.0**i for i in range(k)))
+                     for k in N_SCALES}
+    # The first calls compile the numba kernels (or load them from the cache).
+    for scan in scans[:20]:
+        lidarfeat.extract(scan)
+
+    default = lidarfeat.Config()
+    intel = stats(time_scans(scans, default, args.repeats))
+    intel["features_per_scan"] = float(np.mean([len(lidarfeat.extract(s)) for s in scans]))
+    beams = {n: stats(time_scans(by_beams[n], default, args.repeats)) for n in BEAMS}
+    subset = scans[::5]
+    scales = {k: stats(time_scans(subset, scale_configs[k], args.repeats)) for k in N_SCALES}
+    peers = peer_times(args.peers)
+
+    print(f"lidarfeat {lidarfeat.__version__} speed, {platform.python_implementation()} "
+          f"{platform.python_version()}, {pinning}, numba/BLAS threads 1, "
+          f"median of {args.repeats} repeats per scan\n")
+    print(f"Whole pipeline, {args.log.name}: {len(scans)} scans, {scans[0].n_beams} beams")
+    print(f"  {'detector':<28}{'median us':>10}{'p90 us':>10}{'feat/scan':>11}")
+    print(f"  {'lidarfeat (this run)':<28}{intel['median_us']:>10.1f}{intel['p90_us']:>10.1f}"
+          f"{intel['features_per_scan']:>11.2f}")
+    if peers:
+        print(f"  measured elsewhere, detection only ({args.peers.name}):")
+        for name, kp, med, p90 in peers:
+            print(f"  {'  ' + name:<28}{med:>10.1f}{p90:>10.1f}{kp:>11.2f}")
+    print(f"\nBeams per scan: {SIMULATED_SCANS} simulated scans of the demo world, 180 deg")
+    print(f"  {'beams':>6}{'median us':>11}{'p90 us':>10}{'us/beam':>9}{'vs 180':>8}")
+    for n in BEAMS:
+        b = beams[n]
+        print(f"  {n:>6}{b['median_us']:>11.1f}{b['p90_us']:>10.1f}"
+              f"{b['median_us'] / n:>9.2f}{b['median_us'] / beams[BEAMS[0]]['median_us']:>7.1f}x")
+    print(f"\nScales: every 5th scan of {args.log.name} ({len(subset)} scans), "
+          "radii 0.2 m doubling")
+    print(f"  {'scales':>6}{'largest m':>11}{'median us':>11}{'p90 us':>10}{'vs 1':>7}")
+    for k in N_SCALES:
+        s = scales[k]
+        print(f"  {k:>6}{scale_configs[k].scales[-1]:>11.1f}{s['median_us']:>11.1f}"
+              f"{s['p90_us']:>10.1f}{s['median_us'] / scales[1]['median_us']:>6.1f}x")
+
+    if args.json:
+        figures = {
+            "pinning": pinning, "repeats": args.repeats,
+            "intel": {"log": args.log.name, "scans": len(scans), **intel},
+            "beams": {str(n): beams[n] for n in BEAMS},
+            "scales": {str(k): {"radii_m": list(scale_configs[k].scales), **scales[k]}
+                       for k in N_SCALES},
+            "peers_measured_elsewhere": [
+                {"detector": name, "features_per_scan": kp, "median_us": med, "p90_us": p90}
+                for name, kp, med, p90 in peers],
+        }
+        args.json.write_text(json.dumps(figures, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

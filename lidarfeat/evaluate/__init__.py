@@ -1,0 +1,28 @@
+"""Evaluation of feature detectors: repeatability on real logs, truth on simulation.
+
+One module per family of figures:
+
+- :mod:`.repeatability`: repeatability of features between scans with known
+  poses, its chance level, and the re-detection error;
+- :mod:`.truth`: precision, recall, position error and NEES against the
+  exact truth of simulated scans;
+- :mod:`.run`: runs and times detectors over a log and gathers the figures;
+- :mod:`.report`: the JSON file, the terminal table and the plots.
+
+Examples
+--------
+>>> import numpy as np
+>>> from lidarfeat import simulate
+>>> from lidarfeat.baselines import LineCornerDetector
+>>> scans = [simulate.square_room_scan(position=(0.05 * i, 0.0)) for i in range(3)]
+>>> evaluate_detector(LineCornerDetector(), scans, gaps=(1,))["repeatability"]["1"]["0.1"]
+1.0
+"""
+
+from .repeatability import (Repeatability, chance, predicted_visible, random_points,
+                            relative_pose, repeatability)
+from .run import evaluate_detector, evaluate_features, reference_poses, run_detector
+
+__all__ = ["Repeatability", "chance", "evaluate_detector", "evaluate_features",
+           "predicted_visible", "random_points", "reference_poses", "relative_pose",
+           "repeatability", "run_detector"]

@@ -1,0 +1,408 @@
+"""Repeatability of features between scans with known poses, and its chance level.
+
+The protocol of ``METHOD.md`` ("Evaluation protocol"): for every pair of scans
+``(i, i + k)``, map the features of scan ``i`` into the sensor frame of scan
+``i + k`` with the reference poses; keep those predicted visible there (inside
+the field of view and the maximum range and, optionally, not hidden behind
+what scan ``i + k`` measured at that bearing); the repeatability is the
+fraction of them that have a feature of scan ``i + k`` within ``epsilon``.
+Counts are pooled over all pairs, so every feature weighs the same.
+
+A detector that fires everywhere is trivially repeatable, so the same
+protocol run on the same number of random scan points per scan gives the
+*chance* figure, and ``lift = repeatability / chance`` is what the detector
+adds over it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from ..features import Features
+from ..scan import Scan
+
+__all__ = ["Repeatability", "repeatability", "chance", "random_points",
+           "predicted_visible", "relative_pose", "epsilon_key"]
+
+#: How far (metres) behind the range scan j measured at its bearing a mapped
+#: feature may lie and still count as visible: features sit on or near the
+#: surface, so this absorbs pose error and corner points placed slightly
+#: behind the last return, while a wall in front hides what lies behind it.
+OCCLUSION_TOLERANCE = 0.3
+
+
+def epsilon_key(epsilon: float) -> str:
+    """The string an epsilon (metres) is keyed by in results: ``0.3 -> "0.3"``.
+
+    Examples
+    --------
+    >>> epsilon_key(0.3), epsilon_key(0.25), epsilon_key(1)
+    ('0.3', '0.25', '1')
+    """
+    return f"{float(epsilon):g}"
+
+
+@dataclass(frozen=True)
+class Repeatability:
+    """Pooled counts of one repeatability run; rates derive from them.
+
+    Counts are kept rather than rates so that runs can be added (``a + b``
+    pools two runs with the same gaps and epsilons, as :func:`chance` does
+    over its random draws).
+
+    Attributes
+    ----------
+    gaps : tuple of int
+        Scan gaps ``k`` of the pairs ``(i, i + k)``.
+    epsilons : tuple of float
+        Match radii in metres, increasing.
+    pairs : ndarray of int, shape (G,)
+        Number of scan pairs per gap.
+    visible : ndarray of int, shape (G,)
+        Features of the first scan of each pair predicted visible in the
+        second, summed over pairs.
+    matched : ndarray of int, shape (G, E)
+        Of those, how many have a feature of the second scan within epsilon.
+    sq_error : ndarray of float, shape (G, E)
+        Sum of the squared distances of the matched ones (m^2).
+    features : int
+        Features over all scans.
+    scans : int
+        Number of scans.
+
+    Examples
+    --------
+    >>> r = Repeatability((1,), (0.3,), np.array([2]), np.array([10]),
+    ...                   np.array([[8]]), np.array([[0.08]]), 12, 3)
+    >>> float(r.rate[0, 0]), float(r.rms[0, 0]), r.features_per_scan
+    (0.8, 0.1, 4.0)
+    >>> r.as_dict()
+    {'1': {'0.3': 0.8}}
+    """
+
+    gaps: tuple
+    epsilons: tuple
+    pairs: np.ndarray
+    visible: np.ndarray
+    matched: np.ndarray
+    sq_error: np.ndarray
+    features: int
+    scans: int
+
+    @property
+    def rate(self) -> np.ndarray:
+        """Repeatability per gap and epsilon, shape (G, E); NaN where nothing was visible."""
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return self.matched / self.visible[:, None]
+
+    @property
+    def rms(self) -> np.ndarray:
+        """RMS distance (metres) of the matched features, shape (G, E); NaN if none matched."""
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.sqrt(self.sq_error / self.matched)
+
+    @property
+    def features_per_scan(self) -> float:
+        """Mean number of features per scan."""
+        return self.features / self.scans if self.scans else float("nan")
+
+    def as_dict(self, values=None) -> dict:
+        """``{gap: {epsilon: value}}`` with string keys; `values` defaults to :attr:`rate`.
+
+        NaN becomes ``None`` so the result is valid JSON.
+        """
+        values = self.rate if values is None else np.asarray(values)
+        return {str(k): {epsilon_key(e): _finite_or_none(values[g, j])
+                         for j, e in enumerate(self.epsilons)}
+                for g, k in enumerate(self.gaps)}
+
+    def __add__(self, other: "Repeatability") -> "Repeatability":
+        if (self.gaps, self.epsilons) != (other.gaps, other.epsilons):
+            raise ValueError("can only pool repeatability runs with the same gaps and epsilons")
+        return Repeatability(self.gaps, self.epsilons, self.pairs + other.pairs,
+                             self.visible + other.visible, self.matched + other.matched,
+                             self.sq_error + other.sq_error, self.features + other.features,
+                             self.scans + other.scans)
+
+
+def relative_pose(pose_from, pose_to) -> np.ndarray:
+    """The pose of frame `pose_from` expressed in frame `pose_to`.
+
+    Both are world poses ``(x, y, theta)``; a point ``p`` in the first frame
+    is at ``R(theta) p + (x, y)`` in the second, with the returned values.
+
+    Examples
+    --------
+    >>> np.round(relative_pose([1.0, 0.0, 0.0], [0.0, 0.0, np.pi / 2]), 6).tolist()
+    [0.0, -1.0, -1.570796]
+    """
+    xi, yi, ti = (float(v) for v in pose_from)
+    xj, yj, tj = (float(v) for v in pose_to)
+    c, s = np.cos(tj), np.sin(tj)
+    dx, dy = xi - xj, yi - yj
+    dth = np.arctan2(np.sin(ti - tj), np.cos(ti - tj))
+    return np.array([c * dx + s * dy, -s * dx + c * dy, dth])
+
+
+def _apply(pose, xy: np.ndarray) -> np.ndarray:
+    x, y, th = pose
+    c, s = np.cos(th), np.sin(th)
+    return np.column_stack((c * xy[:, 0] - s * xy[:, 1] + x, s * xy[:, 0] + c * xy[:, 1] + y))
+
+
+class _Sweep:
+    """A scan's full sweep (no-returns as +inf), for bearing lookups."""
+
+    __slots__ = ("angle_min", "angle_max", "increment", "ranges", "range_max")
+
+    def __init__(self, scan: Scan):
+        self.angle_min = scan.angle_min
+        self.angle_max = scan.angle_max
+        self.increment = scan.angle_increment
+        self.ranges = np.full(scan.n_beams, np.inf)
+        self.ranges[scan.beam] = scan.ranges
+        self.range_max = scan.range_max
+
+    def visible(self, xy: np.ndarray, occlusion: bool, tolerance: float) -> np.ndarray:
+        rho = np.hypot(xy[:, 0], xy[:, 1])
+        bearing = np.arctan2(xy[:, 1], xy[:, 0])
+        ok = (bearing >= self.angle_min) & (bearing <= self.angle_max) & (rho < self.range_max)
+        if occlusion and len(self.ranges) and self.increment > 0:
+            beam = np.rint((bearing - self.angle_min) / self.increment).astype(np.int64)
+            np.clip(beam, 0, len(self.ranges) - 1, out=beam)
+            ok &= rho <= self.ranges[beam] + tolerance
+        return ok
+
+
+def predicted_visible(xy, scan: Scan, *, occlusion: bool = True,
+                      tolerance: float = OCCLUSION_TOLERANCE) -> np.ndarray:
+    """Which points (in `scan`'s sensor frame) `scan` could have seen.
+
+    A point is visible when its bearing lies between the first and last beam
+    of the sweep, its range is below ``scan.range_max`` and, with `occlusion`, it is
+    no more than `tolerance` behind the range measured by the nearest beam
+    (a no-return hides nothing).
+
+    Parameters
+    ----------
+    xy : array_like, shape (N, 2)
+        Points in the sensor frame of `scan`, metres.
+    scan : Scan
+        The scan whose view is tested; its beams must be evenly spaced.
+    occlusion : bool, default True
+        Also reject points hidden behind a measured surface.
+    tolerance : float, default 0.3
+        Metres behind the measured range that still count as visible.
+
+    Returns
+    -------
+    ndarray of bool, shape (N,)
+
+    Examples
+    --------
+    A wall 2 m ahead across the whole front half-plane:
+
+    >>> import numpy as np
+    >>> from lidarfeat import Scan
+    >>> angles = np.radians(np.arange(-90, 91))
+    >>> scan = Scan.from_ranges(2.0 / np.maximum(np.cos(angles), 1e-3), angles,
+    ...                         range_max=30.0)
+    >>> pts = [[1.9, 0.0], [2.2, 0.0], [3.0, 0.0], [-1.0, 0.0]]
+    >>> predicted_visible(pts, scan).tolist()
+    [True, True, False, False]
+    >>> predicted_visible(pts, scan, occlusion=False).tolist()
+    [True, True, True, False]
+    """
+    xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    return _Sweep(scan).visible(xy, occlusion, tolerance)
+
+
+def _positions(features, index: int) -> np.ndarray:
+    f = features.xy if isinstance(features, Features) else features
+    xy = np.asarray(f, dtype=np.float64)
+    if xy.size == 0:
+        return np.empty((0, 2))
+    if xy.ndim != 2 or xy.shape[1] != 2:
+        raise ValueError(f"features of scan {index} must have shape (N, 2), got {xy.shape}")
+    if not np.all(np.isfinite(xy)):
+        raise ValueError(f"features of scan {index} have non-finite positions")
+    return xy
+
+
+def _check_poses(poses, n: int) -> np.ndarray:
+    if poses is None or any(p is None for p in poses):
+        raise ValueError("every scan needs a reference pose (x, y, theta)")
+    p = np.asarray(poses, dtype=np.float64)
+    if p.shape != (n, 3):
+        raise ValueError(f"poses must have shape ({n}, 3), one per scan; got {p.shape}")
+    if not np.all(np.isfinite(p)):
+        bad = int(np.flatnonzero(~np.all(np.isfinite(p), axis=1))[0])
+        raise ValueError(f"pose of scan {bad} is not finite: {p[bad].tolist()}")
+    return p
+
+
+def _check_grid(gaps, epsilons):
+    gaps = tuple(int(k) for k in gaps)
+    epsilons = tuple(sorted(float(e) for e in epsilons))
+    if not gaps or any(k < 1 for k in gaps):
+        raise ValueError(f"gaps must be integers >= 1, got {gaps}")
+    if not epsilons or any(not (e > 0 and np.isfinite(e)) for e in epsilons):
+        raise ValueError(f"epsilons must be positive distances in metres, got {epsilons}")
+    return gaps, epsilons
+
+
+def repeatability(features, poses, scans, gaps=(1, 5, 10), epsilons=(0.1, 0.2, 0.3, 0.5),
+                  occlusion: bool = True,
+                  tolerance: float = OCCLUSION_TOLERANCE) -> Repeatability:
+    """Repeatability of features over scan pairs ``(i, i + k)``.
+
+    Parameters
+    ----------
+    features : sequence of Features or array_like (N_i, 2)
+        Features of each scan in its sensor frame, metres, one entry per scan.
+    poses : array_like, shape (n, 3)
+        Reference pose ``(x, y, theta)`` of the sensor for each scan.
+    scans : sequence of Scan
+        The scans, for their field of view, maximum range and (with
+        `occlusion`) measured ranges.
+    gaps : sequence of int, default (1, 5, 10)
+        Gaps ``k`` between the scans of a pair.
+    epsilons : sequence of float, default (0.1, 0.2, 0.3, 0.5)
+        Match radii in metres.
+    occlusion : bool, default True
+        Count only features not hidden behind what the other scan measured
+        (see :func:`predicted_visible`); ``False`` tests field of view and
+        range only.
+    tolerance : float, default 0.3
+        Occlusion tolerance in metres.
+
+    Returns
+    -------
+    Repeatability
+        Counts pooled over all pairs; ``.rate`` and ``.rms`` give the figures.
+
+    Raises
+    ------
+    ValueError
+        If the lengths of `features`, `poses` and `scans` differ, a pose is
+        missing or not finite, or a feature array has the wrong shape.
+
+    Examples
+    --------
+    Identical features on identical scans repeat perfectly:
+
+    >>> import numpy as np
+    >>> from lidarfeat import Scan
+    >>> angles = np.radians(np.arange(-90, 91))
+    >>> scan = Scan.from_ranges(np.full(181, 4.0), angles, range_max=30.0)
+    >>> feats = [scan.xy[::30]] * 3
+    >>> r = repeatability(feats, np.zeros((3, 3)), [scan] * 3, gaps=(1, 2))
+    >>> r.rate.tolist()
+    [[1.0, 1.0, 1.0, 1.0], [1.0, 1.0, 1.0, 1.0]]
+    >>> r.visible.tolist()
+    [14, 7]
+    """
+    gaps, epsilons = _check_grid(gaps, epsilons)
+    n = len(scans)
+    if len(features) != n:
+        raise ValueError(f"got features for {len(features)} scans but {n} scans")
+    poses = _check_poses(poses, n)
+    xy = [_positions(f, i) for i, f in enumerate(features)]
+    sweeps = [_Sweep(s) for s in scans]
+    trees = [cKDTree(p) if len(p) else None for p in xy]
+    eps = np.asarray(epsilons)
+    pairs = np.zeros(len(gaps), dtype=np.int64)
+    visible = np.zeros(len(gaps), dtype=np.int64)
+    matched = np.zeros((len(gaps), len(eps)), dtype=np.int64)
+    sq_error = np.zeros((len(gaps), len(eps)))
+    for g, k in enumerate(gaps):
+        for i in range(n - k):
+            j = i + k
+            pairs[g] += 1
+            if not len(xy[i]):
+                continue
+            q = _apply(relative_pose(poses[i], poses[j]), xy[i])
+            q = q[sweeps[j].visible(q, occlusion, tolerance)]
+            visible[g] += len(q)
+            if trees[j] is None or not len(q):
+                continue
+            d, _ = trees[j].query(q, distance_upper_bound=eps[-1])
+            hit = d[:, None] <= eps[None, :]
+            matched[g] += hit.sum(axis=0)
+            sq_error[g] += np.where(hit, d[:, None] ** 2, 0.0).sum(axis=0)
+    return Repeatability(gaps, epsilons, pairs, visible, matched, sq_error,
+                         int(sum(len(p) for p in xy)), n)
+
+
+def random_points(scans, counts, rng) -> list:
+    """For each scan, ``counts[i]`` distinct returns drawn at random (fewer if it has fewer).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from lidarfeat import Scan
+    >>> scan = Scan.from_ranges(np.full(10, 1.0), angle_min=0.0, angle_increment=0.1)
+    >>> [p.shape for p in random_points([scan, scan], [3, 20], np.random.default_rng(0))]
+    [(3, 2), (10, 2)]
+    """
+    out = []
+    for scan, c in zip(scans, counts):
+        xy = scan.xy
+        pick = rng.choice(len(xy), size=min(int(c), len(xy)), replace=False)
+        out.append(xy[np.sort(pick)])
+    return out
+
+
+def chance(counts, poses, scans, gaps=(1, 5, 10), epsilons=(0.1, 0.2, 0.3, 0.5),
+           occlusion: bool = True, tolerance: float = OCCLUSION_TOLERANCE,
+           draws: int = 5, seed: int = 0) -> Repeatability:
+    """Repeatability of random scan points, as many per scan as a detector gave.
+
+    This is the figure a detector scores by luck at its feature density: the
+    denser the features, the higher it is.
+
+    Parameters
+    ----------
+    counts : sequence of int
+        Number of points to draw in each scan (a detector's feature counts).
+    poses, scans, gaps, epsilons, occlusion, tolerance
+        As for :func:`repeatability`.
+    draws : int, default 5
+        Independent draws pooled together, to steady the figure.
+    seed : int, default 0
+        Seed of the random generator: the figure is reproducible.
+
+    Returns
+    -------
+    Repeatability
+
+    Examples
+    --------
+    Every return of a scan is "drawn" when the count exceeds the scan, so on
+    identical scans the chance figure is 1:
+
+    >>> import numpy as np
+    >>> from lidarfeat import Scan
+    >>> scan = Scan.from_ranges(np.full(181, 4.0), np.radians(np.arange(-90, 91)))
+    >>> chance([500] * 3, np.zeros((3, 3)), [scan] * 3, gaps=(1,), draws=2).rate.tolist()
+    [[1.0, 1.0, 1.0, 1.0]]
+    """
+    if len(counts) != len(scans):
+        raise ValueError(f"got counts for {len(counts)} scans but {len(scans)} scans")
+    if draws < 1:
+        raise ValueError(f"draws must be >= 1, got {draws}")
+    rng = np.random.default_rng(seed)
+    total = None
+    for _ in range(draws):
+        r = repeatability(random_points(scans, counts, rng), poses, scans, gaps, epsilons,
+                          occlusion, tolerance)
+        total = r if total is None else total + r
+    return total
+
+
+def _finite_or_none(value):
+    value = float(value)
+    return value if np.isfinite(value) else None

@@ -1,0 +1,229 @@
+"""The results of an evaluation as a JSON file, a table and plots.
+
+Files are written atomically: to a temporary file in the same folder, then
+renamed over the target, so a reader never sees half a report.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from .repeatability import epsilon_key
+
+__all__ = ["write_json", "write_text", "save_figure", "format_table", "plot_repeatability",
+           "plot_scan", "plot_report", "HEADLINE_EPSILON"]
+
+#: The epsilon (metres) the tables show.
+HEADLINE_EPSILON = 0.3
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def _atomic(path, write) -> None:
+    path = Path(path)
+    folder = path.resolve().parent
+    if not folder.is_dir():
+        raise ValueError(f"{path}: output folder {folder} does not exist")
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        write(tmp)
+        # mkstemp makes the file private; the result should be like any other file.
+        os.chmod(tmp, 0o666 & ~_umask())
+        os.replace(tmp, path)
+    except BaseException:
+        os.unlink(tmp)
+        raise
+
+
+def write_text(path, text: str) -> None:
+    """Write `text` to `path` atomically (UTF-8)."""
+    def write(tmp):
+        with open(tmp, "w", encoding="utf-8") as f:
+            f.write(text)
+    _atomic(path, write)
+
+
+def write_json(path, result: dict) -> None:
+    """Write `result` as indented JSON, atomically; NaN and infinity become ``null``.
+
+    Examples
+    --------
+    >>> import os, tempfile, json
+    >>> p = os.path.join(tempfile.mkdtemp(), "r.json")
+    >>> write_json(p, {"a": float("nan"), "b": [1.5]})
+    >>> json.load(open(p))
+    {'a': None, 'b': [1.5]}
+    """
+    write_text(path, json.dumps(_clean(result), indent=2, allow_nan=False) + "\n")
+
+
+def _clean(value):
+    if isinstance(value, dict):
+        return {str(k): _clean(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_clean(v) for v in value]
+    if isinstance(value, (np.integer,)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        return float(value) if math.isfinite(value) else None
+    return value
+
+
+def save_figure(fig, path, dpi: int = 100) -> None:
+    """Save a matplotlib figure atomically, in the format of `path`'s extension."""
+    fmt = Path(path).suffix.lstrip(".") or "png"
+    _atomic(path, lambda tmp: fig.savefig(tmp, format=fmt, dpi=dpi, bbox_inches="tight"))
+
+
+def _cell(value, fmt: str) -> str:
+    return "-" if value is None else format(value, fmt)
+
+
+def format_table(result: dict, *, epsilon: float = HEADLINE_EPSILON,
+                 markdown: bool = False) -> str:
+    """One row per detector: features per scan, time, and each gap's figures at `epsilon`.
+
+    Columns: ``feat/scan``; ``us/scan`` (mean detection time, ``-`` when not
+    measured in this run); then per gap ``k``: ``rep k`` (repeatability),
+    ``chance k``, ``lift k`` and ``rms k`` (re-detection RMS, metres).
+
+    Parameters
+    ----------
+    result : dict
+        From :func:`~lidarfeat.evaluate.run.evaluate_log` (or its JSON).
+    epsilon : float, default 0.3
+    markdown : bool, default False
+        A Markdown table instead of aligned plain text.
+
+    Examples
+    --------
+    >>> r = {"detectors": {"x": {"features_per_scan": 6.1, "time_per_scan_us": 120.0,
+    ...      "repeatability": {"1": {"0.3": 0.8}}, "chance": {"1": {"0.3": 0.3}},
+    ...      "lift": {"1": {"0.3": 2.67}}, "redetection_rms_m": {"1": 0.07}}}}
+    >>> print(format_table(r))
+    detector  feat/scan  us/scan  rep 1  chance 1  lift 1  rms 1
+    x               6.1      120  0.800     0.300    2.67  0.070
+    >>> print(format_table(r, markdown=True))
+    | detector | feat/scan | us/scan | rep 1 | chance 1 | lift 1 | rms 1 |
+    |---|---:|---:|---:|---:|---:|---:|
+    | x | 6.1 | 120 | 0.800 | 0.300 | 2.67 | 0.070 |
+    """
+    key = epsilon_key(epsilon)
+    dets = result["detectors"]
+    gaps = list(next(iter(dets.values()))["repeatability"]) if dets else []
+    head = ["detector", "feat/scan", "us/scan"]
+    for k in gaps:
+        head += [f"rep {k}", f"chance {k}", f"lift {k}", f"rms {k}"]
+    rows = []
+    for name, d in dets.items():
+        row = [name, _cell(d["features_per_scan"], ".1f"), _cell(d["time_per_scan_us"], ".0f")]
+        for k in gaps:
+            row += [_cell(d["repeatability"][k].get(key), ".3f"),
+                    _cell(d["chance"][k].get(key), ".3f"),
+                    _cell(d["lift"][k].get(key), ".2f"),
+                    _cell(d["redetection_rms_m"][k], ".3f")]
+        rows.append(row)
+    if markdown:
+        lines = ["| " + " | ".join(head) + " |",
+                 "|---|" + "---:|" * (len(head) - 1)]
+        lines += ["| " + " | ".join(r) + " |" for r in rows]
+        return "\n".join(lines)
+    width = [max(len(r[i]) for r in [head] + rows) for i in range(len(head))]
+
+    def line(row):
+        # Names flush left, numbers flush right.
+        return "  ".join(c.ljust(w) if i == 0 else c.rjust(w)
+                         for i, (c, w) in enumerate(zip(row, width))).rstrip()
+
+    return "\n".join(line(r) for r in [head] + rows)
+
+
+def plot_repeatability(result: dict, axes) -> None:
+    """Repeatability (solid) and chance (dotted) against epsilon, one axis per gap."""
+    dets = result["detectors"]
+    if not dets:
+        return
+    gaps = list(next(iter(dets.values()))["repeatability"])
+    colours = _colours(list(dets))
+    for ax, k in zip(np.atleast_1d(axes), gaps):
+        for name, d in dets.items():
+            eps = [float(e) for e in d["repeatability"][k]]
+            rep = [np.nan if v is None else v for v in d["repeatability"][k].values()]
+            luck = [np.nan if v is None else v for v in d["chance"][k].values()]
+            ax.plot(eps, rep, "o-", color=colours[name], label=name, ms=3)
+            ax.plot(eps, luck, ":", color=colours[name], lw=1)
+        ax.set_title(f"k = {k}", fontsize=9)
+        ax.set_xlabel("epsilon (m)", fontsize=8)
+        ax.set_ylim(0, 1)
+        ax.grid(alpha=0.3)
+        ax.tick_params(labelsize=7)
+    np.atleast_1d(axes)[0].set_ylabel("repeatability (dotted: chance)", fontsize=8)
+
+
+def plot_scan(scan, features: dict, ax, title: str = "") -> None:
+    """One scan's returns (grey) with every detector's features, sensor frame."""
+    xy = scan.xy
+    ax.plot(xy[:, 0], xy[:, 1], ".", color="0.6", ms=1.5, label="returns")
+    colours = _colours(list(features))
+    markers = "os^vDP*X"
+    for i, (name, f) in enumerate(features.items()):
+        p = np.asarray(f.xy if hasattr(f, "xy") else f).reshape(-1, 2)
+        ax.plot(p[:, 0], p[:, 1], markers[i % len(markers)], mfc="none", mew=1.0, ms=6,
+                color=colours[name], label=f"{name} ({len(p)})")
+    ax.plot([0], [0], "k>", ms=6)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_title(title, fontsize=9)
+    ax.tick_params(labelsize=7)
+    ax.legend(fontsize=7, loc="best", framealpha=0.8)
+
+
+def plot_report(result: dict, scan, features: dict, path, title: str = "",
+                dpi: int = 100) -> None:
+    """Repeatability against epsilon per gap (top) and a map of `scan` (bottom), to `path`.
+
+    Parameters
+    ----------
+    result : dict
+        From :func:`~lidarfeat.evaluate.run.evaluate_log`.
+    scan : Scan
+        The scan to map.
+    features : dict
+        Detector name -> that scan's Features.
+    path : str or Path
+        Image file (format from the extension), written atomically.
+    title : str
+        Title of the map.
+    dpi : int, default 100
+        Resolution of raster formats.
+    """
+    # A bare Figure draws with Agg and leaves pyplot's global state alone.
+    from matplotlib.figure import Figure
+
+    gaps = max(1, len(result["protocol"]["gaps"]))
+    fig = Figure(figsize=(3.0 * gaps, 7.0))
+    grid = fig.add_gridspec(2, gaps, height_ratios=(1, 1.6), hspace=0.3)
+    top = [fig.add_subplot(grid[0, i]) for i in range(gaps)]
+    plot_repeatability(result, top)
+    top[-1].legend(fontsize=7, loc="lower right")
+    plot_scan(scan, features, fig.add_subplot(grid[1, :]), title)
+    if result.get("log"):
+        fig.suptitle(f"{result['log']} ({result['scans']} scans)", fontsize=10)
+    save_figure(fig, path, dpi=dpi)
+
+
+def _colours(names) -> dict:
+    import matplotlib
+
+    cycle = matplotlib.rcParams["axes.prop_cycle"].by_key()["color"]
+    return {n: cycle[i % len(cycle)] for i, n in enumerate(names)}

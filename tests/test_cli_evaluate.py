@@ -1,0 +1,136 @@
+"""``lidarfeat evaluate`` end to end on a small simulated CARMEN log."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+import lidarfeat.datasets
+from lidarfeat import simulate
+from lidarfeat.baselines import LineCornerDetector
+from lidarfeat.cli import main
+from lidarfeat.evaluate import run_detector
+
+N_SCANS = 16
+
+
+@pytest.fixture(scope="module")
+def log(tmp_path_factory):
+    """A slow drive through a room with boxes and posts, as a 181-beam FLASER log."""
+    box = simulate.polygon([(0, 0), (0.8, 0), (0.8, 0.6), (0, 0.6)])
+    walls = np.concatenate([simulate.polygon([(-1, -4), (12, -4), (12, 4), (-1, 4)]),
+                            box + (6.0, 1.5), box + (9.0, -2.5), box + (4.0, -3.0)])
+    world = simulate.World(walls, [[7.5, -0.5, 0.2], [3.0, 2.5, 0.15]])
+    rng = np.random.default_rng(0)
+    lines = ["# simulated", "PARAM robot_frontlaser_offset 0.0 nohost 0"]
+    for i, x in enumerate(np.linspace(0.0, 2.0, N_SCANS)):
+        pose = (x, 0.1 * math.sin(i / 3), 0.02 * i)
+        scan = simulate.scan(world, pose, resolution=math.radians(1.0), fov=math.pi,
+                             range_max=80.0, rng=rng)
+        ranges = np.full(scan.n_beams, 81.83)
+        ranges[scan.beam] = scan.ranges
+        fields = ["FLASER", str(scan.n_beams), *(f"{r:.3f}" for r in ranges),
+                  *(f"{v:.6f}" for v in pose * 2), f"{i:.1f}", "sim", f"{i:.1f}"]
+        lines.append(" ".join(fields))
+    path = tmp_path_factory.mktemp("log") / "office.log"
+    path.write_text("\n".join(lines) + "\n")
+    return path, list(lidarfeat.datasets.open(path))
+
+
+def keypoint_file(path, features):
+    with open(path, "w") as f:
+        f.write("# copy of line-corner\n")
+        for i, feats in enumerate(features):
+            f.write(f"S {i} {len(feats)} 1.0\n")
+            for x, y in feats.xy:
+                f.write(f"K {x:.9f} {y:.9f} extra\n")
+    return path
+
+
+def test_table_json_and_plot(log, tmp_path, capsys):
+    path, scans = log
+    feats, _ = run_detector(LineCornerDetector(), scans)
+    ext = keypoint_file(tmp_path / "copy.txt", feats)
+    out_json, out_png = tmp_path / "r.json", tmp_path / "r.png"
+    status = main(["evaluate", str(path), "--detectors", f"line-corner,tree,{ext}",
+                   "--json", str(out_json), "--plot", str(out_png), "--gaps", "1,5", "-q"])
+    assert status == 0
+    table = capsys.readouterr().out.splitlines()
+    assert table[0].split()[:4] == ["detector", "feat/scan", "us/scan", "rep"]
+    assert [row.split()[0] for row in table[1:]] == ["line-corner", "tree", "copy"]
+    result = json.loads(out_json.read_text())
+    assert result["log"] == "office.log" and result["scans"] == N_SCANS
+    assert result["poses"] == "pose"
+    lc = result["detectors"]["line-corner"]
+    assert set(lc["repeatability"]) == {"1", "5"}
+    assert set(lc["repeatability"]["1"]) == {"0.1", "0.2", "0.3", "0.5"}
+    assert 0 < lc["chance"]["5"]["0.3"] < lc["repeatability"]["5"]["0.3"] <= 1
+    assert lc["lift"]["5"]["0.3"] == pytest.approx(
+        lc["repeatability"]["5"]["0.3"] / lc["chance"]["5"]["0.3"])
+    assert lc["time_per_scan_us"] > 0 and lc["features_per_scan"] > 1
+    assert set(lc["redetection_rms_m"]) == {"1", "5"}
+    # The external copy of line-corner's features scores exactly the same, untimed.
+    copy = result["detectors"]["copy"]
+    assert copy["repeatability"] == lc["repeatability"]
+    assert copy["time_per_scan_us"] is None
+    assert set(result["tree_agreement"]) == {"line-corner", "copy"}
+    assert out_png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert not list(tmp_path.glob(".*.tmp"))
+
+
+def test_every_built_in_detector_runs(log, tmp_path, capsys):
+    path, _ = log
+    assert main(["evaluate", str(path), "--max-scans", "6", "--gaps", "1",
+                 "--json", str(tmp_path / "r.json"), "-q"]) == 0
+    result = json.loads((tmp_path / "r.json").read_text())
+    assert list(result["detectors"]) == ["structure-tensor", "tree", "line-corner",
+                                         "kanade-tomasi"]
+    assert result["scans"] == 6 and result["log_scans"] == N_SCANS
+
+
+def test_occlusion_switch(log, tmp_path):
+    path, _ = log
+    counts = {}
+    for flag in ([], ["--no-occlusion"]):
+        out = tmp_path / f"r{len(flag)}.json"
+        assert main(["evaluate", str(path), "--detectors", "line-corner", "--gaps", "5",
+                     "--json", str(out), "-q", *flag]) == 0
+        result = json.loads(out.read_text())
+        counts[bool(flag)] = result["detectors"]["line-corner"]["visible"]["5"]
+        assert result["protocol"]["occlusion"] is not bool(flag)
+    assert counts[True] >= counts[False] > 0
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--detectors", "sift"], "unknown detector 'sift'"),
+    (["--detectors", ""], "--detectors is empty"),
+    (["--json", "/no/such/folder/r.json"], "output folder does not exist"),
+    (["--map-scan", "99", "--plot", "PNG"], "--map-scan 99"),
+])
+def test_bad_arguments_exit_2(log, tmp_path, capsys, args, message):
+    path, _ = log
+    args = [str(tmp_path / "m.png") if a == "PNG" else a for a in args]
+    assert main(["evaluate", str(path), "--gaps", "1", "-q", "--detectors", "tree", *args]) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_bad_detections_file_names_file_and_line(log, tmp_path, capsys):
+    path, _ = log
+    bad = tmp_path / "bad.txt"
+    bad.write_text("S 0 1\nK 1.0 oops\n")
+    assert main(["evaluate", str(path), "--detectors", str(bad), "-q"]) == 2
+    assert f"{bad}:2: K line: y is not a number" in capsys.readouterr().err
+
+
+def test_wrong_scan_count_is_reported(log, tmp_path, capsys):
+    path, _ = log
+    short = tmp_path / "short.txt"
+    short.write_text("S 0 0\nS 1 0\n")
+    assert main(["evaluate", str(path), "--detectors", str(short), "-q"]) == 2
+    assert f"keypoints for 2 scans but the log has {N_SCANS}" in capsys.readouterr().err
+
+
+def test_missing_log(tmp_path, capsys):
+    assert main(["evaluate", str(tmp_path / "none.log"), "-q"]) == 2
+    assert "none.log" in capsys.readouterr().err

@@ -1,0 +1,166 @@
+"""What the detector finds on simple shapes: walls, corners, trunks, wall ends, at any sampling.
+
+Every scene is simulated with 1 cm range noise and read at the default
+:class:`lidarfeat.Config`, at the resolutions 2D LIDARs have (0.5 and 1
+degree, 0.25 where the test is about dense sampling).
+"""
+
+import numpy as np
+import pytest
+
+import lidarfeat
+from lidarfeat import simulate
+from lidarfeat.simulate import World, polygon
+
+NOISE = 0.01
+RESOLUTIONS = (0.5, 1.0)
+NO_CIRCLES = np.empty((0, 3))
+
+
+def scan_of(world, pose=(0.0, 0.0, 0.0), resolution=0.5, fov=np.pi, seed=0):
+    """A simulated scan at `resolution` degrees with 1 cm noise."""
+    return simulate.scan(world, pose, resolution=np.radians(resolution), fov=fov, noise=NOISE,
+                         rng=seed)
+
+
+def walls(*polylines):
+    """A world of open polylines, no trunks."""
+    return World(np.concatenate([polygon(p, closed=False) for p in polylines]), NO_CIRCLES)
+
+
+def corner_world(distance, bearing, convex=False, arm=3.0):
+    """A right-angle corner `distance` metres away at `bearing`, its bisector facing the sensor.
+
+    Concave: the inside of a room's corner; convex: the outside of a box's.
+    """
+    vertex = distance * np.array([np.cos(bearing), np.sin(bearing)])
+    towards = bearing + (0.0 if convex else np.pi)
+    ends = [vertex + arm * np.array([np.cos(towards + s), np.sin(towards + s)])
+            for s in (np.pi / 4, -np.pi / 4)]
+    return walls([ends[0], vertex, ends[1]]), vertex
+
+
+def nearest(feats, point):
+    """Index of the feature nearest `point` and its distance (inf without features)."""
+    if not len(feats):
+        return -1, np.inf
+    d = np.linalg.norm(feats.xy - point, axis=1)
+    return int(np.argmin(d)), float(d.min())
+
+
+@pytest.mark.parametrize("resolution", RESOLUTIONS)
+@pytest.mark.parametrize("distance", [0.5, 1.0, 2.0, 4.0, 8.0])
+def test_a_straight_wall_gives_no_feature(distance, resolution):
+    found = []
+    for seed in range(10):
+        angle = np.random.default_rng(seed).uniform(-0.6, 0.6)
+        normal = np.array([np.cos(angle), np.sin(angle)])
+        along = np.array([-normal[1], normal[0]])
+        world = walls([distance * normal - 40 * along, distance * normal + 40 * along])
+        feats = lidarfeat.extract(scan_of(world, resolution=resolution, seed=seed))
+        found += feats.xy.round(2).tolist()
+    assert not found, f"{len(found)} features on a wall {distance} m away, e.g. {found[:4]}"
+
+
+@pytest.mark.parametrize("resolution", RESOLUTIONS)
+def test_each_visible_corner_of_a_square_room_is_found_within_3_cm(resolution):
+    rng = np.random.default_rng(1)
+    checked = 0
+    for i in range(12):
+        side = rng.uniform(4.0, 8.0)
+        position = rng.uniform(-side / 4, side / 4, size=2)
+        heading = rng.uniform(-np.pi, np.pi)
+        fov = (2 * np.pi - np.radians(resolution)) if i % 2 else np.radians(270.0)
+        scan = simulate.square_room_scan(side=side, resolution=np.radians(resolution),
+                                         noise=NOISE, position=position, heading=heading,
+                                         fov=fov, rng=rng)
+        h = side / 2
+        room = World(polygon([(-h, -h), (h, -h), (h, h), (-h, h)]), NO_CIRCLES)
+        c, s = np.cos(heading), np.sin(heading)
+        to_sensor = np.array([[c, -s], [s, c]])
+        visible = (simulate.visible_corners(room, scan) - position) @ to_sensor
+        corners = (room.corners() - position) @ to_sensor
+        feats = lidarfeat.extract(scan)
+        for corner in visible:
+            k, d = nearest(feats, corner)
+            assert d <= 0.03, f"scan {i}: corner {corner.round(2)} found {d:.3f} m off"
+            assert feats.kind[k] == "corner"
+        checked += len(visible)
+        # ... and nothing else: a room has no other features.
+        off = np.linalg.norm(feats.xy[:, None] - corners[None], axis=2).min(axis=1) > 0.03
+        assert not off.any(), f"scan {i}: features off the corners at {feats.xy[off].round(2)}"
+    assert checked >= 12  # not vacuous: on average a corner per scan
+
+
+@pytest.mark.parametrize("resolution", RESOLUTIONS)
+@pytest.mark.parametrize("distance", [1.0, 2.0, 3.0, 4.0])
+def test_a_trunk_gives_one_circle_feature_at_its_centre(distance, resolution):
+    for seed in range(10):
+        bearing = np.random.default_rng(seed).uniform(-1.0, 1.0)
+        centre = distance * np.array([np.cos(bearing), np.sin(bearing)])
+        world = World(np.empty((0, 2, 2)), [(centre[0], centre[1], 0.2)])
+        feats = lidarfeat.extract(scan_of(world, resolution=resolution, seed=seed))
+        assert len(feats) == 1, (f"seed {seed}: {len(feats)} features "
+                                 f"(scales {feats.scale.tolist()}) for one trunk")
+        assert feats.kind[0] == "circle"
+        assert np.linalg.norm(feats.xy[0] - centre) <= 0.05
+
+
+#: Walls whose ends are contour ends or occlusion boundaries, never corners.
+WALL_ENDS = {
+    "free-standing wall": [[(3.0, -1.0), (3.0, 1.0)]],
+    "oblique free-standing wall": [[(2.0, -2.0), (4.0, 1.0)]],
+    "doorway": [[(3.0, -6.0), (3.0, -0.5)], [(3.0, 0.5), (3.0, 6.0)]],
+    "doorway onto a far wall": [[(3.0, -6.0), (3.0, -0.5)], [(3.0, 0.5), (3.0, 6.0)],
+                                [(9.0, -8.0), (9.0, 8.0)]],
+    "board 3 m before a wall": [[(5.0, -8.0), (5.0, 8.0)], [(2.0, -0.5), (2.0, 0.7)]],
+    "oblique board before a wall": [[(6.0, -8.0), (6.0, 8.0)], [(2.0, -1.0), (3.0, 0.5)]],
+    # Close enough that the board's ends and the wall behind could be
+    # joined into one contour with a step in it.
+    "board 0.5 m before a wall": [[(5.0, -8.0), (5.0, 8.0)], [(4.5, -1.0), (4.5, 1.0)]],
+    "board 0.3 m before a wall": [[(5.0, -8.0), (5.0, 8.0)], [(4.7, -1.0), (4.7, 1.0)]],
+}
+
+
+@pytest.mark.parametrize("resolution", RESOLUTIONS)
+@pytest.mark.parametrize("scene", list(WALL_ENDS))
+def test_wall_ends_give_no_feature(scene, resolution):
+    world = walls(*WALL_ENDS[scene])
+    found = []
+    for seed in range(20):
+        rng = np.random.default_rng(seed)
+        pose = (rng.uniform(-0.3, 0.3), rng.uniform(-1.0, 1.0), rng.uniform(-0.3, 0.3))
+        feats = lidarfeat.extract(scan_of(world, pose, resolution, seed=seed))
+        found += feats.xy.round(2).tolist()
+    assert not found, f"{len(found)} features in 20 scans, e.g. at {found[:4]}"
+
+
+@pytest.mark.parametrize("convex", [False, True], ids=["concave", "convex"])
+def test_corner_strength_hardly_depends_on_the_resolution(convex):
+    strength = {}
+    for resolution in (0.25, 1.0):
+        values = []
+        for seed in range(10):
+            world, vertex = corner_world(5.0, np.random.default_rng(seed).uniform(-0.5, 0.5),
+                                         convex)
+            feats = lidarfeat.extract(scan_of(world, resolution=resolution, seed=seed))
+            k, d = nearest(feats, vertex)
+            assert d <= 0.05, f"{resolution} deg, seed {seed}: corner not found ({d:.3f} m)"
+            values.append(feats.strength[k])
+        strength[resolution] = np.mean(values)
+    change = abs(strength[1.0] - strength[0.25]) / strength[0.25]
+    assert change < 0.2, f"strength {strength[0.25]:.3f} at 0.25 deg, {strength[1.0]:.3f} at 1"
+
+
+@pytest.mark.parametrize("resolution", RESOLUTIONS)
+@pytest.mark.parametrize("distance", [2.0, 10.0])
+@pytest.mark.parametrize("convex", [False, True], ids=["concave", "convex"])
+def test_a_corner_is_found_near_and_far(convex, distance, resolution):
+    for seed in range(20):
+        world, vertex = corner_world(distance, np.random.default_rng(seed).uniform(-0.5, 0.5),
+                                     convex)
+        feats = lidarfeat.extract(scan_of(world, resolution=resolution, seed=seed))
+        k, d = nearest(feats, vertex)
+        assert d <= 0.05, (f"seed {seed}: nearest feature {d:.3f} m from the corner "
+                           f"({feats.kind[k] if k >= 0 else 'none'})")
+        assert feats.kind[k] == "corner"
