@@ -6,6 +6,7 @@ One module per family of figures:
   poses, its chance level, and the re-detection error;
 - :mod:`.truth`: precision, recall, position error and NEES against the
   exact truth of simulated scans;
+- :mod:`.agreement`: how many of one detector's features another finds;
 - :mod:`.run`: runs and times detectors over a log and gathers the figures;
 - :mod:`.report`: the JSON file, the terminal table and the plots.
 
@@ -19,10 +20,14 @@ Examples
 1.0
 """
 
+from .agreement import agreement
 from .repeatability import (Repeatability, chance, predicted_visible, random_points,
                             relative_pose, repeatability)
-from .run import evaluate_detector, evaluate_features, reference_poses, run_detector
+from .run import (evaluate_detector, evaluate_features, evaluate_log, reference_poses,
+                  run_detector)
+from .truth import demo_scenes, evaluate_truth, truth_scores
 
-__all__ = ["Repeatability", "chance", "evaluate_detector", "evaluate_features",
-           "predicted_visible", "random_points", "reference_poses", "relative_pose",
-           "repeatability", "run_detector"]
+__all__ = ["Repeatability", "agreement", "chance", "demo_scenes", "evaluate_detector",
+           "evaluate_features", "evaluate_log", "evaluate_truth", "predicted_visible",
+           "random_points", "reference_poses", "relative_pose", "repeatability",
+           "run_detector", "truth_scores"]

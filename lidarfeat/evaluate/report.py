@@ -174,7 +174,7 @@ def plot_repeatability(result: dict, axes) -> None:
 def plot_scan(scan, features: dict, ax, title: str = "") -> None:
     """One scan's returns (grey) with every detector's features, sensor frame."""
     xy = scan.xy
-    ax.plot(xy[:, 0], xy[:, 1], ".", color="0.6", ms=1.5, label="returns")
+    ax.plot(xy[:, 0], xy[:, 1], ".", color="0.45", ms=2.5, label="returns")
     colours = _colours(list(features))
     markers = "os^vDP*X"
     for i, (name, f) in enumerate(features.items()):
