@@ -23,6 +23,7 @@ from .. import simulate, writers
 from ..evaluate.truth import truth_scores
 from ..features import Features
 from ..pipeline import extract
+from .arguments import positive_int
 
 __all__ = ["add_parser", "run", "FOV", "RANGE_MAX", "MATCH_RADIUS"]
 
@@ -49,7 +50,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
         "simulator's truth, and save a figure. Exit status 2 on bad arguments.")
     p.add_argument("-o", "--output", default="demo.png",
                    help="figure file; its extension sets the format (default: demo.png)")
-    p.add_argument("--scans", type=_positive_int, default=60, metavar="N",
+    p.add_argument("--scans", type=positive_int, default=60, metavar="N",
                    help="number of scans along the drive (default 60)")
     p.add_argument("--resolution", type=_positive_float, default=0.5, metavar="DEG",
                    help="angle between beams, degrees (default 0.5)")
@@ -59,16 +60,6 @@ def add_parser(sub) -> argparse.ArgumentParser:
                    help="seed of the range noise (default 0)")
     p.set_defaults(run=run)
     return p
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
-    return value
 
 
 def _float(text: str) -> float:

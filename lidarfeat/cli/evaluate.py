@@ -11,6 +11,7 @@ from ..baselines import BUILT_IN, make_detector
 from ..evaluate import report
 from ..evaluate.repeatability import OCCLUSION_TOLERANCE
 from ..evaluate.run import EPSILONS, GAPS, evaluate_log
+from .arguments import positive_int
 from .extract import load_config
 
 __all__ = ["add_parser", "run"]
@@ -40,7 +41,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--poses", choices=("auto", "pose", "odometry"), default="auto",
                    help="reference poses: the log's corrected poses, its odometry, or "
                    "(auto) the poses where every scan has one, else odometry")
-    p.add_argument("--max-scans", type=_positive_int, metavar="N",
+    p.add_argument("--max-scans", type=positive_int, metavar="N",
                    help="use only the first N scans")
     p.add_argument("--gaps", type=_int_list, default=GAPS, metavar="K,K",
                    help=f"scan gaps k (default {','.join(map(str, GAPS))})")
@@ -56,18 +57,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
     return p
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
-    return value
-
-
 def _int_list(text: str) -> tuple:
-    values = tuple(_positive_int(t) for t in text.split(",") if t.strip())
+    values = tuple(positive_int(t) for t in text.split(",") if t.strip())
     if not values:
         raise argparse.ArgumentTypeError(f"need at least one gap, got {text!r}")
     return values

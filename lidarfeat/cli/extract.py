@@ -16,6 +16,7 @@ from pathlib import Path
 
 from .. import datasets, writers
 from ..config import Config
+from .arguments import positive_int
 
 __all__ = ["add_parser", "run"]
 
@@ -43,27 +44,17 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--format", choices=sorted(datasets.FORMATS),
                    help="input format, if guessing from the file is wrong")
     p.add_argument("--topic", help="LaserScan topic of a ROS bag (default: the only one)")
-    p.add_argument("--every", type=_positive_int, default=1, metavar="N",
+    p.add_argument("--every", type=positive_int, default=1, metavar="N",
                    help="use every N-th scan (default 1: all)")
     p.add_argument("--config", metavar="FILE", help="TOML file setting detector parameters "
                    "(any field of lidarfeat.Config)")
     p.add_argument("--skip-bad", action="store_true",
                    help="skip malformed records, report them at the end, keep going")
-    p.add_argument("--workers", type=_positive_int, default=1, metavar="N",
+    p.add_argument("--workers", type=positive_int, default=1, metavar="N",
                    help="processes extracting in parallel (default 1); output is identical")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar or summary")
     p.set_defaults(run=run)
     return p
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
-    return value
 
 
 def load_config(path) -> Config:
