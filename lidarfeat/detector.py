@@ -17,6 +17,15 @@ class Detector(Protocol):
     A detector has a short ``name`` (used in tables and on the command line)
     and a ``detect`` method. Detection, description and association stay
     separate: a detector only says where the features are.
+
+    Examples
+    --------
+    >>> from lidarfeat import StructureTensorDetector, simulate
+    >>> detector = StructureTensorDetector()
+    >>> isinstance(detector, Detector)
+    True
+    >>> len(detector.detect(simulate.square_room_scan()))
+    4
     """
 
     name: str

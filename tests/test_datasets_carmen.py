@@ -1,6 +1,5 @@
 """CARMEN reader: message types, poses, no-return, bad input, and the real logs."""
 
-import gzip
 import itertools
 import math
 
@@ -11,6 +10,7 @@ from scipy.spatial import cKDTree
 import lidarfeat.datasets as ds
 from lidarfeat.datasets import FormatError
 from lidarfeat.datasets.carmen import DEFAULT_CONVENTION, CarmenLog
+from textfiles import write_text
 
 # file, scans, beams (datasets/README.md)
 REAL_LOGS = [
@@ -43,14 +43,7 @@ def robotlaser(ranges, laser=(0.0, 0.0, 0.0), robot=None, start=-math.pi / 2,
 
 
 def write(tmp_path, lines, name="t.log"):
-    path = tmp_path / name
-    text = "".join(line + "\n" for line in lines)
-    if name.endswith(".gz"):
-        with gzip.open(path, "wt") as f:
-            f.write(text)
-    else:
-        path.write_text(text)
-    return path
+    return write_text(tmp_path / name, "".join(line + "\n" for line in lines))
 
 
 # -- format --------------------------------------------------------------------------

@@ -1,6 +1,5 @@
 """The .npz and .csv scan formats, and format guessing."""
 
-import gzip
 
 import numpy as np
 import pytest
@@ -9,6 +8,7 @@ import lidarfeat.datasets as ds
 from lidarfeat.datasets import FormatError
 from lidarfeat.datasets.csv import CsvScans
 from lidarfeat.datasets.npz import NpzScans
+from textfiles import write_text
 
 
 # -- npz -----------------------------------------------------------------------------
@@ -115,14 +115,7 @@ HEADER = "stamp,angle_min,angle_increment,x,y,theta,r0,r1,r2,r3"
 
 
 def write_csv(tmp_path, lines, name="s.csv"):
-    path = tmp_path / name
-    text = "".join(line + "\n" for line in lines)
-    if name.endswith(".gz"):
-        with gzip.open(path, "wt") as f:
-            f.write(text)
-    else:
-        path.write_text(text)
-    return path
+    return write_text(tmp_path / name, "".join(line + "\n" for line in lines))
 
 
 def test_csv_rows_with_metadata(tmp_path):

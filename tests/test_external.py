@@ -1,6 +1,5 @@
 """External detections files: parsing, validation, naming, and the peers' files."""
 
-import gzip
 
 import numpy as np
 import pytest
@@ -9,6 +8,7 @@ from lidarfeat import simulate
 from lidarfeat.baselines import ExternalDetections, make_detector
 from lidarfeat.baselines.external import detector_name, read_detections
 from lidarfeat.evaluate import run_detector
+from textfiles import write_text
 
 GOOD = """# my detector, run 3
 S 0 2 12.5 extra
@@ -24,13 +24,7 @@ T total_us=33.0
 
 
 def write(tmp_path, text, name="det.txt"):
-    path = tmp_path / name
-    if name.endswith(".gz"):
-        with gzip.open(path, "wt") as f:
-            f.write(text)
-    else:
-        path.write_text(text)
-    return path
+    return write_text(tmp_path / name, text)
 
 
 @pytest.mark.parametrize("name", ["det.txt", "det.txt.gz"])
