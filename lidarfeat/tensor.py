@@ -85,12 +85,6 @@ class Candidates:
     def __len__(self) -> int:
         return int(self.scale.shape[0])
 
-    def select(self, keep) -> "Candidates":
-        """The candidates at `keep` (mask or indices)."""
-        return Candidates(self.centre[keep], self.scale[keep], self.strength[keep],
-                          self.score[keep], self.points[keep], self.sums[keep], self.segments[keep],
-                          self.contour[keep])
-
 
 def window_candidates(points: np.ndarray, segments: Segments, bounds: np.ndarray,
                       config: Config, free: np.ndarray | None = None) -> Candidates:
