@@ -1,0 +1,136 @@
+"""Where repeatability is lost: the structure-tensor detector's features by range, scale,
+strength and kind, and a figure of failure cases.
+
+For every pair of scans k apart (reference poses), each feature of the first
+scan predicted visible in the second (field of view, range, occlusion) is
+repeated when the second has a feature within epsilon. The script prints the
+repeatability of each group, then draws twelve features that were lost by
+more than 0.5 m, both scans' returns around each.
+
+Run::
+
+    python benchmarks/repeatability_breakdown.py                       # Intel
+    python benchmarks/repeatability_breakdown.py LOG --figure lost.png --gap 5
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import tempfile
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from scipy.spatial import cKDTree  # noqa: E402
+
+import lidarfeat  # noqa: E402
+import lidarfeat.datasets  # noqa: E402
+from lidarfeat.evaluate import predicted_visible, relative_pose  # noqa: E402
+from lidarfeat.features import Features  # noqa: E402
+
+DATA = Path(os.environ.get("LIDARFEAT_DATA", Path(__file__).resolve().parents[2] / "shared" /
+                           "datasets"))
+GROUPS = {
+    "range (m)": ("range", [0, 1, 2, 4, 6, 8, 12, 80]),
+    "scale (m)": ("scale", [0.1, 0.3, 0.5, 1.0, 2.0]),
+    "strength": ("strength", [0, 0.08, 0.12, 0.2, 0.3, 0.4, 1.0]),
+}
+
+
+def outcomes(scans, feats, gap, epsilon):
+    """One row per feature predicted visible k scans later: its attributes and the miss."""
+    rows = []
+    for i in range(len(scans) - gap):
+        j = i + gap
+        fi, fj = feats[i], feats[j]
+        if not len(fi):
+            continue
+        mapped = fi.transformed(relative_pose(scans[i].pose, scans[j].pose))
+        visible = predicted_visible(mapped.xy, scans[j])
+        dist = cKDTree(fj.xy).query(mapped.xy)[0] if len(fj) else np.full(len(fi), np.inf)
+        for q in np.flatnonzero(visible):
+            rows.append((i, q, np.hypot(*fi.xy[q]), fi.scale[q], fi.strength[q],
+                         fi.kind[q] == "corner", dist[q]))
+    return np.array(rows, dtype=float).reshape(-1, 7)
+
+
+def print_tables(rows, epsilon):
+    hit = rows[:, 6] < epsilon
+    print(f"repeatability {hit.mean():.3f} over {len(rows)} features predicted visible")
+    for title, (name, edges) in GROUPS.items():
+        col = {"range": 2, "scale": 3, "strength": 4}[name]
+        print(f"  by {title}:")
+        for lo, hi in zip(edges[:-1], edges[1:]):
+            m = (rows[:, col] >= lo) & (rows[:, col] < hi)
+            if m.any():
+                print(f"    {lo:5.2f}-{hi:<5.2f} n={m.sum():5d}  {hit[m].mean():.3f}")
+    print("  by kind:")
+    for value, name in ((1.0, "corner"), (0.0, "circle")):
+        m = rows[:, 5] == value
+        if m.any():
+            print(f"    {name:11s} n={m.sum():5d}  {hit[m].mean():.3f}")
+    near = (~hit) & (rows[:, 6] < 2 * epsilon)
+    print(f"  lost: {np.mean(~hit):.3f} of all; {near.sum() / max((~hit).sum(), 1):.2f} of the "
+          f"lost have a feature within {2 * epsilon:.1f} m (moved), the rest none")
+
+
+def draw_lost(scans, feats, rows, gap, path, seed=0):
+    lost = rows[rows[:, 6] >= 0.5]
+    if not len(lost):
+        return
+    pick = lost[np.random.default_rng(seed).choice(len(lost), min(12, len(lost)), replace=False)]
+    fig, axes = plt.subplots(3, 4, figsize=(13, 10))
+    for ax, (i, q, *_rest) in zip(axes.flat, pick):
+        i, q = int(i), int(q)
+        j = i + gap
+        pose = relative_pose(scans[i].pose, scans[j].pose)
+        f = feats[i][np.array([q])].transformed(pose)
+        before = Features.from_xy(scans[i].xy).transformed(pose).xy
+        ax.plot(before[:, 0], before[:, 1], "o", ms=4, mfc="none", color="tab:red",
+                label=f"scan {i}")
+        ax.plot(scans[j].xy[:, 0], scans[j].xy[:, 1], ".", ms=3, color="k", label=f"scan {j}")
+        if len(feats[j]):
+            ax.plot(feats[j].xy[:, 0], feats[j].xy[:, 1], "b+", ms=10, label=f"features {j}")
+        ax.add_patch(plt.Circle(f.xy[0], f.scale[0], fill=False, color="tab:red"))
+        half = max(0.8, 2 * f.scale[0])
+        ax.set_xlim(f.xy[0, 0] - half, f.xy[0, 0] + half)
+        ax.set_ylim(f.xy[0, 1] - half, f.xy[0, 1] + half)
+        ax.set_aspect("equal")
+        ax.set_title(f"scan {i}: {f.kind[0]}, strength {f.strength[0]:.2f}, "
+                     f"{np.hypot(*feats[i].xy[q]):.1f} m", fontsize=9)
+    axes.flat[0].legend(fontsize=7, loc="lower left")
+    fig.suptitle(f"Features of scan i (red circle: window) lost in scan i+{gap}")
+    fig.tight_layout()
+    tmp = tempfile.NamedTemporaryFile(dir=Path(path).parent, suffix=Path(path).suffix,
+                                      delete=False)
+    tmp.close()
+    fig.savefig(tmp.name, dpi=60)
+    plt.close(fig)
+    os.replace(tmp.name, path)
+    print(f"figure: {path}")
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("log", nargs="?", default=str(DATA / "intel-corrected.log.gz"))
+    parser.add_argument("--gap", type=int, default=1, help="scan gap k (default 1)")
+    parser.add_argument("--epsilon", type=float, default=0.3, help="metres (default 0.3)")
+    parser.add_argument("--figure", default=None, help="PNG of failure cases")
+    args = parser.parse_args(argv)
+    scans = list(lidarfeat.datasets.open(args.log))
+    feats = [lidarfeat.extract(s) for s in scans]
+    print(f"{Path(args.log).name}: {len(scans)} scans, "
+          f"{np.mean([len(f) for f in feats]):.2f} features per scan, k = {args.gap}, "
+          f"epsilon = {args.epsilon} m")
+    rows = outcomes(scans, feats, args.gap, args.epsilon)
+    print_tables(rows, args.epsilon)
+    if args.figure:
+        draw_lost(scans, feats, rows, args.gap, args.figure)
+
+
+if __name__ == "__main__":
+    main()
