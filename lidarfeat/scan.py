@@ -185,7 +185,7 @@ class Scan:
 
     @property
     def angle_increment(self) -> float:
-        """Median angle between consecutive beams of the sweep (radians)."""
+        """Mean angle between consecutive beams of the sweep (radians)."""
         if self.n_beams < 2:
             return 0.0
         return (self.angle_max - self.angle_min) / (self.n_beams - 1)
