@@ -50,7 +50,7 @@ def extract(scan: Scan, config: Config | None = None) -> Features:
     -------
     Features
         Positions (sensor frame, metres), scales, strengths, kinds and
-        covariances, strongest first.
+        covariances, most isotropic window first (the order suppression ranks by).
 
     Examples
     --------

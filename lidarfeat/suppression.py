@@ -18,7 +18,7 @@ __all__ = ["suppress"]
 
 def suppress(centre: np.ndarray, position: np.ndarray, scale: np.ndarray,
              score: np.ndarray) -> np.ndarray:
-    """Indices of the candidates that survive, strongest first.
+    """Indices of the candidates that survive, best score first.
 
     Parameters
     ----------
