@@ -125,8 +125,8 @@ def _f(value, fmt=".3f"):
 
 def headline(results: dict) -> list:
     """Per log: structure-tensor against the best built-in baseline at k = 5, 0.3 m."""
-    rows = ["| log | scans | structure-tensor rep5 (feat/scan, lift) | best baseline rep5 "
-            "(feat/scan, lift) | best peer rep5 (feat/scan, lift) |",
+    rows = ["| log | scans | structure-tensor rep5 (feat/scan, lift; thinned) | best baseline "
+            "rep5 (feat/scan, lift; thinned) | best peer rep5 (feat/scan, lift; thinned) |",
             "|---|---:|---|---|---|"]
     for name, r in results.items():
         dets = r["detectors"]
@@ -134,7 +134,9 @@ def headline(results: dict) -> list:
         def cell(n):
             d = dets[n]
             return (f"{n}: {_f(d['repeatability']['5']['0.3'])} "
-                    f"({d['features_per_scan']:.1f}, {_f(d['lift']['5']['0.3'], '.2f')})")
+                    f"({d['features_per_scan']:.1f}, {_f(d['lift']['5']['0.3'], '.2f')}; "
+                    f"thinned {_f(d['thinned']['repeatability']['5']['0.3'])} at "
+                    f"{d['thinned']['features_per_scan']:.1f})")
 
         def rep5(n):
             return dets[n]["repeatability"]["5"]["0.3"] or 0.0
@@ -181,11 +183,15 @@ def write_report(out: Path, results: dict, truth: dict, args, seconds: float) ->
         "[evaluation.md](evaluation.md). Every figure below is in the JSON files the "
         "script writes (`--json-dir`).",
         "",
-        "Columns: `feat/scan`; `us/scan`, mean detection time per scan in microseconds, "
-        "measured in this run (`-` for external keypoints, whose own times are not "
-        "comparable); then for scan gaps k = 1, 5, 10 at epsilon = 0.3 m: `rep k` "
+        "Columns: `feat/scan`; `clustered`, the share of features with another feature "
+        "of their own scan within 0.3 m; `us/scan`, mean detection time per scan in "
+        "microseconds, measured in this run (`-` for external keypoints, whose own times "
+        "are not comparable); then for scan gaps k = 1, 5, 10 at epsilon = 0.3 m: `rep k` "
         "repeatability (features predicted visible and not occluded in the scan k later "
-        "that have a feature of it within epsilon), `chance k` (the same for as many "
+        "that have a feature of it within epsilon), `thin k` the same after thinning "
+        "each scan's features to one per 0.3 m (in the detector's own order: a cluster "
+        "of detections on one structure no longer counts several times, nor gives its "
+        "partners several chances), `chance k` (the same as `rep k` for as many "
         "random scan points), `lift k` = rep / chance, `rms k` re-detection RMS in metres. "
         "Peers: FALKO and FLIRT keypoints from `../shared/peers` "
         "(`falko_a0.3_br4` was tuned on Intel).",

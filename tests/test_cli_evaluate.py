@@ -57,7 +57,8 @@ def test_table_json_and_plot(log, tmp_path, capsys):
                    "--json", str(out_json), "--plot", str(out_png), "--gaps", "1,5", "-q"])
     assert status == 0
     table = capsys.readouterr().out.splitlines()
-    assert table[0].split()[:4] == ["detector", "feat/scan", "us/scan", "rep"]
+    assert table[0].split()[:7] == ["detector", "feat/scan", "clustered", "us/scan", "rep", "1",
+                                    "thin"]
     assert [row.split()[0] for row in table[1:]] == ["line-corner", "tree", "copy"]
     result = json.loads(out_json.read_text())
     assert result["log"] == "office.log" and result["scans"] == N_SCANS

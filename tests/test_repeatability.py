@@ -144,6 +144,20 @@ def test_evaluate_features_shape_and_lift():
     assert out["lift"]["5"]["0.3"] == pytest.approx(r / c)
 
 
+def test_clusters_are_measured_and_thinned_away():
+    # Each feature twice, 5 cm apart: the cluster is seen, and thinning
+    # gives back the figures of the single features.
+    scans, poses = office_drive()
+    single = [s.xy[::40] for s in scans]
+    double = [np.concatenate((p, p + [0.05, 0.0])) for p in single]
+    one = evaluate_features(single, scans, poses, gaps=(1,), epsilons=(0.3,))
+    two = evaluate_features(double, scans, poses, gaps=(1,), epsilons=(0.3,))
+    assert one["clustered"] == 0.0 and two["clustered"] == 1.0
+    assert two["features_per_scan"] == 2 * one["features_per_scan"]
+    assert two["thinned"]["features_per_scan"] == one["features_per_scan"]
+    assert two["thinned"]["repeatability"] == one["repeatability"]
+
+
 def test_bad_input_is_reported():
     scan = ring_scan()
     with pytest.raises(ValueError, match="features for 1 scans but 2"):

@@ -12,6 +12,12 @@ A detector that fires everywhere is trivially repeatable, so the same
 protocol run on the same number of random scan points per scan gives the
 *chance* figure, and ``lift = repeatability / chance`` is what the detector
 adds over it.
+
+A detector that fires several times on one structure is favoured in the
+same way: a feature of scan ``i`` then has several chances to find a
+partner, and the cluster counts several times. :func:`clustered_share`
+measures this, and :func:`thin` reduces each scan to one feature per
+``epsilon`` disc so that the protocol can be run on distinct features.
 """
 
 from __future__ import annotations
@@ -25,7 +31,7 @@ from ..features import Features
 from ..scan import Scan
 
 __all__ = ["Repeatability", "repeatability", "chance", "random_points",
-           "predicted_visible", "relative_pose", "epsilon_key"]
+           "predicted_visible", "relative_pose", "epsilon_key", "thin", "clustered_share"]
 
 #: How far (metres) behind the range scan j measured at its bearing a mapped
 #: feature may lie and still count as visible: features sit on or near the
@@ -335,6 +341,67 @@ def repeatability(features, poses, scans, gaps=(1, 5, 10), epsilons=(0.1, 0.2, 0
             sq_error[g] += np.where(hit, d[:, None] ** 2, 0.0).sum(axis=0)
     return Repeatability(gaps, epsilons, pairs, visible, matched, sq_error,
                          int(sum(len(p) for p in xy)), n)
+
+
+def thin(xy, radius: float) -> np.ndarray:
+    """The features of one scan with none of the earlier kept ones within `radius`.
+
+    Greedy in the given order, so a detector that lists its best features
+    first keeps those.
+
+    Parameters
+    ----------
+    xy : array_like, shape (N, 2)
+        Positions, metres.
+    radius : float
+        Metres.
+
+    Returns
+    -------
+    ndarray of int
+        Indices of the kept features, in order.
+
+    Examples
+    --------
+    >>> thin([[0.0, 0.0], [0.1, 0.0], [0.5, 0.0], [0.55, 0.0]], 0.3).tolist()
+    [0, 2]
+    """
+    xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    keep = []
+    for i, p in enumerate(xy):
+        if not keep or np.min(np.sum((xy[keep] - p) ** 2, axis=1)) >= radius * radius:
+            keep.append(i)
+    return np.asarray(keep, dtype=np.int64)
+
+
+def clustered_share(features, radius: float) -> float:
+    """Share of all features that have another feature of their own scan within `radius`.
+
+    Parameters
+    ----------
+    features : sequence of Features or array_like (N_i, 2)
+        One entry per scan.
+    radius : float
+        Metres.
+
+    Returns
+    -------
+    float
+        NaN without features.
+
+    Examples
+    --------
+    >>> clustered_share([[[0.0, 0.0], [0.1, 0.0], [2.0, 0.0]], [[1.0, 1.0]]], 0.3)
+    0.5
+    """
+    close = total = 0
+    for i, f in enumerate(features):
+        xy = _positions(f, i)
+        total += len(xy)
+        if len(xy) > 1:
+            d, _ = cKDTree(xy).query(xy, k=2)
+            close += int(np.sum(d[:, 1] < radius))
+    return close / total if total else float("nan")
 
 
 def random_points(scans, counts, rng) -> list:

@@ -87,7 +87,7 @@ def save_figure(fig, path, dpi: int = 100) -> None:
 
 
 def _cell(value, fmt: str) -> str:
-    return "-" if value is None else format(value, fmt)
+    return "-" if value is None or value != value else format(value, fmt)
 
 
 def format_table(result: dict, *, epsilon: float = HEADLINE_EPSILON,
@@ -96,7 +96,11 @@ def format_table(result: dict, *, epsilon: float = HEADLINE_EPSILON,
 
     Columns: ``feat/scan``; ``us/scan`` (mean detection time, ``-`` when not
     measured in this run); then per gap ``k``: ``rep k`` (repeatability),
-    ``chance k``, ``lift k`` and ``rms k`` (re-detection RMS, metres).
+    ``chance k``, ``lift k`` and ``rms k`` (re-detection RMS, metres). When
+    the result has them (see :func:`~lidarfeat.evaluate.run.evaluate_features`),
+    ``clustered`` (share of features with another of their scan within
+    0.3 m) follows ``feat/scan``, and ``thin k`` (repeatability of the
+    features thinned to one per 0.3 m) follows each ``rep k``.
 
     Parameters
     ----------
@@ -122,15 +126,20 @@ def format_table(result: dict, *, epsilon: float = HEADLINE_EPSILON,
     key = epsilon_key(epsilon)
     dets = result["detectors"]
     gaps = list(next(iter(dets.values()))["repeatability"]) if dets else []
-    head = ["detector", "feat/scan", "us/scan"]
+    thinned = all("thinned" in d for d in dets.values())
+    head = ["detector", "feat/scan"] + (["clustered"] if thinned else []) + ["us/scan"]
     for k in gaps:
-        head += [f"rep {k}", f"chance {k}", f"lift {k}", f"rms {k}"]
+        head += [f"rep {k}"] + ([f"thin {k}"] if thinned else []) + [
+            f"chance {k}", f"lift {k}", f"rms {k}"]
     rows = []
     for name, d in dets.items():
-        row = [name, _cell(d["features_per_scan"], ".1f"), _cell(d["time_per_scan_us"], ".0f")]
+        row = [name, _cell(d["features_per_scan"], ".1f")]
+        row += [_cell(d["clustered"], ".2f")] if thinned else []
+        row += [_cell(d["time_per_scan_us"], ".0f")]
         for k in gaps:
-            row += [_cell(d["repeatability"][k].get(key), ".3f"),
-                    _cell(d["chance"][k].get(key), ".3f"),
+            row += [_cell(d["repeatability"][k].get(key), ".3f")]
+            row += [_cell(d["thinned"]["repeatability"][k].get(key), ".3f")] if thinned else []
+            row += [_cell(d["chance"][k].get(key), ".3f"),
                     _cell(d["lift"][k].get(key), ".2f"),
                     _cell(d["redetection_rms_m"][k], ".3f")]
         rows.append(row)

@@ -8,7 +8,8 @@ import numpy as np
 
 from ..features import Features
 from .agreement import agreement
-from .repeatability import OCCLUSION_TOLERANCE, chance, epsilon_key, repeatability
+from .repeatability import (OCCLUSION_TOLERANCE, chance, clustered_share, epsilon_key,
+                            repeatability, thin)
 
 __all__ = ["run_detector", "evaluate_features", "evaluate_detector", "evaluate_log",
            "reference_poses", "GAPS", "EPSILONS", "RMS_EPSILON", "AGREEMENT_RADIUS"]
@@ -137,7 +138,11 @@ def evaluate_features(features, scans, poses=None, *, seconds=None, gaps=GAPS,
         ``redetection_rms_m`` (``{gap: metres}`` at epsilon 0.3 m, or the
         largest epsilon if 0.3 is not among them), ``redetection_rms_by_epsilon``
         (``{gap: {epsilon: metres}}``), ``visible`` (``{gap: count}``: features
-        predicted visible, the denominators) and ``pairs``.
+        predicted visible, the denominators), ``pairs``, ``clustered`` (share
+        of features with another of their scan within 0.3 m, see
+        :func:`~lidarfeat.evaluate.repeatability.clustered_share`) and
+        ``thinned`` (``features_per_scan`` and ``repeatability`` of the
+        features thinned to one per 0.3 m disc, in the detector's order).
 
     Examples
     --------
@@ -152,6 +157,10 @@ def evaluate_features(features, scans, poses=None, *, seconds=None, gaps=GAPS,
     if poses is None:
         poses = reference_poses(scans)
     rep = repeatability(features, poses, scans, gaps, epsilons, occlusion, tolerance)
+    xy = [f.xy if isinstance(f, Features) else np.asarray(f, dtype=np.float64).reshape(-1, 2)
+          for f in features]
+    distinct = repeatability([p[thin(p, RMS_EPSILON)] for p in xy], poses, scans, gaps,
+                             epsilons, occlusion, tolerance)
     counts = [len(f) for f in features]
     luck = chance(counts, poses, scans, rep.gaps, rep.epsilons, occlusion, tolerance,
                   draws=chance_draws, seed=seed)
@@ -173,6 +182,9 @@ def evaluate_features(features, scans, poses=None, *, seconds=None, gaps=GAPS,
         "redetection_rms_by_epsilon": rms,
         "visible": {str(k): int(v) for k, v in zip(rep.gaps, rep.visible)},
         "pairs": {str(k): int(v) for k, v in zip(rep.gaps, rep.pairs)},
+        "clustered": clustered_share(xy, RMS_EPSILON),
+        "thinned": {"features_per_scan": distinct.features_per_scan,
+                    "repeatability": distinct.as_dict()},
     }
 
 
