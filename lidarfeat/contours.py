@@ -58,8 +58,8 @@ def find_contours(scan: Scan, config: Config) -> np.ndarray:
     [[0, 10], [10, 20], [20, 30]]
     """
     return contour_kernel(scan.ranges, scan.angles, scan.beam, float(config.join_angle),
-                   NOISE_SLACK * float(config.sigma_r), float(config.join_min),
-                   int(config.min_contour_points))
+                          float(config.sigma_r), float(config.join_min),
+                          int(config.min_contour_points))
 
 
 @numba.njit(cache=True)
@@ -114,7 +114,8 @@ def _continues(r, angles, beam, i, j):
 
 
 @numba.njit(cache=True)
-def contour_kernel(r, angles, beam, join_angle, slack, join_min, min_points):
+def contour_kernel(r, angles, beam, join_angle, sigma, join_min, min_points):
+    slack = NOISE_SLACK * sigma
     n = r.shape[0]
     out = np.empty((n, 2), dtype=np.int64)
     k = 0

@@ -25,7 +25,7 @@ import numpy as np
 
 from .config import Config
 from .localization import solve_window
-from .smoothing import smooth_kernel, smoothing_length, substitute
+from .smoothing import smooth_scan, smoothing_arguments, substitute
 from .tensor import Candidates, N_SUMS, add_segment
 
 __all__ = ["covariances"]
@@ -51,20 +51,12 @@ def covariances(candidates: Candidates, corner: np.ndarray, ranges: np.ndarray,
     config : Config
         The configuration of the smoothing (`sigma_r` set).
     """
-    r_hat = np.array(ranges, dtype=np.float64)
-    band = np.zeros((r_hat.size, 4))
-    band[:, 0] = 1.0
-    inv = np.ones(r_hat.size)
-    bounds = np.asarray(bounds, dtype=np.int64).reshape(-1, 2)
-    change = config.prior == "curvature-change"
-    if config.beta > 0:
-        smooth_kernel(r_hat, angles, bounds, config.beta * config.sigma_r**2,
-                      smoothing_length(config, config.sigma_r), change,
-                      config.robust == "huber", config.huber_threshold * config.sigma_r,
-                      int(config.smoothing_iterations), band, inv)
+    r_hat, band, inv = smooth_scan(*smoothing_arguments(ranges, angles, bounds, config))
     return covariance_kernel(candidates.centre, candidates.sums, candidates.segments,
                              candidates.contour, np.asarray(corner, dtype=np.bool_), r_hat,
-                             angles, bounds, band, inv, float(config.sigma_r))
+                             np.asarray(angles, dtype=np.float64),
+                             np.asarray(bounds, dtype=np.int64).reshape(-1, 2), band, inv,
+                             float(config.sigma_r))
 
 
 @numba.njit(cache=True)

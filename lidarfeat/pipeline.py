@@ -13,14 +13,14 @@ import numba
 import numpy as np
 
 from .config import Config
-from .contours import NOISE_SLACK, contour_kernel, free_ends
+from .contours import contour_kernel, free_ends
 from .covariance import covariance_kernel
 from .features import Features
 from .localization import MAX_OFFSET, localize_kernel
 from .noise import noise_kernel
 from .normals import segment_kernel
 from .scan import Scan
-from .smoothing import prior_length, smooth_kernel
+from .smoothing import smooth_scan
 from .suppression import suppress_kernel
 from .tensor import window_kernel
 
@@ -93,17 +93,9 @@ def _detect(ranges, angles, beam, n_beams, allow_free, sigma, join_angle, join_m
             min_window_points, min_arc):
     if sigma < 0:
         sigma = noise_kernel(ranges, angles, beam, join_angle)
-    bounds = contour_kernel(ranges, angles, beam, join_angle, NOISE_SLACK * sigma, join_min,
-                            min_contour_points)
-    lam = beta * sigma * sigma
-    length = prior_length(beta, sigma, change) if beta > 0 else 0.0
-    r_hat = ranges.copy()
-    band = np.zeros((r_hat.shape[0], 4))
-    band[:, 0] = 1.0
-    inv = np.ones(r_hat.shape[0])
-    if beta > 0:
-        smooth_kernel(r_hat, angles, bounds, lam, length, change, huber,
-                      huber_threshold * sigma, iterations, band, inv)
+    bounds = contour_kernel(ranges, angles, beam, join_angle, sigma, join_min, min_contour_points)
+    r_hat, band, inv = smooth_scan(ranges, angles, bounds, sigma, beta, change, huber,
+                                   huber_threshold, iterations)
     points = np.empty((r_hat.shape[0], 2))
     points[:, 0] = r_hat * np.cos(angles)
     points[:, 1] = r_hat * np.sin(angles)

@@ -39,7 +39,7 @@ import numpy as np
 
 from .config import Config
 
-__all__ = ["smooth_ranges", "smoothing_length", "prior_length", "smooth_kernel"]
+__all__ = ["smooth_ranges", "smoothing_length", "prior_length", "smooth_scan", "smooth_kernel"]
 
 
 def smoothing_length(config: Config, sigma_r: float) -> float:
@@ -92,18 +92,40 @@ def smooth_ranges(ranges: np.ndarray, angles: np.ndarray, bounds: np.ndarray,
     >>> bool(np.std(r_hat - true) < 0.5 * np.std(r - true))
     True
     """
-    r_hat = np.array(ranges, dtype=np.float64)
     if config.sigma_r is None:
         raise ValueError("smooth_ranges needs config.sigma_r; estimate it first "
                          "(lidarfeat.noise.estimate_range_noise)")
-    if config.beta == 0 or len(bounds) == 0:
-        return r_hat
-    smooth_kernel(r_hat, np.asarray(angles, dtype=np.float64), np.asarray(bounds, dtype=np.int64),
-                  config.beta * config.sigma_r**2, smoothing_length(config, config.sigma_r),
-                  config.prior == "curvature-change", config.robust == "huber",
-                  config.huber_threshold * config.sigma_r, int(config.smoothing_iterations),
-                  np.zeros((r_hat.size, 4)), np.zeros(r_hat.size))
+    r_hat, _, _ = smooth_scan(*smoothing_arguments(ranges, angles, bounds, config))
     return r_hat
+
+
+def smoothing_arguments(ranges, angles, bounds, config: Config) -> tuple:
+    """The arguments of :func:`smooth_scan` for `config` (whose `sigma_r` is set)."""
+    return (np.asarray(ranges, dtype=np.float64), np.asarray(angles, dtype=np.float64),
+            np.asarray(bounds, dtype=np.int64).reshape(-1, 2), float(config.sigma_r),
+            float(config.beta), config.prior == "curvature-change", config.robust == "huber",
+            float(config.huber_threshold), int(config.smoothing_iterations))
+
+
+@numba.njit(cache=True)
+def smooth_scan(ranges, angles, bounds, sigma, beta, change, huber, huber_threshold,
+                iterations):
+    """Smoothed ranges of every contour, and the factor of each contour's normal matrix H.
+
+    Derives the solver's parameters from the configuration's (weight
+    ``beta * sigma**2``, smoothing length, Huber threshold
+    ``huber_threshold * sigma``) in this one place. Returns ``(r_hat, band,
+    inv)``; with ``beta = 0`` the ranges are unchanged and H = I.
+    """
+    r_hat = ranges.copy()
+    band = np.zeros((r_hat.shape[0], 4))
+    band[:, 0] = 1.0
+    inv = np.ones(r_hat.shape[0])
+    if beta > 0 and bounds.shape[0] > 0:
+        smooth_kernel(r_hat, angles, bounds, beta * sigma * sigma,
+                      prior_length(beta, sigma, change), change, huber,
+                      huber_threshold * sigma, iterations, band, inv)
+    return r_hat, band, inv
 
 
 @numba.njit(cache=True)
