@@ -5,12 +5,14 @@ For every pair of scans k apart (reference poses), each feature of the first
 scan predicted visible in the second (field of view, range, occlusion) is
 repeated when the second has a feature within epsilon. The script prints the
 repeatability of each group, then draws twelve features that were lost by
-more than 0.5 m, both scans' returns around each.
+more than 0.5 m (or, with ``--moved``, found only 1-2 epsilon away), both
+scans' returns around each.
 
 Run::
 
     python benchmarks/repeatability_breakdown.py                       # Intel
     python benchmarks/repeatability_breakdown.py LOG --figure lost.png --gap 5
+    python benchmarks/repeatability_breakdown.py --moved --figure moved.png
 """
 
 from __future__ import annotations
@@ -78,8 +80,9 @@ def print_tables(rows, epsilon):
           f"lost have a feature within {2 * epsilon:.1f} m (moved), the rest none")
 
 
-def draw_lost(scans, feats, rows, gap, path, seed=0):
-    lost = rows[rows[:, 6] >= 0.5]
+def draw_lost(scans, feats, rows, gap, path, band=(0.5, np.inf), seed=0):
+    """Twelve features whose nearest feature k scans later lies `band` (metres) away."""
+    lost = rows[(rows[:, 6] >= band[0]) & (rows[:, 6] < band[1])]
     if not len(lost):
         return
     pick = lost[np.random.default_rng(seed).choice(len(lost), min(12, len(lost)), replace=False)]
@@ -103,7 +106,9 @@ def draw_lost(scans, feats, rows, gap, path, seed=0):
         ax.set_title(f"scan {i}: {f.kind[0]}, strength {f.strength[0]:.2f}, "
                      f"{np.hypot(*feats[i].xy[q]):.1f} m", fontsize=9)
     axes.flat[0].legend(fontsize=7, loc="lower left")
-    fig.suptitle(f"Features of scan i (red circle: window) lost in scan i+{gap}")
+    what = (f"lost in scan i+{gap}" if np.isinf(band[1]) else
+            f"found {band[0]:g}-{band[1]:g} m away in scan i+{gap}")
+    fig.suptitle(f"Features of scan i (red circle: window) {what}")
     fig.tight_layout()
     tmp = tempfile.NamedTemporaryFile(dir=Path(path).parent, suffix=Path(path).suffix,
                                       delete=False)
@@ -120,6 +125,9 @@ def main(argv=None):
     parser.add_argument("--gap", type=int, default=1, help="scan gap k (default 1)")
     parser.add_argument("--epsilon", type=float, default=0.3, help="metres (default 0.3)")
     parser.add_argument("--figure", default=None, help="PNG of failure cases")
+    parser.add_argument("--moved", action="store_true",
+                        help="draw features found between epsilon and twice epsilon away "
+                             "instead of those lost by more than 0.5 m")
     args = parser.parse_args(argv)
     scans = list(lidarfeat.datasets.open(args.log))
     feats = [lidarfeat.extract(s) for s in scans]
@@ -129,7 +137,8 @@ def main(argv=None):
     rows = outcomes(scans, feats, args.gap, args.epsilon)
     print_tables(rows, args.epsilon)
     if args.figure:
-        draw_lost(scans, feats, rows, args.gap, args.figure)
+        band = (args.epsilon, 2 * args.epsilon) if args.moved else (0.5, np.inf)
+        draw_lost(scans, feats, rows, args.gap, args.figure, band)
 
 
 if __name__ == "__main__":
