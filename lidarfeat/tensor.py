@@ -18,10 +18,13 @@ it raised k=1 repeatability from 0.755 to 0.776 (docs/tuning.md).
 
 A window is rejected when it holds fewer than ``min_window_points``
 returns, when the contour inside is shorter than ``min_arc * rho``, or when
-the contour ends inside the disk on one side only: that end is an
-occlusion boundary or the edge of the field of view, where the tensor sees
-partial data (missing-data challenge). A contour that lies inside the disk
-as a whole (a trunk, a pillar, a box) is kept: all of it is seen.
+the contour ends inside the inner part of the disk (within
+``OCCLUDED_END_CLEARANCE * rho`` of the centre) on one side only, at an
+occluded end: an occlusion boundary or the edge of the field of view, where
+the tensor sees partial data (missing-data challenge). Ends the sensor sees
+past (:func:`lidarfeat.contours.free_ends`) are real ends of the surface and
+are kept, and so is a contour that lies inside the disk as a whole (a trunk,
+a pillar, a box): all of it is seen.
 
 Candidates are the windows that reach ``min_isotropy`` and are local maxima
 of it along their contour at their scale. Every window sum is a difference of
@@ -45,6 +48,14 @@ __all__ = ["Candidates", "window_candidates", "add_segment", "N_SUMS"]
 #: the window centre): sum l, sum l n n^T (xx, xy, yy), sum l m (x, y),
 #: sum l n (n.m) (x, y), sum l (n.m)^2, sum l |m|^2.
 N_SUMS = 10
+
+#: An occluded contour end rejects a window only within this many radii of
+#: its centre. Further out it merely shortens one arm of what the window
+#: sees; rejecting those windows too lost features whenever something
+#: passed in front of one arm. 0.5 (from 1) gave Intel 0.764 / 0.706 ->
+#: 0.768 / 0.709 at 4.35 -> 4.51 features per scan, office corner recall at
+#: 0.5 degrees 0.993 -> 1.000 (docs/tuning.md).
+OCCLUDED_END_CLEARANCE = 0.5
 
 
 @dataclass(frozen=True)
@@ -184,6 +195,11 @@ def _shift(raw, dx, dy, out):
 
 
 @numba.njit(cache=True)
+def _near(point, x, y, d2):
+    return (point[0] - x) ** 2 + (point[1] - y) ** 2 < d2
+
+
+@numba.njit(cache=True)
 def window_kernel(points, normal, length, midpoint, bounds, free, scales, min_isotropy,
                   min_points, min_arc):
     n_scales = scales.shape[0]
@@ -211,6 +227,7 @@ def window_kernel(points, normal, length, midpoint, bounds, free, scales, min_is
         for si in range(n_scales):
             rho = scales[si]
             r2 = rho * rho
+            clear2 = (OCCLUDED_END_CLEARANCE * rho) ** 2
             for c in range(start, stop):
                 px, py = points[c, 0], points[c, 1]
                 at = pre[c - first, 0]
@@ -226,8 +243,11 @@ def window_kernel(points, normal, length, midpoint, bounds, free, scales, min_is
                     continue
                 left_end = lo == first
                 right_end = hi == last
-                if left_end != right_end and ((left_end and not free[ci, 0])
-                                              or (right_end and not free[ci, 1])):
+                if left_end != right_end and (
+                        (left_end and not free[ci, 0]
+                         and _near(points[start], px, py, clear2))
+                        or (right_end and not free[ci, 1]
+                            and _near(points[stop - 1], px, py, clear2))):
                     continue
                 npts = hi - lo + 2
                 if npts < min_points:

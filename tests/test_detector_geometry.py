@@ -10,7 +10,11 @@ import pytest
 
 import lidarfeat
 from lidarfeat import simulate
+from lidarfeat.contours import find_contours, free_ends
+from lidarfeat.localization import localize
+from lidarfeat.normals import segment_normals
 from lidarfeat.simulate import World, polygon
+from lidarfeat.tensor import window_candidates
 
 NOISE = 0.01
 RESOLUTIONS = (0.5, 1.0)
@@ -133,6 +137,30 @@ def test_wall_ends_give_no_feature(scene, resolution):
         feats = lidarfeat.extract(scan_of(world, pose, resolution, seed=seed))
         found += feats.xy.round(2).tolist()
     assert not found, f"{len(found)} features in 20 scans, e.g. at {found[:4]}"
+
+
+@pytest.mark.parametrize("resolution", RESOLUTIONS)
+def test_an_occluded_end_away_from_the_centre_keeps_the_window(resolution):
+    # A board 1.5 m away hides the upper arm of a room corner from 0.6 m
+    # past the vertex on. Windows of 0.8 m that hold that occluded end, but
+    # not near their centre, still see the corner and place it; windows
+    # centred near the end do not count.
+    corner, vertex = corner_world(4.0, 0.0)
+    board = polygon([(1.5 * np.cos(a), 1.5 * np.sin(a)) for a in np.radians([7.0, 60.0])],
+                    closed=False)
+    world = World(np.concatenate([corner.segments, board]), NO_CIRCLES)
+    config = lidarfeat.Config(scales=(0.8,), sigma_r=NOISE, min_isotropy=0.0)
+    scan = simulate.scan(world, (0.0, 0.0, 0.0), resolution=np.radians(resolution), noise=0.0)
+    bounds = find_contours(scan, config)
+    free = free_ends(scan.ranges, scan.beam, scan.n_beams, bounds)
+    candidates = window_candidates(scan.xy, segment_normals(scan.xy), bounds, config, free)
+    ends = [scan.xy[stop - 1] for (_, stop), (_, is_free) in zip(bounds, free) if not is_free]
+    assert len(ends) == 1, "the board should hide the arm"
+    to_end = np.linalg.norm(candidates.centre - ends[0], axis=1)
+    assert to_end.min() >= 0.4  # half the radius
+    xy, corner, valid = localize(candidates)
+    at_vertex = valid & corner & (np.linalg.norm(xy - vertex, axis=1) <= 0.03)
+    assert np.any(at_vertex & (to_end < 0.8)), "no window holding the end placed the corner"
 
 
 @pytest.mark.parametrize("convex", [False, True], ids=["concave", "convex"])
