@@ -14,6 +14,11 @@ of the closed-form junction / circle solution, moving one range at a time
 (only the two segments at that return change, so each step is O(1)), for
 the features that survive suppression; ``H^-1 J^T`` is two banded solves
 per feature.
+
+Two model-error terms are added for what the noise model does not
+explain: for junctions, the chord that cuts a vertex between two returns
+(:func:`_chamfer`); for both kinds, the least-squares covariance of the
+fit's residual (a surface that is not quite a line or a circle).
 ``docs/covariance.md`` shows the consistency check (NEES) on simulated
 scans.
 """
@@ -31,6 +36,15 @@ from .tensor import Candidates, N_SUMS, add_segment
 __all__ = ["covariances"]
 
 _STEP = 1e-5  # metres: central-difference step on a range
+
+#: Variance of a chord's offset from the vertex it cuts, in units of
+#: (l sin(theta))^2. A vertex at a uniform place along the chord gives 1/30;
+#: the turn is seen at both ends of the chord and on the segments either
+#: side, so it is spread over about twice as many segments as it belongs
+#: to. 1/60 gives mean NEES 1.4-2.3 on the simulated offices and parks and
+#: under 1.5 % of errors beyond the 99 % bound on oblique corners at 1
+#: degree (5 % without the term; docs/covariance.md).
+CHAMFER_VARIANCE = 1.0 / 60.0
 
 
 def covariances(candidates: Candidates, corner: np.ndarray, ranges: np.ndarray,
@@ -92,6 +106,50 @@ def _moved(base, r, ux, uy, t, value, first, last, ox, oy, corner, acc):
 
 
 @numba.njit(cache=True)
+def _chamfer(r, ux, uy, first, last, sums):
+    """Covariance of a junction from not knowing the surface between returns.
+
+    Where the contour turns by theta at an end of a segment of length l, a
+    vertex no beam hit may lie anywhere along that chord, which then misses
+    it by a share of l sin(theta) (see :data:`CHAMFER_VARIANCE`). That offset
+    of the segment's tangent line enters the junction ``A x = sum l n (n.m)``
+    through its right-hand side, adding ``A^-1 (sum l^2 v n n^T) A^-1``. On
+    coarsely sampled corners this is what the fit's residual cannot see:
+    one chord across the vertex fits a junction exactly.
+    """
+    sxx = sxy = syy = 0.0
+    for k in range(first, last):
+        dx = r[k + 1] * ux[k + 1] - r[k] * ux[k]
+        dy = r[k + 1] * uy[k + 1] - r[k] * uy[k]
+        l = np.hypot(dx, dy)
+        if l == 0:
+            continue
+        bend = 0.0
+        for j in (k - 1, k + 1):
+            if first <= j < last:
+                ex = r[j + 1] * ux[j + 1] - r[j] * ux[j]
+                ey = r[j + 1] * uy[j + 1] - r[j] * uy[j]
+                m = np.hypot(ex, ey)
+                if m > 0:
+                    # sin of the turn, or 1 for turns beyond a right angle.
+                    c = (dx * ex + dy * ey) / (l * m)
+                    bend = max(bend, abs(dx * ey - dy * ex) / (l * m) if c > 0 else 1.0)
+        v = CHAMFER_VARIANCE * (l * bend) ** 2
+        nx, ny = -dy / l, dx / l
+        sxx += l * l * v * nx * nx
+        sxy += l * l * v * nx * ny
+        syy += l * l * v * ny * ny
+    a, b, d = sums[1], sums[2], sums[3]
+    det = a * d - b * b
+    if not det > 0:
+        return 0.0, 0.0, 0.0
+    ia, ib, id_ = d / det, -b / det, a / det
+    m00, m01 = ia * sxx + ib * sxy, ia * sxy + ib * syy
+    m10, m11 = ib * sxx + id_ * sxy, ib * sxy + id_ * syy
+    return m00 * ia + m01 * ib, m00 * ib + m01 * id_, m10 * ib + m11 * id_
+
+
+@numba.njit(cache=True)
 def covariance_kernel(centre, sums, segments, contour, corner, ranges, angles, bounds, band, inv,
                       sigma):
     """Covariances of the candidates; `band`, `inv` hold each contour's factor of H."""
@@ -127,9 +185,14 @@ def covariance_kernel(centre, sums, segments, contour, corner, ranges, angles, b
         sxx = sigma * sigma * np.sum(hx * hx)
         sxy = sigma * sigma * np.sum(hx * hy)
         syy = sigma * sigma * np.sum(hy * hy)
-        # Model error: what the fit leaves unexplained (a segment cutting
-        # across a coarsely sampled corner, a surface that is not quite a
-        # line or a circle) adds the residual-based least-squares covariance.
+        if corner[i]:
+            cx, cy, cz = _chamfer(r, ux, uy, first, last, sums[i])
+            sxx += cx
+            sxy += cy
+            syy += cz
+        # Model error: what the fit leaves unexplained (a surface that is
+        # not quite a line or a circle) adds the residual-based
+        # least-squares covariance.
         w = sums[i]
         _, _, res, _ = solve_window(w, corner[i])
         arc = w[0]

@@ -42,6 +42,37 @@ def test_mean_nees_of_corners_is_consistent(resolution):
         f"(position RMSE {100 * scores['rmse_m']:.2f} cm)")
 
 
+def test_oblique_coarsely_sampled_corners_have_no_overconfident_tail():
+    # Corners 3-10 m away seen obliquely at 1 degree: one arm's returns are
+    # up to 40 cm apart, and the vertex lies somewhere on the chord between
+    # two of them. A consistent covariance puts 1 % of the NEES above the
+    # chi-square 99 % bound; without allowing for the chord it was 5.2 %,
+    # one error 20 deviations out.
+    rng = np.random.default_rng(5)
+    nees = []
+    for _ in range(200):
+        distance, bearing = rng.uniform(3.0, 10.0), rng.uniform(-1.0, 1.0)
+        vertex = distance * np.array([np.cos(bearing), np.sin(bearing)])
+        towards = bearing + rng.uniform(-0.7, 0.7) + (0.0 if rng.random() < 0.5 else np.pi)
+        arms = [vertex + 3.0 * np.array([np.cos(towards + a), np.sin(towards + a)])
+                for a in (np.pi / 4, -np.pi / 4)]
+        world = simulate.World(simulate.polygon([arms[0], vertex, arms[1]], closed=False),
+                               np.empty((0, 3)))
+        scan = simulate.scan(world, (0.0, 0.0, 0.0), resolution=np.radians(1.0), noise=0.01,
+                             rng=rng)
+        feats = lidarfeat.extract(scan)
+        if len(feats):
+            k = np.argmin(np.linalg.norm(feats.xy - vertex, axis=1))
+            e = feats.xy[k] - vertex
+            if np.linalg.norm(e) < 0.1:
+                nees.append(e @ np.linalg.solve(feats.cov[k], e))
+    nees = np.array(nees)
+    assert len(nees) >= 180
+    beyond = np.mean(nees > 9.21)  # chi-square, 2 dof, 99 %
+    assert beyond <= 0.025, f"{100 * beyond:.1f} % beyond the 99 % bound, max {nees.max():.0f}"
+    assert nees.mean() <= 4.0, f"mean NEES {nees.mean():.2f}"
+
+
 def noisy_scans():
     """Scans of every kind of scene at several noise levels, resolutions and sensors."""
     rng = np.random.default_rng(11)
