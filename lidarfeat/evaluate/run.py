@@ -8,8 +8,8 @@ import numpy as np
 
 from ..features import Features
 from .agreement import agreement
-from .repeatability import (OCCLUSION_TOLERANCE, chance, clustered_share, epsilon_key,
-                            repeatability, thin)
+from .repeatability import (OCCLUSION_TOLERANCE, _positions, chance, clustered_share,
+                            epsilon_key, repeatability, thin)
 
 __all__ = ["run_detector", "evaluate_features", "evaluate_detector", "evaluate_log",
            "reference_poses", "GAPS", "EPSILONS", "RMS_EPSILON", "AGREEMENT_RADIUS"]
@@ -157,8 +157,7 @@ def evaluate_features(features, scans, poses=None, *, seconds=None, gaps=GAPS,
     if poses is None:
         poses = reference_poses(scans)
     rep = repeatability(features, poses, scans, gaps, epsilons, occlusion, tolerance)
-    xy = [f.xy if isinstance(f, Features) else np.asarray(f, dtype=np.float64).reshape(-1, 2)
-          for f in features]
+    xy = [_positions(f, i) for i, f in enumerate(features)]
     distinct = repeatability([p[thin(p, RMS_EPSILON)] for p in xy], poses, scans, gaps,
                              epsilons, occlusion, tolerance)
     counts = [len(f) for f in features]
