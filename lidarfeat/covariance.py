@@ -74,14 +74,19 @@ def covariances(candidates: Candidates, corner: np.ndarray, ranges: np.ndarray,
 
 
 @numba.njit(cache=True)
+def _chord(r, ux, uy, k):
+    """Vector from return k to return k+1 of ranges r along the bearings (ux, uy)."""
+    return r[k + 1] * ux[k + 1] - r[k] * ux[k], r[k + 1] * uy[k + 1] - r[k] * uy[k]
+
+
+@numba.njit(cache=True)
 def _add_segment_of(acc, r, ux, uy, k, ox, oy, sign):
     """Add (sign=1) or remove (sign=-1) segment k of ranges r to the window sums `acc`."""
-    ax, ay = r[k] * ux[k], r[k] * uy[k]
-    bx, by = r[k + 1] * ux[k + 1], r[k + 1] * uy[k + 1]
-    dx, dy = bx - ax, by - ay
+    dx, dy = _chord(r, ux, uy, k)
     l = np.hypot(dx, dy)
     if l > 0:
-        add_segment(acc, sign * l, -dy / l, dx / l, 0.5 * (ax + bx) - ox, 0.5 * (ay + by) - oy)
+        add_segment(acc, sign * l, -dy / l, dx / l, r[k] * ux[k] + 0.5 * dx - ox,
+                    r[k] * uy[k] + 0.5 * dy - oy)
 
 
 @numba.njit(cache=True)
@@ -119,16 +124,14 @@ def _chamfer(r, ux, uy, first, last, sums):
     """
     sxx = sxy = syy = 0.0
     for k in range(first, last):
-        dx = r[k + 1] * ux[k + 1] - r[k] * ux[k]
-        dy = r[k + 1] * uy[k + 1] - r[k] * uy[k]
+        dx, dy = _chord(r, ux, uy, k)
         l = np.hypot(dx, dy)
         if l == 0:
             continue
         bend = 0.0
         for j in (k - 1, k + 1):
             if first <= j < last:
-                ex = r[j + 1] * ux[j + 1] - r[j] * ux[j]
-                ey = r[j + 1] * uy[j + 1] - r[j] * uy[j]
+                ex, ey = _chord(r, ux, uy, j)
                 m = np.hypot(ex, ey)
                 if m > 0:
                     # sin of the turn, or 1 for turns beyond a right angle.
