@@ -24,11 +24,6 @@ RESOLUTIONS_DEG = (0.25, 0.5, 1.0)
 MATCH_M = 0.10
 
 
-def to_sensor(points, pose):
-    c, s = np.cos(pose[2]), np.sin(pose[2])
-    return (np.asarray(points).reshape(-1, 2) - pose[:2]) @ np.array([[c, -s], [s, c]])
-
-
 def scenes():
     """(name, range noise in metres, [(world, poses), ...])."""
     h = 2.0
@@ -54,7 +49,7 @@ def nees_of(world, poses, noise, resolution, seed):
         feats = lidarfeat.extract(scan)
         if not len(feats):
             continue
-        truth = to_sensor(truth_world, pose)
+        truth = simulate.to_sensor(truth_world, pose)
         d = np.linalg.norm(feats.xy[:, None] - truth[None], axis=2)
         for i in np.flatnonzero(d.min(axis=1) < MATCH_M):
             e = feats.xy[i] - truth[np.argmin(d[i])]

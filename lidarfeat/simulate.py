@@ -13,7 +13,7 @@ import numpy as np
 
 from .scan import Scan
 
-__all__ = ["World", "scan", "visible_corners", "visible_trees", "office_world",
+__all__ = ["World", "scan", "to_sensor", "visible_corners", "visible_trees", "office_world",
            "park_world", "demo_world", "demo_drive", "free_poses", "square_room_scan"]
 
 
@@ -163,9 +163,16 @@ def scan(world: World, pose, *, resolution: float = np.radians(1.0), fov: float 
     return Scan.from_ranges(r, angles, range_max=range_max, pose=pose)
 
 
-def _to_sensor(points, pose):
+def to_sensor(points, pose) -> np.ndarray:
+    """World points (metres, shape (N, 2)) in the frame of a sensor at `pose` (x, y, theta).
+
+    Examples
+    --------
+    >>> to_sensor([[1.0, 2.0]], (1.0, 0.0, np.pi / 2)).round(6).tolist()
+    [[2.0, 0.0]]
+    """
     c, s = np.cos(pose[2]), np.sin(pose[2])
-    d = np.asarray(points, float) - pose[:2]
+    d = np.asarray(points, dtype=np.float64).reshape(-1, 2) - np.asarray(pose[:2], dtype=float)
     return np.column_stack((c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]))
 
 
@@ -193,7 +200,7 @@ def visible_corners(world: World, sc: Scan, *, radius: float = 0.5, min_hits: in
     pose = sc.pose
     found = []
     for p in world.corners():
-        rel = _to_sensor(p[None], pose)[0]
+        rel = to_sensor(p[None], pose)[0]
         rng_, bearing = np.hypot(*rel), np.arctan2(rel[1], rel[0])
         if not (sc.angle_min <= bearing <= sc.angle_max) or rng_ >= sc.range_max:
             continue
@@ -232,7 +239,7 @@ def visible_trees(world: World, sc: Scan, *, min_hits: int = 5,
     xy = pose[:2] + sc.ranges[:, None] * np.column_stack((np.cos(ang), np.sin(ang)))
     found = []
     for cx, cy, r in world.circles:
-        rel = _to_sensor([[cx, cy]], pose)[0]
+        rel = to_sensor([[cx, cy]], pose)[0]
         dist = np.hypot(*rel)
         if dist <= r or dist - r >= sc.range_max:
             continue

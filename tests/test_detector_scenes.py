@@ -27,11 +27,6 @@ RESOLUTIONS = (0.5, 1.0)
 N_SCANS = 40
 
 
-def to_sensor(points, pose):
-    c, s = np.cos(pose[2]), np.sin(pose[2])
-    return (np.asarray(points).reshape(-1, 2) - pose[:2]) @ np.array([[c, -s], [s, c]])
-
-
 @functools.cache
 def scores(scene: str, resolution: float) -> dict:
     """Truth scores of the detector on `N_SCANS` scans of `scene`, run once per session."""
@@ -44,10 +39,12 @@ def scores(scene: str, resolution: float) -> dict:
         scan = simulate.scan(world, pose, resolution=np.radians(resolution), noise=noise,
                              rng=rng)
         features.append(lidarfeat.extract(scan))
-        visible = {"corner": to_sensor(simulate.visible_corners(world, scan), pose),
-                   "tree": to_sensor(simulate.visible_trees(world, scan)[:, :2], pose)}
-        truths.append({**visible, "all": to_sensor(np.concatenate((corners, trunks)), pose)})
-        corner_truths.append({"corner": visible["corner"], "all": to_sensor(corners, pose)})
+        visible = {"corner": simulate.to_sensor(simulate.visible_corners(world, scan), pose),
+                   "tree": simulate.to_sensor(simulate.visible_trees(world, scan)[:, :2], pose)}
+        everything = simulate.to_sensor(np.concatenate((corners, trunks)), pose)
+        truths.append({**visible, "all": everything})
+        corner_truths.append({"corner": visible["corner"],
+                              "all": simulate.to_sensor(corners, pose)})
     return {
         "corner": truth_scores(features, truths, radius=0.05)["corner"],
         "tree": truth_scores(features, truths, radius=0.10)["tree"],

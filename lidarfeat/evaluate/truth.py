@@ -183,9 +183,9 @@ def simulated_truth(world=None, poses=None, *, n_scans: int = 60, seed: int = 0,
     for pose in np.asarray(poses, dtype=np.float64).reshape(-1, 3):
         sc = simulate.scan(world, pose, resolution=resolution, noise=noise,
                            range_max=range_max, rng=rng)
-        truths.append({"corner": _to_sensor(simulate.visible_corners(world, sc), pose),
-                       "tree": _to_sensor(simulate.visible_trees(world, sc)[:, :2], pose),
-                       "all": _to_sensor(everything, pose)})
+        truths.append({"corner": simulate.to_sensor(simulate.visible_corners(world, sc), pose),
+                       "tree": simulate.to_sensor(simulate.visible_trees(world, sc)[:, :2], pose),
+                       "all": simulate.to_sensor(everything, pose)})
         scans.append(sc)
     return scans, truths
 
@@ -219,12 +219,6 @@ def demo_scenes(n_scans: int = 60, seed: int = 0, **sensor) -> dict:
         poses = simulate.free_poses(world, n_scans, bounds=np.asarray(bounds), seed=seed + k)
         out[name] = simulated_truth(world, poses, seed=seed + k, **sensor)
     return out
-
-
-def _to_sensor(points, pose) -> np.ndarray:
-    c, s = np.cos(pose[2]), np.sin(pose[2])
-    d = np.asarray(points, dtype=np.float64).reshape(-1, 2) - pose[:2]
-    return np.column_stack((c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]))
 
 
 def evaluate_truth(detector, scans, truths, radius: float = MATCH_RADIUS) -> dict:
