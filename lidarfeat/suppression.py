@@ -1,11 +1,10 @@
 """Suppression: scale-space non-maximum suppression of feature candidates.
 
 A candidate survives when no better-scoring candidate, at any scale, has its
-window centre within the candidate's own radius rho, or its feature point
-within half that radius. Neighbouring features that would confuse matching
-are thus reduced to the best one, two windows that found the same trunk or
-corner from different centres give one feature, and two strong corners
-further apart than the smaller window both survive.
+window centre within ``CENTRE_RADIUS`` of the candidate's own radius rho, or
+its feature point within ``POINT_RADIUS`` of it. Two windows that found the
+same trunk or corner from different centres thus give one feature, and two
+corners further apart than the smaller window both survive.
 """
 
 from __future__ import annotations
@@ -13,7 +12,21 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = ["suppress"]
+__all__ = ["suppress", "CENTRE_RADIUS", "POINT_RADIUS"]
+
+#: A better candidate suppresses one whose window centre lies within this
+#: many of the candidate's radii. The paper's rule is 1: then a strong
+#: corner silenced every weaker window whose disk reached it, also those
+#: centred on another corner half a radius further on, and which of two
+#: neighbours survived flipped from scan to scan. 0.5 (with
+#: ``POINT_RADIUS`` 0.75) gave Intel 0.768 / 0.709 -> 0.777 / 0.718 at
+#: 4.51 -> 4.75 features per scan, still 0.768 / 0.703 when thinned to one
+#: feature per 0.3 m (docs/tuning.md).
+CENTRE_RADIUS = 0.5
+
+#: A better candidate suppresses one whose feature point lies within this
+#: many of the candidate's radii: two windows on one trunk or corner.
+POINT_RADIUS = 0.75
 
 
 def suppress(centre: np.ndarray, position: np.ndarray, scale: np.ndarray,
@@ -51,15 +64,16 @@ def suppress(centre: np.ndarray, position: np.ndarray, scale: np.ndarray,
 
 @numba.njit(cache=True)
 def suppress_kernel(centre, position, scale):
-    """Mask of the candidates (sorted best first) with no better one within their radius."""
+    """Mask of the candidates (sorted best first) with no better one near them."""
     k = scale.shape[0]
     keep = np.ones(k, dtype=np.bool_)
     for i in range(k):
-        r2 = scale[i] * scale[i]
+        centre2 = (CENTRE_RADIUS * scale[i]) ** 2
+        point2 = (POINT_RADIUS * scale[i]) ** 2
         for j in range(i):
-            if ((centre[i, 0] - centre[j, 0]) ** 2 + (centre[i, 1] - centre[j, 1]) ** 2 < r2
+            if ((centre[i, 0] - centre[j, 0]) ** 2 + (centre[i, 1] - centre[j, 1]) ** 2 < centre2
                     or (position[i, 0] - position[j, 0]) ** 2
-                    + (position[i, 1] - position[j, 1]) ** 2 < 0.25 * r2):
+                    + (position[i, 1] - position[j, 1]) ** 2 < point2):
                 keep[i] = False
                 break
     return keep
