@@ -15,6 +15,15 @@ The feature is a circle when the circle's residual is less than
 point lies further than ``MAX_OFFSET`` radii from the window centre, or
 whose system is singular, are not features: their position is not
 determined by the data in the window.
+
+An isolated object (:func:`isolated_circles`: the window holds its whole
+contour and the sensor sees past both ends) is decided on its raw returns
+instead: a trunk hit by five or six returns under a few centimetres of
+noise has smoothed normals that meet in no common centre, so the residuals
+above favour the junction on its front face. There, the object is a circle
+when a circle (3 parameters) explains its returns as well as two lines
+split at a return (4 parameters) do, by Akaike's criterion, and when its
+returns span the circle's diameter, as a cylinder's silhouette does.
 """
 
 from __future__ import annotations
@@ -24,7 +33,7 @@ import numpy as np
 
 from .tensor import Candidates
 
-__all__ = ["localize", "solve_window", "MAX_OFFSET", "CIRCLE_EVIDENCE"]
+__all__ = ["localize", "isolated_circles", "solve_window", "MAX_OFFSET", "CIRCLE_EVIDENCE"]
 
 #: How many times better the circle must fit than the junction for a feature
 #: to be a circle. Smoothing rounds a corner into a short arc that fits a
@@ -33,6 +42,14 @@ __all__ = ["localize", "solve_window", "MAX_OFFSET", "CIRCLE_EVIDENCE"]
 #: repeatability from 0.762 to 0.773 and office corner recall to 1.0, at a
 #: cost of 0.003 in park trunk recall (docs/tuning.md).
 CIRCLE_EVIDENCE = 2.0
+
+#: Akaike's penalty per fitted parameter, in units of the range variance: an
+#: isolated object is a circle unless two lines fit its returns better than
+#: a circle by more than this (one more parameter). On isolated objects
+#: only, it raised simulated park trunk recall at 1 degree from 0.888 to
+#: 0.921 and precision from 0.897 to 0.917, office unchanged, Intel k=1
+#: 0.777 -> 0.774 (docs/tuning.md).
+PARAMETER_PENALTY = 2.0
 
 #: A feature's point may lie at most this many window radii from the window
 #: centre: a trunk's centre lies a radius behind its surface, and a point
@@ -115,3 +132,165 @@ def localize_kernel(centre, scale, sums, max_offset):
             xy[i, 0] = centre[i, 0] + x
             xy[i, 1] = centre[i, 1] + y
     return xy, corner, valid
+
+
+def isolated_circles(candidates: Candidates, xy, corner, valid, bounds, free, ranges,
+                     angles, sigma_r: float):
+    """Turn the junctions of isolated objects that are round into circles, in place.
+
+    A candidate is an isolated object when its window holds the whole
+    contour and both contour ends are free (see
+    :func:`lidarfeat.contours.free_ends`). It becomes a circle when a
+    circle fits the raw returns at least as well as two lines do, allowing
+    ``PARAMETER_PENALTY * sigma_r**2`` for the extra parameter, when the
+    returns span the fitted diameter to within the end segments, and when
+    the window's circle point is valid (see :func:`localize`).
+
+    Parameters
+    ----------
+    candidates : Candidates
+    xy, corner, valid : ndarray
+        The output of :func:`localize`; changed in place.
+    bounds : ndarray of int, shape (C, 2)
+        Contours as ``[start, stop)``.
+    free : ndarray of bool, shape (C, 2)
+        Which contour ends are free.
+    ranges, angles : ndarray, shape (n,)
+        Raw ranges (metres) and bearings (radians) of the contours' returns.
+    sigma_r : float
+        Range noise, metres.
+
+    Examples
+    --------
+    Six returns, 2 cm noisy, around a trunk of radius 0.25 m centred at
+    (6, 0): their normals favour a junction on the front face, the returns
+    themselves a circle.
+
+    >>> import numpy as np
+    >>> from lidarfeat import Config
+    >>> from lidarfeat.normals import segment_normals
+    >>> from lidarfeat.tensor import window_candidates
+    >>> a = np.radians(np.arange(-100.0, 101.0, 40.0))
+    >>> r = 0.25 + 0.02 * np.random.default_rng(3).standard_normal(a.size)
+    >>> pts = np.c_[6.0 - r * np.cos(a), r * np.sin(a)]
+    >>> ranges, angles = np.hypot(*pts.T), np.arctan2(pts[:, 1], pts[:, 0])
+    >>> bounds, free = np.array([[0, len(pts)]]), np.array([[True, True]])
+    >>> c = window_candidates(pts, segment_normals(pts), bounds, Config(scales=(0.4,)), free)
+    >>> xy, corner, valid = localize(c)
+    >>> corner.tolist(), np.round(xy, 1).tolist()
+    ([True], [[5.7, 0.0]])
+    >>> isolated_circles(c, xy, corner, valid, bounds, free, ranges, angles, 0.02)
+    >>> corner.tolist(), np.round(xy, 1).tolist()
+    ([False], [[6.0, -0.0]])
+    """
+    isolated_kernel(xy, corner, valid, candidates.centre, candidates.scale, candidates.sums,
+                    candidates.segments, candidates.contour,
+                    np.asarray(bounds, dtype=np.int64).reshape(-1, 2),
+                    np.asarray(free, dtype=np.bool_), np.asarray(ranges, dtype=np.float64),
+                    np.asarray(angles, dtype=np.float64), float(sigma_r), MAX_OFFSET)
+
+
+@numba.njit(cache=True)
+def _circle_rss(x, y):
+    """Geometric circle fit to points (x, y): ``(residual sum of squares, radius, ok)``."""
+    n = x.shape[0]
+    # Algebraic (Kasa) fit for a start: x^2 + y^2 = 2 a x + 2 b y + c.
+    m = np.zeros((3, 3))
+    v = np.zeros(3)
+    for i in range(n):
+        row = (2.0 * x[i], 2.0 * y[i], 1.0)
+        z = x[i] * x[i] + y[i] * y[i]
+        for p in range(3):
+            v[p] += row[p] * z
+            for q in range(3):
+                m[p, q] += row[p] * row[q]
+    if abs(np.linalg.det(m)) < 1e-18 * max(m[0, 0] * m[1, 1] * m[2, 2], 1e-300):
+        return np.inf, 0.0, False
+    a, b, c = np.linalg.solve(m, v)
+    radius = np.sqrt(max(c + a * a + b * b, 1e-24))
+    # Gauss-Newton on the distances to the circle.
+    for _ in range(5):
+        jtj = np.zeros((3, 3))
+        jtr = np.zeros(3)
+        for i in range(n):
+            dx, dy = x[i] - a, y[i] - b
+            d = max(np.hypot(dx, dy), 1e-12)
+            row = (-dx / d, -dy / d, -1.0)
+            res = d - radius
+            for p in range(3):
+                jtr[p] += row[p] * res
+                for q in range(3):
+                    jtj[p, q] += row[p] * row[q]
+        if abs(np.linalg.det(jtj)) < 1e-18 * max(jtj[0, 0] * jtj[1, 1] * jtj[2, 2], 1e-300):
+            return np.inf, 0.0, False
+        step = np.linalg.solve(jtj, -jtr)
+        a += step[0]
+        b += step[1]
+        radius += step[2]
+    rss = 0.0
+    for i in range(n):
+        rss += (np.hypot(x[i] - a, y[i] - b) - radius) ** 2
+    return rss, abs(radius), True
+
+
+@numba.njit(cache=True)
+def _line_rss(s, m):
+    """Residual sum of squares of the total-least-squares line of points with sums `s`."""
+    cxx = s[2] - s[0] * s[0] / m
+    cxy = s[3] - s[0] * s[1] / m
+    cyy = s[4] - s[1] * s[1] / m
+    return max(0.5 * (cxx + cyy) - np.sqrt(0.25 * (cxx - cyy) ** 2 + cxy * cxy), 0.0)
+
+
+@numba.njit(cache=True)
+def _two_lines_rss(x, y):
+    """Smallest residual of two lines fitted to points (x, y), split at (and sharing) one point.
+
+    ``inf`` for fewer than five points.
+    """
+    n = x.shape[0]
+    pre = np.zeros((n + 1, 5))
+    for i in range(n):
+        pre[i + 1] = pre[i]
+        pre[i + 1, 0] += x[i]
+        pre[i + 1, 1] += y[i]
+        pre[i + 1, 2] += x[i] * x[i]
+        pre[i + 1, 3] += x[i] * y[i]
+        pre[i + 1, 4] += y[i] * y[i]
+    best = np.inf
+    # Arms of three returns or more: through two, any line fits exactly.
+    for k in range(2, n - 2):  # arms: points 0..k and k..n-1
+        best = min(best, _line_rss(pre[k + 1] - pre[0], k + 1)
+                   + _line_rss(pre[n] - pre[k], n - k))
+    return best
+
+
+@numba.njit(cache=True)
+def isolated_kernel(xy, corner, valid, centre, scale, sums, span, contour, bounds, free,
+                    ranges, angles, sigma, max_offset):
+    penalty = PARAMETER_PENALTY * sigma * sigma
+    for i in range(scale.shape[0]):
+        ci = contour[i]
+        start, stop = bounds[ci, 0], bounds[ci, 1]
+        if not (corner[i] and valid[i] and free[ci, 0] and free[ci, 1]
+                and span[i, 0] == start and span[i, 1] == stop - 2):
+            continue
+        # Relative to the first return, for the conditioning of the sums.
+        x = ranges[start:stop] * np.cos(angles[start:stop])
+        y = ranges[start:stop] * np.sin(angles[start:stop])
+        x0, y0 = x[0], y[0]
+        x = x - x0
+        y = y - y0
+        circle, radius, ok = _circle_rss(x, y)
+        if not ok or circle - _two_lines_rss(x, y) > penalty:
+            continue
+        n = x.shape[0]
+        ends = (np.hypot(x[1] - x[0], y[1] - y[0])
+                + np.hypot(x[n - 1] - x[n - 2], y[n - 1] - y[n - 2]))
+        if abs(np.hypot(x[n - 1] - x[0], y[n - 1] - y[0]) - 2.0 * radius) > ends:
+            continue
+        ox, oy, _, ook = solve_window(sums[i], False)
+        if ook and ox * ox + oy * oy < (max_offset * scale[i]) ** 2:
+            corner[i] = False
+            xy[i, 0] = centre[i, 0] + ox
+            xy[i, 1] = centre[i, 1] + oy

@@ -110,6 +110,51 @@ def test_a_trunk_gives_one_circle_feature_at_its_centre(distance, resolution):
         assert np.linalg.norm(feats.xy[0] - centre) <= 0.05
 
 
+def test_sparsely_hit_trunks_are_circles_at_their_centre():
+    """Trunks hit by five to seven beams under 3 cm noise (a park at 1 degree).
+
+    Their smoothed normals often meet in no common centre, so the window
+    residuals alone put a junction on the front face; the isolated-object
+    test on the raw returns (:func:`lidarfeat.localization.isolated_circles`)
+    makes them circles: 31 of these 40 trunks are found, 22 without it.
+    """
+    found, hits = 0, []
+    for seed in range(40):
+        rng = np.random.default_rng(seed)
+        radius = rng.uniform(0.2, 0.4)
+        distance = 2 * radius / np.radians(1.0) / rng.uniform(5.0, 7.0)
+        bearing = rng.uniform(-1.0, 1.0)
+        centre = distance * np.array([np.cos(bearing), np.sin(bearing)])
+        world = World(np.empty((0, 2, 2)), [(centre[0], centre[1], radius)])
+        scan = simulate.scan(world, (0.0, 0.0, 0.0), resolution=np.radians(1.0), noise=0.03,
+                             rng=seed)
+        hits.append(len(scan))
+        feats = lidarfeat.extract(scan)
+        i, d = nearest(feats, centre)
+        found += d <= 0.10 and feats.kind[i] == "circle"
+    assert 5 <= np.median(hits) <= 7  # the scenes are what the test says
+    assert found >= 28, f"{found} of 40 sparse trunks found as circles within 10 cm"
+
+
+@pytest.mark.parametrize("resolution", RESOLUTIONS)
+def test_an_isolated_box_seen_corner_on_is_a_corner(resolution):
+    """A 0.4 m box alone in the field of view: its vertex, not a circle behind it."""
+    wrong = []
+    for seed in range(10):
+        rng = np.random.default_rng(seed)
+        distance, turn = rng.uniform(1.5, 4.0), rng.uniform(-0.5, 0.5)
+        vertex = np.array([distance, 0.0])
+        arms = [vertex + 0.4 * np.array([np.cos(turn + s), np.sin(turn + s)])
+                for s in (np.pi / 4, -np.pi / 4)]
+        far = arms[0] + arms[1] - vertex
+        box = World(polygon([vertex, arms[0], far, arms[1]]), NO_CIRCLES)
+        feats = lidarfeat.extract(scan_of(box, resolution=resolution, seed=seed))
+        i, d = nearest(feats, vertex)
+        if d > 0.03 or feats.kind[i] != "corner":
+            wrong.append((seed, round(d, 3), feats.kind[i] if i >= 0 else None))
+    assert not wrong, f"box vertices not found as corners within 3 cm: {wrong}"
+
+
 #: Walls whose ends are contour ends or occlusion boundaries, never corners.
 WALL_ENDS = {
     "free-standing wall": [[(3.0, -1.0), (3.0, 1.0)]],

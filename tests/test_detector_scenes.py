@@ -61,10 +61,7 @@ def scores(scene: str, resolution: float) -> dict:
 def test_recall_of_visible_corners_and_trunks(scene, cls, resolution):
     s = scores(scene, resolution)[cls]
     assert s["truth"] >= 10, f"only {s['truth']} visible {cls}s: the test says little"
-    # The target is 0.85. Park trunks at 1 degree reach 0.84 on this world
-    # (0.89 over three worlds, docs/tuning.md): held at 0.80 until that is fixed.
-    floor = 0.80 if (scene, resolution) == ("park", 1.0) else 0.85
-    assert s["recall"] >= floor, f"recall {s['recall']:.3f} ({s['found']} of {s['truth']})"
+    assert s["recall"] >= 0.85, f"recall {s['recall']:.3f} ({s['found']} of {s['truth']})"
 
 
 @pytest.mark.parametrize("resolution", RESOLUTIONS)
