@@ -191,46 +191,40 @@ def isolated_circles(candidates: Candidates, xy, corner, valid, bounds, free, ra
 
 
 @numba.njit(cache=True)
+def _least_squares(design, target):
+    """Least-squares solution of ``design @ p = target``, and whether it is well posed."""
+    m = design.T @ design
+    if abs(np.linalg.det(m)) < 1e-18 * max(m[0, 0] * m[1, 1] * m[2, 2], 1e-300):
+        return np.zeros(design.shape[1]), False
+    return np.linalg.solve(m, design.T @ target), True
+
+
+@numba.njit(cache=True)
 def _circle_rss(x, y):
     """Geometric circle fit to points (x, y): ``(residual sum of squares, radius, ok)``."""
     n = x.shape[0]
+    design = np.ones((n, 3))
     # Algebraic (Kasa) fit for a start: x^2 + y^2 = 2 a x + 2 b y + c.
-    m = np.zeros((3, 3))
-    v = np.zeros(3)
-    for i in range(n):
-        row = (2.0 * x[i], 2.0 * y[i], 1.0)
-        z = x[i] * x[i] + y[i] * y[i]
-        for p in range(3):
-            v[p] += row[p] * z
-            for q in range(3):
-                m[p, q] += row[p] * row[q]
-    if abs(np.linalg.det(m)) < 1e-18 * max(m[0, 0] * m[1, 1] * m[2, 2], 1e-300):
+    design[:, 0] = 2.0 * x
+    design[:, 1] = 2.0 * y
+    p, ok = _least_squares(design, x * x + y * y)
+    if not ok:
         return np.inf, 0.0, False
-    a, b, c = np.linalg.solve(m, v)
-    radius = np.sqrt(max(c + a * a + b * b, 1e-24))
+    a, b = p[0], p[1]
+    radius = np.sqrt(max(p[2] + a * a + b * b, 1e-24))
     # Gauss-Newton on the distances to the circle.
     for _ in range(5):
-        jtj = np.zeros((3, 3))
-        jtr = np.zeros(3)
-        for i in range(n):
-            dx, dy = x[i] - a, y[i] - b
-            d = max(np.hypot(dx, dy), 1e-12)
-            row = (-dx / d, -dy / d, -1.0)
-            res = d - radius
-            for p in range(3):
-                jtr[p] += row[p] * res
-                for q in range(3):
-                    jtj[p, q] += row[p] * row[q]
-        if abs(np.linalg.det(jtj)) < 1e-18 * max(jtj[0, 0] * jtj[1, 1] * jtj[2, 2], 1e-300):
+        d = np.maximum(np.hypot(x - a, y - b), 1e-12)
+        design[:, 0] = -(x - a) / d
+        design[:, 1] = -(y - b) / d
+        design[:, 2] = -1.0
+        step, ok = _least_squares(design, radius - d)
+        if not ok:
             return np.inf, 0.0, False
-        step = np.linalg.solve(jtj, -jtr)
         a += step[0]
         b += step[1]
         radius += step[2]
-    rss = 0.0
-    for i in range(n):
-        rss += (np.hypot(x[i] - a, y[i] - b) - radius) ** 2
-    return rss, abs(radius), True
+    return np.sum((np.hypot(x - a, y - b) - radius) ** 2), abs(radius), True
 
 
 @numba.njit(cache=True)
