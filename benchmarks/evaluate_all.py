@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import multiprocessing
+import os
 import platform
 import sys
 import time
@@ -218,7 +219,8 @@ def write_report(out: Path, results: dict, truth: dict, args, seconds: float) ->
             lines.append("")
         fig = Path(args.figures) / f"{_stem(name)}.png"
         if fig.is_file():
-            rel = fig.resolve().relative_to(out.resolve().parent)
+            # relpath, not relative_to: the figures may lie outside the page's folder.
+            rel = Path(os.path.relpath(fig.resolve(), out.resolve().parent))
             lines += [f"![{name}]({rel.as_posix()})", ""]
     lines += ["## Simulated truth (the `lidarfeat demo` world)", "",
               f"{args.truth_scans} random poses in each region of the demo world (1 degree "

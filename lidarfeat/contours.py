@@ -11,6 +11,17 @@ after runs the same way: a wall seen edge-on continues, while the jump
 from a board to the wall behind it is a single long step between two
 surfaces that face the sensor, and must not become a corner. A no-return
 between two returns always breaks the contour.
+
+One more kind of break is joined again: a corner split by one odd return
+next to its vertex (a mixed pixel, or a return off the corner's edge a few
+centimetres in front), which makes the step across the vertex too long and
+unlike its neighbours. Two beam-adjacent contours join when the last
+``CORNER_GAP_ARM`` returns of one and the first of the next lie on straight
+lines that turn by at least ``CORNER_GAP_TURN`` and meet inside the gap
+between them (``CORNER_GAP_TOLERANCE``), at most ``CORNER_GAP_MAX`` long. A
+board before a wall (parallel lines) or seen obliquely (lines that meet far
+from the gap) stays apart. Noise-free corners never split this way; on the
+real logs the rule joins about one break in six scans.
 """
 
 from __future__ import annotations
@@ -31,6 +42,18 @@ NOISE_SLACK = 5.0
 #: step runs the same way (within ``STEP_ALIGNMENT`` radians).
 STEEP = np.radians(30.0)
 STEP_ALIGNMENT = np.radians(30.0)
+#: A corner across a gap: returns per arm, the smallest turn between the
+#: arms (radians), the longest gap (metres), how far (metres) the vertex may
+#: lie outside the gap, and how straight each arm must be (RMS distance to
+#: its line, in range noise deviations). Joining these raised Intel
+#: repeatability from 0.774 / 0.711 to 0.780 / 0.721 at 4.75 -> 4.81 features
+#: per scan, and k = 5 repeatability on six of the seven other CARMEN logs,
+#: simulations unchanged (docs/tuning.md).
+CORNER_GAP_ARM = 3
+CORNER_GAP_TURN = np.radians(20.0)
+CORNER_GAP_MAX = 0.5
+CORNER_GAP_TOLERANCE = 0.1
+CORNER_GAP_STRAIGHT = 5.0
 
 
 def find_contours(scan: Scan, config: Config) -> np.ndarray:
@@ -139,4 +162,68 @@ def contour_kernel(r, angles, beam, join_angle, sigma, join_min, min_points):
                 out[k, 1] = i
                 k += 1
             start = i
-    return out[:k].copy()
+    return _join_corner_gaps(r, angles, beam, out[:k].copy(), sigma)
+
+
+@numba.njit(cache=True)
+def _arm(r, angles, first, count):
+    """Centroid, unit direction and RMS line distance of `count` returns from `first`."""
+    x = r[first:first + count] * np.cos(angles[first:first + count])
+    y = r[first:first + count] * np.sin(angles[first:first + count])
+    cx, cy = x.mean(), y.mean()
+    sxx = np.sum((x - cx) ** 2)
+    sxy = np.sum((x - cx) * (y - cy))
+    syy = np.sum((y - cy) ** 2)
+    half = 0.5 * (sxx + syy)
+    spread = np.sqrt(0.25 * (sxx - syy) ** 2 + sxy * sxy)
+    theta = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)  # the major axis
+    return cx, cy, np.cos(theta), np.sin(theta), np.sqrt(max(half - spread, 0.0) / count)
+
+
+@numba.njit(cache=True)
+def _corner_gap(r, angles, end, start, sigma):
+    """Whether the break between returns `end` and `start` is a corner's unseen vertex."""
+    ex, ey = r[end] * np.cos(angles[end]), r[end] * np.sin(angles[end])
+    sx, sy = r[start] * np.cos(angles[start]), r[start] * np.sin(angles[start])
+    gap = np.hypot(sx - ex, sy - ey)
+    if gap > CORNER_GAP_MAX:
+        return False
+    lx, ly, ldx, ldy, lrms = _arm(r, angles, end - CORNER_GAP_ARM + 1, CORNER_GAP_ARM)
+    rx, ry, rdx, rdy, rrms = _arm(r, angles, start, CORNER_GAP_ARM)
+    if max(lrms, rrms) > CORNER_GAP_STRAIGHT * sigma:
+        return False
+    # Each arm's direction pointing into the gap.
+    if ldx * (ex - lx) + ldy * (ey - ly) < 0:
+        ldx, ldy = -ldx, -ldy
+    if rdx * (sx - rx) + rdy * (sy - ry) < 0:
+        rdx, rdy = -rdx, -rdy
+    cross = ldx * rdy - ldy * rdx
+    if abs(cross) < np.sin(CORNER_GAP_TURN):
+        return False
+    # Vertex: l + t ld = r + u rd.
+    t = ((rx - lx) * rdy - (ry - ly) * rdx) / cross
+    vx, vy = lx + t * ldx, ly + t * ldy
+    ahead_left = ldx * (vx - ex) + ldy * (vy - ey)
+    ahead_right = rdx * (vx - sx) + rdy * (vy - sy)
+    tol = CORNER_GAP_TOLERANCE
+    return -tol <= ahead_left <= gap + tol and -tol <= ahead_right <= gap + tol
+
+
+@numba.njit(cache=True)
+def _join_corner_gaps(r, angles, beam, bounds, sigma):
+    """`bounds` with beam-adjacent contours merged across corner gaps."""
+    if bounds.shape[0] < 2:
+        return bounds
+    out = bounds.copy()
+    k = 0
+    for c in range(1, bounds.shape[0]):
+        start = bounds[c, 0]
+        if (out[k, 1] == start and beam[start] - beam[start - 1] == 1
+                and out[k, 1] - out[k, 0] >= CORNER_GAP_ARM
+                and bounds[c, 1] - start >= CORNER_GAP_ARM
+                and _corner_gap(r, angles, start - 1, start, sigma)):
+            out[k, 1] = bounds[c, 1]
+        else:
+            k += 1
+            out[k] = bounds[c]
+    return out[:k + 1].copy()

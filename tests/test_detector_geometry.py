@@ -208,6 +208,31 @@ def test_an_occluded_end_away_from_the_centre_keeps_the_window(resolution):
     assert np.any(at_vertex & (to_end < 0.8)), "no window holding the end placed the corner"
 
 
+@pytest.mark.parametrize("distance, turn, dip", [(1.0, 60.0, 0.07), (1.5, 60.0, 0.09),
+                                                 (1.5, 30.0, 0.07)])
+def test_a_corner_split_by_one_odd_return_is_joined_and_found(distance, turn, dip):
+    # A wall facing the sensor turns away by `turn` degrees at (distance, 0);
+    # the first return past the vertex sits `dip` metres in front (a mixed
+    # pixel). The step across the vertex is then too long for the join rule
+    # and unlike its neighbours; the two arms still meet in the gap.
+    vertex = np.array([distance, 0.0])
+    angles = np.radians(np.arange(-25.0, 25.5, 1.0) + 0.5)
+    t = np.radians(turn)
+    away = np.array([np.sin(t), -np.cos(t)])  # the arm below the vertex
+    # Beams below the vertex meet the line vertex + s * away at range
+    # (vertex x away) / (beam x away), x the 2D cross product.
+    across = vertex[0] * away[1] - vertex[1] * away[0]
+    ranges = np.where(angles > 0, distance / np.cos(angles),
+                      across / (np.cos(angles) * away[1] - np.sin(angles) * away[0]))
+    ranges[np.flatnonzero(angles > 0)[0]] -= dip
+    scan = lidarfeat.Scan.from_ranges(ranges, angles)
+    config = lidarfeat.Config(sigma_r=0.006)
+    assert len(find_contours(scan, config)) == 1
+    feats = lidarfeat.extract(scan, config)
+    i, d = nearest(feats, vertex)
+    assert d <= 0.03 and feats.kind[i] == "corner", f"nearest feature {d:.3f} m from the vertex"
+
+
 @pytest.mark.parametrize("convex", [False, True], ids=["concave", "convex"])
 def test_corner_strength_hardly_depends_on_the_resolution(convex):
     strength = {}
