@@ -8,7 +8,7 @@ trivially), so both are checked, and the lift over chance beside them.
 
 The issue's targets are 0.80 (k=1) and 0.65 (k=5) at 5 or more features per
 scan. The detector meets k=5 but not yet k=1 nor the density (measured
-0.777 / 0.718 at 4.75 features per scan, lift 2.7; see docs/tuning.md), so
+0.780 / 0.721 at 4.81 features per scan, lift 2.7; see docs/tuning.md), so
 k=1 and the density are held here at what it reaches, as a guard against
 regressions, not as the target; the guard is raised as the detector improves.
 """
@@ -50,7 +50,7 @@ def test_the_whole_log_is_used(intel):
 
 #: What the detector is held to now: the targets where it meets them, just
 #: below its measured figure where it does not yet.
-GUARD = {"1": 0.77, "5": 0.65, "features_per_scan": 4.6}
+GUARD = {"1": 0.775, "5": 0.65, "features_per_scan": 4.7}
 
 
 @pytest.mark.parametrize("gap", ["1", "5"])
