@@ -191,40 +191,59 @@ def isolated_circles(candidates: Candidates, xy, corner, valid, bounds, free, ra
 
 
 @numba.njit(cache=True)
-def _least_squares(design, target):
-    """Least-squares solution of ``design @ p = target``, and whether it is well posed."""
-    m = design.T @ design
+def _add_row(m, v, a, b, c, target):
+    """Add the row ``(a, b, c) . p = target`` to the normal equations ``m p = v``."""
+    m[0, 0] += a * a
+    m[0, 1] += a * b
+    m[0, 2] += a * c
+    m[1, 1] += b * b
+    m[1, 2] += b * c
+    m[2, 2] += c * c
+    v[0] += a * target
+    v[1] += b * target
+    v[2] += c * target
+
+
+@numba.njit(cache=True)
+def _solve3(m, v):
+    """Solution of the symmetric normal equations (upper triangle of `m`), and whether posed."""
+    m[1, 0], m[2, 0], m[2, 1] = m[0, 1], m[0, 2], m[1, 2]
     if abs(np.linalg.det(m)) < 1e-18 * max(m[0, 0] * m[1, 1] * m[2, 2], 1e-300):
-        return np.zeros(design.shape[1]), False
-    return np.linalg.solve(m, design.T @ target), True
+        return v, False
+    return np.linalg.solve(m, v), True
 
 
 @numba.njit(cache=True)
 def _circle_rss(x, y):
     """Geometric circle fit to points (x, y): ``(residual sum of squares, radius, ok)``."""
     n = x.shape[0]
-    design = np.ones((n, 3))
+    m = np.zeros((3, 3))
+    v = np.zeros(3)
     # Algebraic (Kasa) fit for a start: x^2 + y^2 = 2 a x + 2 b y + c.
-    design[:, 0] = 2.0 * x
-    design[:, 1] = 2.0 * y
-    p, ok = _least_squares(design, x * x + y * y)
+    for i in range(n):
+        _add_row(m, v, 2.0 * x[i], 2.0 * y[i], 1.0, x[i] * x[i] + y[i] * y[i])
+    p, ok = _solve3(m, v)
     if not ok:
         return np.inf, 0.0, False
     a, b = p[0], p[1]
     radius = np.sqrt(max(p[2] + a * a + b * b, 1e-24))
     # Gauss-Newton on the distances to the circle.
     for _ in range(5):
-        d = np.maximum(np.hypot(x - a, y - b), 1e-12)
-        design[:, 0] = -(x - a) / d
-        design[:, 1] = -(y - b) / d
-        design[:, 2] = -1.0
-        step, ok = _least_squares(design, radius - d)
+        m[:] = 0.0
+        v[:] = 0.0
+        for i in range(n):
+            d = max(np.hypot(x[i] - a, y[i] - b), 1e-12)
+            _add_row(m, v, (a - x[i]) / d, (b - y[i]) / d, -1.0, radius - d)
+        step, ok = _solve3(m, v)
         if not ok:
             return np.inf, 0.0, False
         a += step[0]
         b += step[1]
         radius += step[2]
-    return np.sum((np.hypot(x - a, y - b) - radius) ** 2), abs(radius), True
+    rss = 0.0
+    for i in range(n):
+        rss += (np.hypot(x[i] - a, y[i] - b) - radius) ** 2
+    return rss, abs(radius), True
 
 
 @numba.njit(cache=True)
