@@ -65,7 +65,10 @@ class Config:
         and a high threshold makes features flicker in and out between
         scans (docs/tuning.md).
     min_window_points : int, default 5
-        Windows holding fewer contour points are rejected.
+        Windows holding fewer contour points are rejected, except a window
+        holding a whole isolated contour (of at least `min_contour_points`)
+        whose returns fit a circle: a trunk hit by four beams
+        (:func:`lidarfeat.localization.isolated_circles`).
     min_arc : float, default 1.0
         Windows whose contour length inside is below ``min_arc * rho`` are
         rejected (partial data).

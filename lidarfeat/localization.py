@@ -135,16 +135,19 @@ def localize_kernel(centre, scale, sums, max_offset):
 
 
 def isolated_circles(candidates: Candidates, xy, corner, valid, bounds, free, ranges,
-                     angles, sigma_r: float):
+                     angles, sigma_r: float, min_window_points: int = 5):
     """Turn the junctions of isolated objects that are round into circles, in place.
 
     A candidate is an isolated object when its window holds the whole
     contour and both contour ends are free (see
-    :func:`lidarfeat.contours.free_ends`). It becomes a circle when a
-    circle fits the raw returns at least as well as two lines do, allowing
-    ``PARAMETER_PENALTY * sigma_r**2`` for the extra parameter, when the
-    returns span the fitted diameter to within the end segments, and when
-    the window's circle point is valid (see :func:`localize`).
+    :func:`lidarfeat.contours.free_ends`). It is round when a circle fits
+    the raw returns at least as well as two lines do, allowing
+    ``PARAMETER_PENALTY * sigma_r**2`` for the extra parameter (with fewer
+    than five returns two lines of three cannot be fitted, and the circle
+    suffices), and when the returns span the fitted diameter to within the
+    end segments. A round isolated object becomes a circle if the window's
+    circle point is valid (see :func:`localize`). A window of fewer than
+    `min_window_points` returns stays valid only as such a circle.
 
     Parameters
     ----------
@@ -187,7 +190,8 @@ def isolated_circles(candidates: Candidates, xy, corner, valid, bounds, free, ra
                     candidates.segments, candidates.contour,
                     np.asarray(bounds, dtype=np.int64).reshape(-1, 2),
                     np.asarray(free, dtype=np.bool_), np.asarray(ranges, dtype=np.float64),
-                    np.asarray(angles, dtype=np.float64), float(sigma_r), MAX_OFFSET)
+                    np.asarray(angles, dtype=np.float64), float(sigma_r), MAX_OFFSET,
+                    candidates.points, int(min_window_points))
 
 
 @numba.njit(cache=True)
@@ -280,12 +284,15 @@ def _two_lines_rss(x, y):
 
 @numba.njit(cache=True)
 def isolated_kernel(xy, corner, valid, centre, scale, sums, span, contour, bounds, free,
-                    ranges, angles, sigma, max_offset):
+                    ranges, angles, sigma, max_offset, count, min_points):
     penalty = PARAMETER_PENALTY * sigma * sigma
     for i in range(scale.shape[0]):
         ci = contour[i]
         start, stop = bounds[ci, 0], bounds[ci, 1]
-        if not (corner[i] and valid[i] and free[ci, 0] and free[ci, 1]
+        few = count[i] < min_points
+        if few:
+            valid[i] = False  # unless it turns out a round isolated object
+        if not ((corner[i] or few) and free[ci, 0] and free[ci, 1]
                 and span[i, 0] == start and span[i, 1] == stop - 2):
             continue
         # Relative to the first return, for the conditioning of the sums.
@@ -305,5 +312,6 @@ def isolated_kernel(xy, corner, valid, centre, scale, sums, span, contour, bound
         ox, oy, _, ook = solve_window(sums[i], False)
         if ook and ox * ox + oy * oy < (max_offset * scale[i]) ** 2:
             corner[i] = False
+            valid[i] = True
             xy[i, 0] = centre[i, 0] + ox
             xy[i, 1] = centre[i, 1] + oy

@@ -101,14 +101,14 @@ def _detect(ranges, angles, beam, n_beams, allow_free, sigma, join_angle, join_m
     points[:, 1] = r_hat * np.sin(angles)
     normal, seg_length, midpoint = segment_kernel(points)
     free = free_ends(ranges, beam, n_beams, bounds)
-    centre, scale_index, strength, score, _, sums, span, contour = window_kernel(
+    centre, scale_index, strength, score, count, sums, span, contour = window_kernel(
         points, normal, seg_length, midpoint, bounds, free & allow_free, scales, min_isotropy,
         min_window_points, min_arc)
     centre_xy = points[centre]
     scale = scales[scale_index]
     xy, corner, valid = localize_kernel(centre_xy, scale, sums, MAX_OFFSET)
     isolated_kernel(xy, corner, valid, centre_xy, scale, sums, span, contour, bounds, free,
-                    ranges, angles, sigma, MAX_OFFSET)
+                    ranges, angles, sigma, MAX_OFFSET, count, min_window_points)
     # Most isotropic first; suppression keeps a candidate when no better one is near.
     order = np.argsort(-score, kind="mergesort")
     order = order[valid[order]]

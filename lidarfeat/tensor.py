@@ -17,7 +17,9 @@ large window or a corner whose arm ends at a real edge. On the Intel log
 it raised k=1 repeatability from 0.755 to 0.776 (docs/tuning.md).
 
 A window is rejected when it holds fewer than ``min_window_points``
-returns, when the contour inside is shorter than ``min_arc * rho``, or when
+returns (unless it holds its whole contour: such a small object is kept
+only if :func:`lidarfeat.localization.isolated_circles` finds it round),
+when the contour inside is shorter than ``min_arc * rho``, or when
 the contour ends inside the inner part of the disk (within
 ``OCCLUDED_END_CLEARANCE * rho`` of the centre) on one side only, at an
 occluded end: an occlusion boundary or the edge of the field of view, where
@@ -250,7 +252,9 @@ def window_kernel(points, normal, length, midpoint, bounds, free, scales, min_is
                             and _near(points[stop - 1], px, py, clear2))):
                     continue
                 npts = hi - lo + 2
-                if npts < min_points:
+                # A whole contour of fewer returns (a far trunk) stays a
+                # candidate; localization.isolated_circles decides it.
+                if npts < min_points and not (left_end and right_end):
                     continue
                 for q in range(N_SUMS):
                     raw[q] = pre[hi + 1 - first, q] - pre[lo - first, q]

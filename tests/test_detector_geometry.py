@@ -136,6 +136,50 @@ def test_sparsely_hit_trunks_are_circles_at_their_centre():
     assert found >= 28, f"{found} of 40 sparse trunks found as circles within 10 cm"
 
 
+def test_trunks_hit_by_four_beams_are_found_and_short_boards_are_not():
+    """Four returns are too few for a window, but enough for an isolated round object.
+
+    A whole isolated contour of four returns whose returns fit a circle
+    spanning its diameter is a circle feature; a flat board of four returns
+    fits no such circle.
+    """
+    trunks = found = 0
+    for seed in range(60):
+        rng = np.random.default_rng(seed)
+        radius = rng.uniform(0.15, 0.35)
+        distance = 2 * radius / np.radians(1.0) / 3.6
+        bearing = rng.uniform(-1.0, 1.0)
+        centre = distance * np.array([np.cos(bearing), np.sin(bearing)])
+        world = World(np.empty((0, 2, 2)), [(centre[0], centre[1], radius)])
+        scan = simulate.scan(world, (0.0, 0.0, 0.0), resolution=np.radians(1.0), noise=0.03,
+                             rng=seed)
+        if len(scan) != 4:
+            continue
+        trunks += 1
+        feats = lidarfeat.extract(scan, lidarfeat.Config(sigma_r=0.03))
+        i, d = nearest(feats, centre)
+        found += d <= 0.10 and feats.kind[i] == "circle"
+    assert trunks >= 30
+    assert found >= 0.8 * trunks, f"{found} of {trunks} four-return trunks found"
+    for noise, allowed in ((0.01, 0.0), (0.03, 0.1)):
+        boards = false = 0
+        for seed in range(100):
+            rng = np.random.default_rng(seed)
+            distance, bearing, turn = rng.uniform(4, 8), rng.uniform(-1, 1), rng.uniform(-0.6, 0.6)
+            length = 3.5 * distance * np.radians(1.0) / np.cos(turn)
+            centre = distance * np.array([np.cos(bearing), np.sin(bearing)])
+            along = np.array([-np.sin(bearing + turn), np.cos(bearing + turn)])
+            board = World(polygon([centre - length / 2 * along, centre + length / 2 * along],
+                                  closed=False), NO_CIRCLES)
+            scan = simulate.scan(board, (0.0, 0.0, 0.0), resolution=np.radians(1.0),
+                                 noise=noise, rng=seed)
+            if len(scan) == 4:
+                boards += 1
+                false += len(lidarfeat.extract(scan, lidarfeat.Config(sigma_r=noise)))
+        assert boards >= 30
+        assert false <= allowed * boards, f"{false} features on {boards} boards at {noise} m noise"
+
+
 @pytest.mark.parametrize("resolution", RESOLUTIONS)
 def test_an_isolated_box_seen_corner_on_is_a_corner(resolution):
     """A 0.4 m box alone in the field of view: its vertex, not a circle behind it."""
