@@ -283,9 +283,28 @@ def _two_lines_rss(x, y):
 
 
 @numba.njit(cache=True)
+def _round(ranges, angles, start, stop, penalty):
+    """Whether the raw returns start..stop-1 are a circle spanning its diameter."""
+    # Relative to the first return, for the conditioning of the sums.
+    x = ranges[start:stop] * np.cos(angles[start:stop])
+    y = ranges[start:stop] * np.sin(angles[start:stop])
+    x = x - x[0]
+    y = y - y[0]
+    circle, radius, ok = _circle_rss(x, y)
+    if not ok or circle - _two_lines_rss(x, y) > penalty:
+        return False
+    n = x.shape[0]
+    ends = (np.hypot(x[1] - x[0], y[1] - y[0])
+            + np.hypot(x[n - 1] - x[n - 2], y[n - 1] - y[n - 2]))
+    return abs(np.hypot(x[n - 1] - x[0], y[n - 1] - y[0]) - 2.0 * radius) <= ends
+
+
+@numba.njit(cache=True)
 def isolated_kernel(xy, corner, valid, centre, scale, sums, span, contour, bounds, free,
                     ranges, angles, sigma, max_offset, count, min_points):
     penalty = PARAMETER_PENALTY * sigma * sigma
+    # Per contour: -1 not yet tested, 0 not round, 1 round (its windows share the test).
+    state = np.full(bounds.shape[0], -1, dtype=np.int64)
     for i in range(scale.shape[0]):
         ci = contour[i]
         start, stop = bounds[ci, 0], bounds[ci, 1]
@@ -295,19 +314,9 @@ def isolated_kernel(xy, corner, valid, centre, scale, sums, span, contour, bound
         if not ((corner[i] or few) and free[ci, 0] and free[ci, 1]
                 and span[i, 0] == start and span[i, 1] == stop - 2):
             continue
-        # Relative to the first return, for the conditioning of the sums.
-        x = ranges[start:stop] * np.cos(angles[start:stop])
-        y = ranges[start:stop] * np.sin(angles[start:stop])
-        x0, y0 = x[0], y[0]
-        x = x - x0
-        y = y - y0
-        circle, radius, ok = _circle_rss(x, y)
-        if not ok or circle - _two_lines_rss(x, y) > penalty:
-            continue
-        n = x.shape[0]
-        ends = (np.hypot(x[1] - x[0], y[1] - y[0])
-                + np.hypot(x[n - 1] - x[n - 2], y[n - 1] - y[n - 2]))
-        if abs(np.hypot(x[n - 1] - x[0], y[n - 1] - y[0]) - 2.0 * radius) > ends:
+        if state[ci] < 0:
+            state[ci] = 1 if _round(ranges, angles, start, stop, penalty) else 0
+        if state[ci] == 0:
             continue
         ox, oy, _, ook = solve_window(sums[i], False)
         if ook and ox * ox + oy * oy < (max_offset * scale[i]) ** 2:
