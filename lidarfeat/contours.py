@@ -30,6 +30,7 @@ import numba
 import numpy as np
 
 from .config import Config
+from .normals import line_residual
 from .scan import Scan
 
 __all__ = ["find_contours", "contour_kernel", "NOISE_SLACK"]
@@ -174,10 +175,8 @@ def _arm(r, angles, first, count):
     sxx = np.sum((x - cx) ** 2)
     sxy = np.sum((x - cx) * (y - cy))
     syy = np.sum((y - cy) ** 2)
-    half = 0.5 * (sxx + syy)
-    spread = np.sqrt(0.25 * (sxx - syy) ** 2 + sxy * sxy)
     theta = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)  # the major axis
-    return cx, cy, np.cos(theta), np.sin(theta), np.sqrt(max(half - spread, 0.0) / count)
+    return cx, cy, np.cos(theta), np.sin(theta), np.sqrt(line_residual(sxx, sxy, syy) / count)
 
 
 @numba.njit(cache=True)

@@ -31,6 +31,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from .normals import line_residual
 from .tensor import Candidates
 
 __all__ = ["localize", "isolated_circles", "solve_window", "MAX_OFFSET", "CIRCLE_EVIDENCE"]
@@ -162,6 +163,8 @@ def isolated_circles(candidates: Candidates, xy, corner, valid, bounds, free, ra
         Raw ranges (metres) and bearings (radians) of the contours' returns.
     sigma_r : float
         Range noise, metres.
+    min_window_points : int, default 5
+        ``Config.min_window_points``.
 
     Examples
     --------
@@ -253,10 +256,7 @@ def _circle_rss(x, y):
 @numba.njit(cache=True)
 def _line_rss(s, m):
     """Residual sum of squares of the total-least-squares line of points with sums `s`."""
-    cxx = s[2] - s[0] * s[0] / m
-    cxy = s[3] - s[0] * s[1] / m
-    cyy = s[4] - s[1] * s[1] / m
-    return max(0.5 * (cxx + cyy) - np.sqrt(0.25 * (cxx - cyy) ** 2 + cxy * cxy), 0.0)
+    return line_residual(s[2] - s[0] * s[0] / m, s[3] - s[0] * s[1] / m, s[4] - s[1] * s[1] / m)
 
 
 @numba.njit(cache=True)

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-__all__ = ["Segments", "segment_normals"]
+__all__ = ["Segments", "segment_normals", "line_residual"]
 
 
 @dataclass(frozen=True)
@@ -74,3 +74,16 @@ def segment_kernel(points):
         midpoint[k, 0] = points[k, 0] + 0.5 * dx
         midpoint[k, 1] = points[k, 1] + 0.5 * dy
     return normal, length, midpoint
+
+
+@numba.njit(cache=True)
+def line_residual(sxx, sxy, syy):
+    """Residual sum of squares of the total-least-squares line of points with centred
+    second moments `sxx`, `sxy`, `syy`: the scatter's smaller eigenvalue, at least 0.
+
+    Examples
+    --------
+    >>> round(line_residual(2.0, 0.0, 0.5), 6)
+    0.5
+    """
+    return max(0.5 * (sxx + syy) - np.sqrt(0.25 * (sxx - syy) ** 2 + sxy * sxy), 0.0)

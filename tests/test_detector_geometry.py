@@ -44,6 +44,19 @@ def corner_world(distance, bearing, convex=False, arm=3.0):
     return walls([ends[0], vertex, ends[1]]), vertex
 
 
+def lone_trunk(rng, radius, beams, seed):
+    """A trunk of `radius` alone in view where it spans about `beams` 1-degree beams, 3 cm noise.
+
+    Returns the scan and the trunk's centre; the bearing is drawn from `rng`.
+    """
+    distance = 2 * radius / np.radians(1.0) / beams
+    bearing = rng.uniform(-1.0, 1.0)
+    centre = distance * np.array([np.cos(bearing), np.sin(bearing)])
+    world = World(np.empty((0, 2, 2)), [(centre[0], centre[1], radius)])
+    return simulate.scan(world, (0.0, 0.0, 0.0), resolution=np.radians(1.0), noise=0.03,
+                         rng=seed), centre
+
+
 def nearest(feats, point):
     """Index of the feature nearest `point` and its distance (inf without features)."""
     if not len(feats):
@@ -122,12 +135,7 @@ def test_sparsely_hit_trunks_are_circles_at_their_centre():
     for seed in range(40):
         rng = np.random.default_rng(seed)
         radius = rng.uniform(0.2, 0.4)
-        distance = 2 * radius / np.radians(1.0) / rng.uniform(5.0, 7.0)
-        bearing = rng.uniform(-1.0, 1.0)
-        centre = distance * np.array([np.cos(bearing), np.sin(bearing)])
-        world = World(np.empty((0, 2, 2)), [(centre[0], centre[1], radius)])
-        scan = simulate.scan(world, (0.0, 0.0, 0.0), resolution=np.radians(1.0), noise=0.03,
-                             rng=seed)
+        scan, centre = lone_trunk(rng, radius, rng.uniform(5.0, 7.0), seed)
         hits.append(len(scan))
         feats = lidarfeat.extract(scan)
         i, d = nearest(feats, centre)
@@ -146,13 +154,7 @@ def test_trunks_hit_by_four_beams_are_found_and_short_boards_are_not():
     trunks = found = 0
     for seed in range(60):
         rng = np.random.default_rng(seed)
-        radius = rng.uniform(0.15, 0.35)
-        distance = 2 * radius / np.radians(1.0) / 3.6
-        bearing = rng.uniform(-1.0, 1.0)
-        centre = distance * np.array([np.cos(bearing), np.sin(bearing)])
-        world = World(np.empty((0, 2, 2)), [(centre[0], centre[1], radius)])
-        scan = simulate.scan(world, (0.0, 0.0, 0.0), resolution=np.radians(1.0), noise=0.03,
-                             rng=seed)
+        scan, centre = lone_trunk(rng, rng.uniform(0.15, 0.35), 3.6, seed)
         if len(scan) != 4:
             continue
         trunks += 1
