@@ -30,6 +30,7 @@ import numba
 import numpy as np
 
 from .config import Config
+from .noise import noise_kernel
 from .normals import line_residual
 from .scan import Scan
 
@@ -64,7 +65,9 @@ def find_contours(scan: Scan, config: Config) -> np.ndarray:
     ----------
     scan : Scan
     config : Config
-        Uses `join_angle`, `join_min`, `sigma_r` and `min_contour_points`.
+        Uses `join_angle`, `join_min`, `sigma_r` and `min_contour_points`;
+        where `sigma_r` is None the noise is estimated from the scan, as
+        :func:`lidarfeat.extract` does.
 
     Returns
     -------
@@ -81,8 +84,10 @@ def find_contours(scan: Scan, config: Config) -> np.ndarray:
     >>> find_contours(scan, Config(sigma_r=0.01)).tolist()
     [[0, 10], [10, 20], [20, 30]]
     """
+    sigma = (noise_kernel(scan.ranges, scan.angles, scan.beam, float(config.join_angle))
+             if config.sigma_r is None else float(config.sigma_r))
     return contour_kernel(scan.ranges, scan.angles, scan.beam, float(config.join_angle),
-                          float(config.sigma_r), float(config.join_min),
+                          sigma, float(config.join_min),
                           int(config.min_contour_points))
 
 

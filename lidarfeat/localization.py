@@ -11,7 +11,9 @@ closed form:
   ``B = (sum l) I - A``: the centre of a trunk or pillar.
 
 The feature is a circle when the circle's residual is less than
-``1 / CIRCLE_EVIDENCE`` of the junction's, a corner otherwise. Candidates whose
+``1 / CIRCLE_EVIDENCE`` of the junction's and the circle centre lies behind
+the window's returns as seen from the sensor (a trunk or pillar is convex
+toward the sensor), a corner otherwise. Candidates whose
 point lies further than ``MAX_OFFSET`` radii from the window centre, or
 whose system is singular, are not features: their position is not
 determined by the data in the window.
@@ -125,7 +127,11 @@ def localize_kernel(centre, scale, sums, max_offset):
     for i in range(k):
         cx, cy, cres, cok = solve_window(sums[i], True)
         ox, oy, ores, ook = solve_window(sums[i], False)
-        is_corner = cok and (not ook or cres <= CIRCLE_EVIDENCE * ores)
+        # A circle's centre lies behind its returns, seen from the sensor; a
+        # centre in front of them is the arc that smoothing makes of a
+        # concave corner.
+        in_front = ox * centre[i, 0] + oy * centre[i, 1] < 0.0
+        is_corner = cok and (not ook or cres <= CIRCLE_EVIDENCE * ores or in_front)
         x, y = (cx, cy) if is_corner else (ox, oy)
         corner[i] = is_corner
         if (cok or ook) and x * x + y * y < (max_offset * scale[i]) ** 2:

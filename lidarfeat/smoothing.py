@@ -92,15 +92,15 @@ def smooth_ranges(ranges: np.ndarray, angles: np.ndarray, bounds: np.ndarray,
     >>> bool(np.std(r_hat - true) < 0.5 * np.std(r - true))
     True
     """
-    if config.sigma_r is None:
-        raise ValueError("smooth_ranges needs config.sigma_r; estimate it first "
-                         "(lidarfeat.noise.estimate_range_noise)")
     r_hat, _, _ = smooth_scan(*smoothing_arguments(ranges, angles, bounds, config))
     return r_hat
 
 
 def smoothing_arguments(ranges, angles, bounds, config: Config) -> tuple:
     """The arguments of :func:`smooth_scan` for `config` (whose `sigma_r` is set)."""
+    if config.sigma_r is None:
+        raise ValueError("config.sigma_r is None: the smoothing needs the range noise; "
+                         "estimate it first (lidarfeat.noise.estimate_range_noise)")
     return (np.asarray(ranges, dtype=np.float64), np.asarray(angles, dtype=np.float64),
             np.asarray(bounds, dtype=np.int64).reshape(-1, 2), float(config.sigma_r),
             float(config.beta), config.prior == "curvature-change", config.robust == "huber",

@@ -1,10 +1,19 @@
 """Suppression: scale-space non-maximum suppression of feature candidates.
 
-A candidate survives when no better-scoring candidate, at any scale, has its
-window centre within ``CENTRE_RADIUS`` of the candidate's own radius rho, or
-its feature point within ``POINT_RADIUS`` of it. Two windows that found the
-same trunk or corner from different centres thus give one feature, and two
-corners further apart than the smaller window both survive.
+Candidates are visited best first. One survives when no better candidate
+that survived, at any scale, has its window centre within ``CENTRE_RADIUS``
+of the candidate's own radius rho, or its feature point within
+``POINT_RADIUS`` of it. Two windows that found the same trunk or corner from
+different centres thus give one feature, and two corners further apart than
+the smaller window both survive.
+
+Only survivors suppress (greedy non-maximum suppression). When a weaker
+candidate could silence others too, a strong corner that silenced a window
+next to it took every candidate within reach of that window with it, a
+second corner 0.2-0.5 m further on included: Intel repeatability at k = 1
+went 0.778 -> 0.801 at 4.85 -> 5.47 features per scan with survivors only,
+0.768 -> 0.785 when both are thinned to one feature per 0.3 m
+(docs/tuning.md).
 """
 
 from __future__ import annotations
@@ -14,7 +23,7 @@ import numpy as np
 
 __all__ = ["suppress", "CENTRE_RADIUS", "POINT_RADIUS"]
 
-#: A better candidate suppresses one whose window centre lies within this
+#: A better survivor suppresses a candidate whose window centre lies within this
 #: many of the candidate's radii. The paper's rule is 1: then a strong
 #: corner silenced every weaker window whose disk reached it, also those
 #: centred on another corner half a radius further on, and which of two
@@ -24,7 +33,7 @@ __all__ = ["suppress", "CENTRE_RADIUS", "POINT_RADIUS"]
 #: feature per 0.3 m (docs/tuning.md).
 CENTRE_RADIUS = 0.5
 
-#: A better candidate suppresses one whose feature point lies within this
+#: A better survivor suppresses a candidate whose feature point lies within this
 #: many of the candidate's radii: two windows on one trunk or corner.
 POINT_RADIUS = 0.75
 
@@ -64,16 +73,26 @@ def suppress(centre: np.ndarray, position: np.ndarray, scale: np.ndarray,
 
 @numba.njit(cache=True)
 def suppress_kernel(centre, position, scale):
-    """Mask of the candidates (sorted best first) with no better one near them."""
+    """Mask of the candidates (sorted best first) with no better survivor near them."""
     k = scale.shape[0]
-    keep = np.ones(k, dtype=np.bool_)
+    keep = np.zeros(k, dtype=np.bool_)
+    # Survivors are few (tens per scan, candidates hundreds): compare with
+    # them only.
+    survivors = np.empty(k, dtype=np.int64)
+    n = 0
     for i in range(k):
         centre2 = (CENTRE_RADIUS * scale[i]) ** 2
         point2 = (POINT_RADIUS * scale[i]) ** 2
-        for j in range(i):
+        near = False
+        for s in range(n):
+            j = survivors[s]
             if ((centre[i, 0] - centre[j, 0]) ** 2 + (centre[i, 1] - centre[j, 1]) ** 2 < centre2
                     or (position[i, 0] - position[j, 0]) ** 2
                     + (position[i, 1] - position[j, 1]) ** 2 < point2):
-                keep[i] = False
+                near = True
                 break
+        if not near:
+            keep[i] = True
+            survivors[n] = i
+            n += 1
     return keep

@@ -201,6 +201,53 @@ def test_an_isolated_box_seen_corner_on_is_a_corner(resolution):
     assert not wrong, f"box vertices not found as corners within 3 cm: {wrong}"
 
 
+@pytest.mark.parametrize("resolution", RESOLUTIONS)
+@pytest.mark.parametrize("distance", [2.5, 3.0])
+def test_both_visible_corners_of_a_narrow_step_are_found(distance, resolution):
+    # A pillar 0.2 m wide stands 0.3 m out of a wall, off to one side, so
+    # the sensor sees one of its sides: two corners 0.3 m apart. The
+    # stronger one's windows reach the weaker one's neighbours; with
+    # suppression by candidates that were themselves suppressed, the
+    # weaker corner was lost in 1-3 of the four cases at every distance and
+    # resolution here. Smoothing biases corners this close by up to 8 cm
+    # (docs/tuning.md), hence 10 cm.
+    missed = []
+    for side in (0.5, 1.0, -0.8, -1.5):
+        y0 = side * distance / 2
+        y1 = y0 + (0.2 if side > 0 else -0.2)
+        world = walls([(distance, -6.0), (distance, y0), (distance - 0.3, y0),
+                       (distance - 0.3, y1), (distance, y1), (distance, 6.0)])
+        feats = lidarfeat.extract(scan_of(world, resolution=resolution,
+                                          seed=int(10 * distance)))
+        for vertex in ((distance, y0), (distance - 0.3, y0)):
+            d = nearest(feats, np.array(vertex))[1]
+            if d > 0.1:
+                missed.append((side, vertex, round(d, 2)))
+    assert not missed, f"step corners missed: {missed}"
+
+
+def test_only_survivors_suppress():
+    from lidarfeat.suppression import suppress
+    # Best first: a at 0, b 0.12 m on (within 0.75 rho of a: suppressed),
+    # c 0.25 m on (within 0.75 rho of b only): c survives, b does not.
+    xy = np.array([[0.0, 0.0], [0.12, 0.0], [0.25, 0.0]])
+    assert suppress(xy, xy, np.full(3, 0.2), np.array([0.9, 0.8, 0.7])).tolist() == [0, 2]
+
+
+def test_a_concave_corner_never_gives_a_circle():
+    # Smoothing rounds the inside of a room's corner into a short arc, and
+    # a 0.2 m window on it fits a circle whose centre lies in front of the
+    # returns; with nothing else to silence it, it became a feature in 5 of
+    # these 200 scans.
+    rng = np.random.default_rng(0)
+    circles = []
+    for seed in range(200):
+        world, vertex = corner_world(rng.uniform(0.8, 4.0), rng.uniform(-1.0, 1.0))
+        feats = lidarfeat.extract(scan_of(world, resolution=1.0, seed=seed))
+        circles += feats.xy[feats.kind == "circle"].round(2).tolist()
+    assert not circles, f"circles at {circles}"
+
+
 #: Walls whose ends are contour ends or occlusion boundaries, never corners.
 WALL_ENDS = {
     "free-standing wall": [[(3.0, -1.0), (3.0, 1.0)]],

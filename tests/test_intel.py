@@ -48,9 +48,9 @@ def test_the_whole_log_is_used(intel):
     assert figures["pairs"] == {"1": 909, "5": 905}
 
 
-#: What the detector is held to now: the targets where it meets them, just
-#: below its measured figure where it does not yet.
-GUARD = {"1": 0.775, "5": 0.65, "features_per_scan": 4.7}
+#: What the detector is held to: the issue's targets (measured: 0.801 / 0.740
+#: at 5.47 features per scan).
+GUARD = {"1": 0.80, "5": 0.65, "features_per_scan": 5.0}
 
 
 @pytest.mark.parametrize("gap", ["1", "5"])

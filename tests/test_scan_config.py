@@ -59,6 +59,17 @@ def test_extract_rejects_what_is_not_a_scan_or_config():
         lidarfeat.extract(lidarfeat.simulate.square_room_scan(), {"beta": 0.1})
 
 
+def test_stage_functions_estimate_or_ask_for_the_noise_when_sigma_r_is_unset():
+    from lidarfeat.contours import find_contours
+    from lidarfeat.noise import estimate_range_noise
+    from lidarfeat.smoothing import smooth_ranges
+    scan = lidarfeat.simulate.square_room_scan(side=6.0, noise=0.03, rng=2)
+    measured = Config(sigma_r=estimate_range_noise(scan))
+    assert find_contours(scan, Config()).tolist() == find_contours(scan, measured).tolist()
+    with pytest.raises(ValueError, match="sigma_r"):
+        smooth_ranges(scan.ranges, scan.angles, find_contours(scan, measured), Config())
+
+
 @pytest.mark.parametrize("field, value", [
     ("sigma_r", -0.01), ("sigma_r", 0.0), ("sigma_r", math.nan), ("sigma_r", math.inf),
     ("sigma_r", "0.01"),
