@@ -103,11 +103,14 @@ def run(args) -> int:
     progress = _Progress(total, enabled=not args.quiet and sys.stderr.isatty())
     start = time.perf_counter()
     try:
-        with _terminate_as_exit(), writers.feature_output(args.output) as out:
+        with _terminate_as_exit() as check_terminated, \
+                writers.feature_output(args.output) as out:
             scans = itertools.islice(enumerate(log), 0, None, args.every)
             for index, stamp, feats in _extract_all(scans, config, args.workers):
+                check_terminated()
                 out.write(index, stamp, feats)
                 progress.update()
+            check_terminated()
     except BrokenPipeError:
         # The reader of standard output went away (e.g. ``| head``): stop quietly,
         # and keep Python from failing again when it flushes stdout at exit.
@@ -222,17 +225,29 @@ def _extract_all(scans, config, workers: int):
 
 @contextmanager
 def _terminate_as_exit():
-    """Turn SIGTERM into an exception, so that partial output is cleaned up."""
+    """Turn SIGTERM into KeyboardInterrupt at the next scan, so that partial output is cleaned up.
+
+    Yields a function to call between scans. The handler only takes note: an
+    exception raised wherever the signal lands (inside numba loading its
+    compiled kernels, or inside the worker pool's bookkeeping) can leave
+    them half-done, and the interpreter crashing at exit.
+    """
+    received = []
+
     def handler(signum, frame):
-        raise KeyboardInterrupt
+        received.append(signum)
+
+    def check():
+        if received:
+            raise KeyboardInterrupt
 
     try:
         previous = signal.signal(signal.SIGTERM, handler)
     except ValueError:  # not the main thread: leave signals alone
-        yield
+        yield check
         return
     try:
-        yield
+        yield check
     finally:
         signal.signal(signal.SIGTERM, previous)
 
