@@ -54,6 +54,9 @@ FIGURE_LOGS = ("intel-corrected.log.gz", "victoria-park")
 FULL_LOGS = ("intel-corrected.log.gz",)
 #: Outdoor logs, where the tree detector's trunks are a reference landmark set.
 OUTDOOR_LOGS = ("victoria-park", "freiburg-campus-corrected.log.gz")
+#: On the outdoor logs the structure-tensor detector also runs with
+#: ``Config(sparse_objects=True)``, under this name.
+SPARSE_NAME = "structure-tensor-sparse"
 #: The log and figure the project's targets are stated for.
 TARGET_LOG = "intel-corrected.log.gz"
 PEER_ORDER = ("falko_default", "falko_a0.3_br4", "flirt_curvature", "flirt_edge")
@@ -89,6 +92,10 @@ def evaluate_one(job):
     if name not in FULL_LOGS:
         scans = scans[:max_scans]
     detectors = [make_detector(n) for n in BUILT_IN]
+    if name in OUTDOOR_LOGS:
+        sparse = make_detector("structure-tensor", lidarfeat.Config(sparse_objects=True))
+        sparse.name = SPARSE_NAME
+        detectors.insert(1, sparse)
     for p in peers:
         det = ExternalDetections(p)
         det.name = det.name.split("_", 1)[1]      # "intel_falko_default" -> "falko_default"
@@ -143,10 +150,13 @@ def headline(results: dict) -> list:
             return dets[n]["repeatability"]["5"]["0.3"] or 0.0
 
         base = [n for n in BUILT_IN[1:] if n in dets]
-        peers = [n for n in dets if n not in BUILT_IN]
+        peers = [n for n in dets if n not in BUILT_IN and n != SPARSE_NAME]
         best_base = max(base, key=rep5) if base else None
         best_peer = max(peers, key=rep5) if peers else None
-        rows.append(f"| {name} | {r['scans']} | {cell('structure-tensor')} | "
+        ours = cell("structure-tensor")
+        if SPARSE_NAME in dets:
+            ours += f"; {cell(SPARSE_NAME)}"
+        rows.append(f"| {name} | {r['scans']} | {ours} | "
                     f"{cell(best_base) if best_base else '-'} | "
                     f"{cell(best_peer) if best_peer else '-'} |")
     return rows

@@ -82,6 +82,13 @@ class Config:
         surface. Ends hidden by something in front, and ends at the edge of
         the field of view, always reject the window. ``False`` rejects
         every window holding one end of its contour.
+    sparse_objects : bool, default False
+        Also report objects hit by fewer than `min_contour_points` returns
+        that stand clear of their background and are the size of a trunk
+        (far trunks and poles) as circles, placed from their apparent width
+        (:mod:`lidarfeat.sparse`). For forests and parks: on Victoria Park
+        it more than doubles the trunks found; indoors such objects are
+        mostly clutter and repeat poorly.
 
     Examples
     --------
@@ -110,6 +117,7 @@ class Config:
     min_arc: float = 1.0
     max_position_std: float = 0.2
     free_ends: bool = True
+    sparse_objects: bool = False
 
     def __post_init__(self):
         def need(name, ok, what):
@@ -136,7 +144,8 @@ class Config:
         need("robust", self.robust in ("huber", "quadratic"), "'huber' or 'quadratic'")
         need("prior", self.prior in ("curvature-change", "turning-angle"),
              "'curvature-change' or 'turning-angle'")
-        need("free_ends", isinstance(self.free_ends, (bool, np.bool_)), "True or False")
+        for name in ("free_ends", "sparse_objects"):
+            need(name, isinstance(getattr(self, name), (bool, np.bool_)), "True or False")
         for name in ("smoothing_iterations", "min_contour_points", "min_window_points"):
             value = getattr(self, name)
             need(name, isinstance(value, numbers.Integral) and not isinstance(value, bool)
@@ -161,7 +170,7 @@ class Config:
         >>> Config.from_mapping({"min_isotropi": 0.1}, source="my.toml")
         Traceback (most recent call last):
         ...
-        ValueError: my.toml: unknown config key(s) 'min_isotropi'; known: sigma_r, beta, prior, robust, huber_threshold, smoothing_iterations, join_angle, join_min, min_contour_points, scales, min_isotropy, min_window_points, min_arc, max_position_std, free_ends
+        ValueError: my.toml: unknown config key(s) 'min_isotropi'; known: sigma_r, beta, prior, robust, huber_threshold, smoothing_iterations, join_angle, join_min, min_contour_points, scales, min_isotropy, min_window_points, min_arc, max_position_std, free_ends, sparse_objects
         """
         known = [f.name for f in dataclasses.fields(cls)]
         unknown = [k for k in values if k not in known]

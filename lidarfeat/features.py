@@ -22,12 +22,14 @@ class Features:
     xy : ndarray, shape (N, 2)
         Positions in metres.
     scale : ndarray, shape (N,)
-        Radius of the window the feature was found at, metres.
+        Radius of the window the feature was found at, metres (for a
+        sparse object, :mod:`lidarfeat.sparse`, its apparent radius).
     strength : ndarray, shape (N,)
         Feature strength lambda_min / (2 rho), dimensionless: 0 on a
         straight wall, 0.5 at a right-angle corner whose arms cross the
         window; a contour that curls through the window (more than 2 rho
-        of it inside) can exceed 0.5.
+        of it inside) can exceed 0.5. 0 for a sparse object, whose two or
+        three returns give no tensor.
     cov : ndarray, shape (N, 2, 2)
         Position covariance in m^2.
     kind : ndarray of str, shape (N,)

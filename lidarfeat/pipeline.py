@@ -21,6 +21,7 @@ from .noise import noise_kernel
 from .normals import segment_kernel
 from .scan import Scan
 from .smoothing import smooth_scan
+from .sparse import sparse_kernel
 from .suppression import suppress_kernel
 from .tensor import window_kernel
 
@@ -35,8 +36,10 @@ def extract(scan: Scan, config: Config | None = None) -> Features:
     them, take the segment normals, slide the windows of every scale and
     keep the strong local maxima, place each as a junction or a circle
     centre, suppress the weaker of neighbouring candidates, propagate the
-    range noise into a covariance for each feature, and drop the features
-    located less precisely than ``config.max_position_std``.
+    range noise into a covariance for each feature, add the objects too
+    sparse for a window if ``config.sparse_objects`` is set
+    (:mod:`lidarfeat.sparse`), and drop the features located less
+    precisely than ``config.max_position_std``.
 
     Parameters
     ----------
@@ -50,7 +53,8 @@ def extract(scan: Scan, config: Config | None = None) -> Features:
     -------
     Features
         Positions (sensor frame, metres), scales, strengths, kinds and
-        covariances, most isotropic window first (the order suppression ranks by).
+        covariances, most isotropic window first (the order suppression ranks by),
+        then the sparse objects if ``config.sparse_objects`` is set.
 
     Examples
     --------
@@ -73,6 +77,7 @@ def extract(scan: Scan, config: Config | None = None) -> Features:
         raise TypeError(f"extract() needs a lidarfeat.Config, got {type(config).__name__}")
     xy, scale, strength, cov, corner = _detect(
         scan.ranges, scan.angles, scan.beam, scan.n_beams, bool(config.free_ends),
+        bool(config.sparse_objects),
         -1.0 if config.sigma_r is None else float(config.sigma_r),
         float(config.join_angle), float(config.join_min), int(config.min_contour_points),
         float(config.beta), config.prior == "curvature-change", config.robust == "huber",
@@ -88,7 +93,8 @@ def extract(scan: Scan, config: Config | None = None) -> Features:
 
 
 @numba.njit(cache=True)
-def _detect(ranges, angles, beam, n_beams, allow_free, sigma, join_angle, join_min, min_contour_points, beta,
+def _detect(ranges, angles, beam, n_beams, allow_free, sparse, sigma, join_angle, join_min,
+            min_contour_points, beta,
             change, huber, huber_threshold, iterations, scales, min_isotropy,
             min_window_points, min_arc):
     if sigma < 0:
@@ -115,7 +121,14 @@ def _detect(ranges, angles, beam, n_beams, allow_free, sigma, join_angle, join_m
     order = order[suppress_kernel(centre_xy[order], xy[order], scale[order])]
     cov = covariance_kernel(centre_xy[order], sums[order], span[order], contour[order],
                             corner[order], r_hat, angles, bounds, band, inv, sigma)
-    return xy[order], scale[order], strength[order], cov, corner[order]
+    if not sparse:
+        return xy[order], scale[order], strength[order], cov, corner[order]
+    s_xy, s_scale, s_cov = sparse_kernel(ranges, angles, beam, n_beams, sigma, join_angle,
+                                         join_min, min_contour_points)
+    none = np.zeros(s_scale.shape[0], dtype=np.bool_)
+    return (np.concatenate((xy[order], s_xy)), np.concatenate((scale[order], s_scale)),
+            np.concatenate((strength[order], np.zeros_like(s_scale))),
+            np.concatenate((cov, s_cov)), np.concatenate((corner[order], none)))
 
 
 class StructureTensorDetector:

@@ -182,6 +182,55 @@ def test_trunks_hit_by_four_beams_are_found_and_short_boards_are_not():
         assert false <= allowed * boards, f"{false} features on {boards} boards at {noise} m noise"
 
 
+def test_far_trunks_of_two_or_three_returns_are_circles_with_sparse_objects():
+    # Trunks of 0.1-0.4 m radius 8-25 m away, alone in view, 3 cm noise:
+    # those hit by two or three beams are too sparse for a window.
+    sparse = lidarfeat.Config(sparse_objects=True, sigma_r=0.03)
+    rng = np.random.default_rng(5)
+    errors, nees, by_default = [], [], 0
+    for seed in range(300):
+        distance, radius = rng.uniform(8.0, 25.0), rng.uniform(0.1, 0.4)
+        bearing, resolution = rng.uniform(-1.0, 1.0), rng.choice([0.5, 1.0])
+        centre = distance * np.array([np.cos(bearing), np.sin(bearing)])
+        world = World(np.empty((0, 2, 2)), [(centre[0], centre[1], radius)])
+        scan = simulate.scan(world, (0.0, 0.0, 0.0), resolution=np.radians(resolution),
+                             noise=0.03, rng=seed)
+        if not 2 <= len(scan.ranges) <= 3:
+            continue
+        by_default += len(lidarfeat.extract(scan, lidarfeat.Config(sigma_r=0.03)))
+        for xy, cov, kind in zip(*(lambda f: (f.xy, f.cov, f.kind))(
+                lidarfeat.extract(scan, sparse))):
+            assert kind == "circle"
+            e = xy - centre
+            errors.append(np.linalg.norm(e))
+            nees.append(e @ np.linalg.solve(cov, e))
+    assert by_default == 0
+    assert len(errors) >= 60, f"only {len(errors)} sparse trunks placed"
+    # A spacing of up to 0.2 m places them to about 6 cm: judged by the NEES.
+    assert np.mean(np.array(errors) <= 0.15) >= 0.9, f"errors {np.round(errors, 2)}"
+    assert 1.0 <= np.mean(nees) <= 4.0, f"mean NEES {np.mean(nees):.2f}"
+    assert np.mean(np.array(nees) > 9.21) <= 0.05  # the chi-square 99 % bound
+
+
+@pytest.mark.parametrize("what", ["chair leg", "board before a wall", "edge of the view"])
+def test_sparse_objects_are_only_trunk_sized_things_standing_clear(what):
+    sparse = lidarfeat.Config(sparse_objects=True, sigma_r=0.01)
+    if what == "chair leg":  # two or three returns, but 3 cm across
+        world = World(np.empty((0, 2, 2)), [(1.5, 0.0, 0.015)])
+        scan = scan_of(world, resolution=0.5)
+    elif what == "board before a wall":  # 0.5 m before the wall: not clear of it
+        world = walls([(12.0, -8.0), (12.0, 8.0)], [(11.5, -0.12), (11.5, 0.12)])
+        scan = scan_of(world, resolution=0.5)
+    else:  # cut by the edge of the field of view: it may go on
+        world = World(np.empty((0, 2, 2)), [(0.0, 12.0, 0.3)])
+        scan = scan_of(world, resolution=0.5, fov=np.pi)
+    short = [stop - start for start, stop in find_contours(
+        scan, lidarfeat.Config(sigma_r=0.01, min_contour_points=2)) if stop - start < 4]
+    assert short, f"{what}: the scene should hold an object of two or three returns"
+    feats = lidarfeat.extract(scan, sparse)
+    assert not len(feats), f"{what}: features at {feats.xy.round(2).tolist()}"
+
+
 @pytest.mark.parametrize("resolution", RESOLUTIONS)
 def test_an_isolated_box_seen_corner_on_is_a_corner(resolution):
     """A 0.4 m box alone in the field of view: its vertex, not a circle behind it."""
