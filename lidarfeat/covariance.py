@@ -160,12 +160,17 @@ def covariance_kernel(centre, sums, segments, contour, corner, ranges, angles, b
     cov = np.full((k, 2, 2), np.nan)
     acc = np.zeros(N_SUMS)
     base = np.zeros(N_SUMS)
+    # Once per scan, not per feature: _moved perturbs one range at a time
+    # and puts it back, so the features can share one copy.
+    r_all = ranges.copy()
+    ux_all = np.cos(angles)
+    uy_all = np.sin(angles)
     for i in range(k):
         start, stop = bounds[contour[i], 0], bounds[contour[i], 1]
         n = stop - start
-        r = ranges[start:stop].copy()
-        ux = np.cos(angles[start:stop])
-        uy = np.sin(angles[start:stop])
+        r = r_all[start:stop]
+        ux = ux_all[start:stop]
+        uy = uy_all[start:stop]
         # Window points: segment lo joins points lo and lo+1, hi joins hi and hi+1.
         first = segments[i, 0] - start
         last = segments[i, 1] + 1 - start
