@@ -23,9 +23,10 @@ features have strength 0; their scale is the apparent radius.
 
 It is off by default. On Victoria Park it raised the share of the tree
 detector's trunks we find from 0.20 to 0.49, and k = 5 repeatability from
-0.911 to 0.949 at 2.4 -> 5.2 features per scan; in the simulated park 92 %
-of these features lie within 10 cm of a trunk centre, NEES 1.4 / 1.7 at 0.5
-/ 1 degree. Elsewhere most of them are clutter seen far off: Intel k = 1
+0.911 to 0.950 at 2.4 -> 5.2 features per scan; in the simulated park 99 %
+of these features lie within 10 cm of a trunk centre (NEES about 1), and
+its precision rose from 0.948 / 0.901 to 0.960 / 0.931 at 0.5 / 1 degree.
+Elsewhere most of them are clutter seen far off: Intel k = 1
 0.801 -> 0.789, freiburg-campus k = 5 0.504 -> 0.456 (docs/tuning.md,
 step 24).
 """

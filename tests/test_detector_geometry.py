@@ -207,7 +207,7 @@ def test_far_trunks_of_two_or_three_returns_are_circles_with_sparse_objects():
     assert by_default == 0
     assert len(errors) >= 60, f"only {len(errors)} sparse trunks placed"
     # A spacing of up to 0.2 m places them to about 6 cm: judged by the NEES.
-    assert np.mean(np.array(errors) <= 0.15) >= 0.9, f"errors {np.round(errors, 2)}"
+    assert np.mean(np.array(errors) <= 0.1) >= 0.9, f"errors {np.round(errors, 2)}"
     assert 1.0 <= np.mean(nees) <= 4.0, f"mean NEES {np.mean(nees):.2f}"
     assert np.mean(np.array(nees) > 9.21) <= 0.05  # the chi-square 99 % bound
 
