@@ -92,13 +92,13 @@ def find_contours(scan: Scan, config: Config) -> np.ndarray:
 
 
 @numba.njit(cache=True)
-def free_ends(r, beam, n_beams, bounds):
+def free_ends(r, beam, n_beams, bounds, clearance=0.0):
     """Which contour ends are free, shape (C, 2): seen past, not occluded.
 
     An end is free when the sensor sees past it: the next beam returns from
-    further away, or returns nothing. It is occluded when the next return
-    is nearer (something in front hides the rest of the surface), and so is
-    an end at the edge of the field of view.
+    more than `clearance` metres further away, or returns nothing. It is
+    occluded when the next return is nearer (something in front hides the
+    rest of the surface), and so is an end at the edge of the field of view.
     """
     free = np.zeros((bounds.shape[0], 2), dtype=np.bool_)
     for c in range(bounds.shape[0]):
@@ -112,7 +112,7 @@ def free_ends(r, beam, n_beams, bounds):
             if j < 0 or j >= r.shape[0] or beam[j] != b:
                 free[c, side] = True  # the next beam is a no-return
             else:
-                free[c, side] = r[j] > r[i]
+                free[c, side] = r[j] - r[i] > clearance
     return free
 
 

@@ -4,8 +4,9 @@ With ``Config(sparse_objects=True)`` a contour shorter than
 ``min_contour_points`` becomes a ``"circle"`` feature when it stands clear of
 everything behind it and is the size of a trunk:
 
-- the beams either side of it return from at least ``CLEARANCE`` further
-  away, or return nothing (not the edge of the field of view);
+- the beams either side of it return from more than ``CLEARANCE`` further
+  away, or return nothing (not the edge of the field of view; see
+  :func:`lidarfeat.contours.free_ends`);
 - the spacing ``s`` of its returns is at most ``MAX_SPACING``, so that it
   can be placed to about ``s / sqrt(12)``;
 - its apparent radius ``n s / 2`` (``n`` returns cover a width of about
@@ -37,14 +38,14 @@ import numba
 import numpy as np
 
 from .config import Config
-from .contours import contour_kernel
+from .contours import contour_kernel, free_ends
 from .features import Features
 from .noise import noise_kernel
 from .scan import Scan
 
 __all__ = ["sparse_circles", "CLEARANCE", "MAX_SPACING", "MIN_RADIUS"]
 
-#: The beams either side of a sparse object return from at least this many
+#: The beams either side of a sparse object return from more than this many
 #: metres further away (or nothing): it stands clear of its background.
 CLEARANCE = 1.0
 
@@ -96,20 +97,9 @@ def sparse_circles(scan: Scan, config: Config) -> Features:
 
 
 @numba.njit(cache=True)
-def _clear(r, beam, n_beams, i, step):
-    """Whether the beam next to return i (on side `step`) sees past it by ``CLEARANCE``."""
-    b = beam[i] + step
-    if b < 0 or b >= n_beams:
-        return False  # the edge of the field of view: the object may go on
-    j = i + step
-    if j < 0 or j >= r.shape[0] or beam[j] != b:
-        return True  # no return
-    return r[j] - r[i] >= CLEARANCE
-
-
-@numba.njit(cache=True)
 def sparse_kernel(r, angles, beam, n_beams, sigma, join_angle, join_min, min_contour_points):
     bounds = contour_kernel(r, angles, beam, join_angle, sigma, join_min, 2)
+    clear = free_ends(r, beam, n_beams, bounds, CLEARANCE)
     k = 0
     xy = np.empty((bounds.shape[0], 2))
     scale = np.empty(bounds.shape[0])
@@ -119,7 +109,7 @@ def sparse_kernel(r, angles, beam, n_beams, sigma, join_angle, join_min, min_con
         n = stop - start
         if n >= min_contour_points:
             continue
-        if not (_clear(r, beam, n_beams, start, -1) and _clear(r, beam, n_beams, stop - 1, 1)):
+        if not (clear[c, 0] and clear[c, 1]):
             continue
         cx, cy, mean_r = 0.0, 0.0, 0.0
         for i in range(start, stop):
