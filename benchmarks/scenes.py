@@ -23,7 +23,7 @@ import numpy as np
 
 import lidarfeat
 from lidarfeat import simulate
-from lidarfeat.evaluate.truth import truth_scores
+from lidarfeat.evaluate.truth import scan_truth, truth_scores
 
 SCENES = (("office", simulate.office_world, 0.01), ("park", simulate.park_world, 0.03))
 RESOLUTIONS_DEG = (0.5, 1.0)
@@ -35,21 +35,16 @@ def scores(make_world, noise, resolution, config):
     features, truths, corner_features, corner_truths = [], [], [], []
     for seed in range(3):
         world = make_world(seed)
-        corners, trunks = world.corners(), world.circles[:, :2]
         poses = simulate.free_poses(world, POSES, seed=seed + 100, clearance=0.8)
         for k, pose in enumerate(poses):
             scan = simulate.scan(world, pose, resolution=np.radians(resolution), noise=noise,
                                  rng=seed * 1000 + k)
             feats = lidarfeat.extract(scan, config)
-            visible = {"corner": simulate.to_sensor(simulate.visible_corners(world, scan), pose),
-                       "tree": simulate.to_sensor(simulate.visible_trees(world, scan)[:, :2],
-                                                  pose)}
             features.append(feats)
-            truths.append({**visible,
-                           "all": simulate.to_sensor(np.concatenate((corners, trunks)), pose)})
+            truths.append(scan_truth(world, scan, pose))
             corner_features.append(feats[feats.kind == "corner"])
-            corner_truths.append({"corner": visible["corner"],
-                                  "all": simulate.to_sensor(corners, pose)})
+            corner_truths.append({"corner": truths[-1]["corner"],
+                                  "all": simulate.to_sensor(world.corners(), pose)})
     return {"corner": truth_scores(features, truths, radius=0.05)["corner"],
             "tree": truth_scores(features, truths, radius=0.10)["tree"],
             "all": truth_scores(features, truths, radius=0.10),

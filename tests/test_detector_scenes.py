@@ -20,7 +20,7 @@ import pytest
 
 import lidarfeat
 from lidarfeat import simulate
-from lidarfeat.evaluate.truth import truth_scores
+from lidarfeat.evaluate.truth import scan_truth, truth_scores
 
 SCENES = {"office": (simulate.office_world, 0.01), "park": (simulate.park_world, 0.03)}
 RESOLUTIONS = (0.5, 1.0)
@@ -33,18 +33,14 @@ def scores(scene: str, resolution: float) -> dict:
     make_world, noise = SCENES[scene]
     world = make_world(0)
     rng = np.random.default_rng(3)
-    corners, trunks = world.corners(), world.circles[:, :2]
     features, truths, corner_truths = [], [], []
     for pose in simulate.free_poses(world, N_SCANS, seed=3):
         scan = simulate.scan(world, pose, resolution=np.radians(resolution), noise=noise,
                              rng=rng)
         features.append(lidarfeat.extract(scan))
-        visible = {"corner": simulate.to_sensor(simulate.visible_corners(world, scan), pose),
-                   "tree": simulate.to_sensor(simulate.visible_trees(world, scan)[:, :2], pose)}
-        everything = simulate.to_sensor(np.concatenate((corners, trunks)), pose)
-        truths.append({**visible, "all": everything})
-        corner_truths.append({"corner": visible["corner"],
-                              "all": simulate.to_sensor(corners, pose)})
+        truths.append(scan_truth(world, scan, pose))
+        corner_truths.append({"corner": truths[-1]["corner"],
+                              "all": simulate.to_sensor(world.corners(), pose)})
     return {
         "corner": truth_scores(features, truths, radius=0.05)["corner"],
         "tree": truth_scores(features, truths, radius=0.10)["tree"],

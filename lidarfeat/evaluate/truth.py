@@ -20,7 +20,7 @@ from scipy.optimize import linear_sum_assignment
 from .. import simulate
 from ..features import Features
 
-__all__ = ["match_points", "truth_scores", "simulated_truth", "demo_scenes",
+__all__ = ["match_points", "truth_scores", "scan_truth", "simulated_truth", "demo_scenes",
            "evaluate_truth", "MATCH_RADIUS", "CLASSES", "DEMO_REGIONS"]
 
 #: Distance (metres) within which a feature counts as finding a truth point.
@@ -144,6 +144,32 @@ def truth_scores(features, truths, radius: float = MATCH_RADIUS) -> dict:
     return out
 
 
+def scan_truth(world, scan, pose) -> dict:
+    """The truth a simulated `scan` of `world` from `pose` can show, in its sensor frame.
+
+    Returns
+    -------
+    dict
+        ``"corner"`` (C, 2) and ``"tree"`` (K, 2): the corners and trunk
+        centres the scan shows (:func:`lidarfeat.simulate.visible_corners`,
+        :func:`~lidarfeat.simulate.visible_trees`); ``"all"``: every corner
+        and trunk centre of the world.
+
+    Examples
+    --------
+    >>> from lidarfeat import simulate
+    >>> world = simulate.office_world(0)
+    >>> pose = simulate.free_poses(world, 1, seed=0)[0]
+    >>> truth = scan_truth(world, simulate.scan(world, pose), pose)
+    >>> sorted(truth), len(truth["all"]) == len(world.corners()) + len(world.circles)
+    (['all', 'corner', 'tree'], True)
+    """
+    everything = np.concatenate((world.corners(), world.circles[:, :2]))
+    return {"corner": simulate.to_sensor(simulate.visible_corners(world, scan), pose),
+            "tree": simulate.to_sensor(simulate.visible_trees(world, scan)[:, :2], pose),
+            "all": simulate.to_sensor(everything, pose)}
+
+
 def simulated_truth(world=None, poses=None, *, n_scans: int = 60, seed: int = 0,
                     resolution: float = np.radians(1.0), noise: float = 0.01,
                     range_max: float = 30.0):
@@ -178,14 +204,11 @@ def simulated_truth(world=None, poses=None, *, n_scans: int = 60, seed: int = 0,
     if poses is None:
         poses = simulate.free_poses(world, n_scans, seed=seed)
     rng = np.random.default_rng(seed)
-    everything = np.concatenate((world.corners(), world.circles[:, :2]))
     scans, truths = [], []
     for pose in np.asarray(poses, dtype=np.float64).reshape(-1, 3):
         sc = simulate.scan(world, pose, resolution=resolution, noise=noise,
                            range_max=range_max, rng=rng)
-        truths.append({"corner": simulate.to_sensor(simulate.visible_corners(world, sc), pose),
-                       "tree": simulate.to_sensor(simulate.visible_trees(world, sc)[:, :2], pose),
-                       "all": simulate.to_sensor(everything, pose)})
+        truths.append(scan_truth(world, sc, pose))
         scans.append(sc)
     return scans, truths
 
