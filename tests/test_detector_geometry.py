@@ -198,8 +198,8 @@ def test_far_trunks_of_two_or_three_returns_are_circles_with_sparse_objects():
         if not 2 <= len(scan.ranges) <= 3:
             continue
         by_default += len(lidarfeat.extract(scan, lidarfeat.Config(sigma_r=0.03)))
-        for xy, cov, kind in zip(*(lambda f: (f.xy, f.cov, f.kind))(
-                lidarfeat.extract(scan, sparse))):
+        feats = lidarfeat.extract(scan, sparse)
+        for xy, cov, kind in zip(feats.xy, feats.cov, feats.kind):
             assert kind == "circle"
             e = xy - centre
             errors.append(np.linalg.norm(e))
@@ -286,7 +286,7 @@ def test_only_survivors_suppress():
 def test_a_concave_corner_never_gives_a_circle():
     # Smoothing rounds the inside of a room's corner into a short arc, and
     # a 0.2 m window on it fits a circle whose centre lies in front of the
-    # returns; with nothing else to silence it, it became a feature in 5 of
+    # returns; with nothing else to silence it, 9 such circles appeared in
     # these 200 scans.
     rng = np.random.default_rng(0)
     circles = []

@@ -77,8 +77,9 @@ def test_corner_rmse(scene, resolution):
     s = scores(scene, resolution)["corners only"]
     assert s["matched"] >= 5  # the park has but one building
     # The target is 3 cm. The park's building corners, 10-22 m away under 3
-    # cm noise, reach 1.9-4.4 cm over 5-10 corners on this world, about what
-    # four returns per arm allow at 1 degree (docs/tuning.md): held at 4.5 cm.
+    # cm noise, reach 1.9-4.4 cm over 5-10 corners on this world: the worst
+    # have one face seen at a grazing angle by three returns or fewer
+    # (docs/tuning.md). Held at 4.5 cm.
     limit = 0.045 if scene == "park" else 0.03
     assert s["rmse_m"] <= limit, (
         f"corner RMSE {100 * s['rmse_m']:.2f} cm over {s['matched']} corners")

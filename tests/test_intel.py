@@ -7,10 +7,8 @@ little without the density beside it (a detector firing everywhere repeats
 trivially), so both are checked, and the lift over chance beside them.
 
 The issue's targets are 0.80 (k=1) and 0.65 (k=5) at 5 or more features per
-scan. The detector meets k=5 but not yet k=1 nor the density (measured
-0.778 / 0.717 at 4.85 features per scan, lift 2.7; see docs/tuning.md), so
-k=1 and the density are held here at what it reaches, as a guard against
-regressions, not as the target; the guard is raised as the detector improves.
+scan, and they are what this file holds the detector to (measured 0.801 /
+0.740 at 5.47 features per scan, lift 2.5; see docs/tuning.md).
 """
 
 import numpy as np
