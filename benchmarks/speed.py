@@ -64,8 +64,9 @@ def pin_to_one_core() -> str:
     return f"pinned to core {core}"
 
 
-def time_scans(scans, config, repeats: int) -> np.ndarray:
-    """Median over `repeats` of the seconds ``extract`` takes on each scan."""
+def time_scans(scans, config, repeats: int, extract=None) -> np.ndarray:
+    """Median over `repeats` of the seconds `extract` (``lidarfeat.extract``) takes on each scan."""
+    extract = lidarfeat.extract if extract is None else extract
     out = np.empty((len(scans), repeats))
     # A collection pause inside one timed call would be charged to that scan.
     gc.disable()
@@ -73,7 +74,7 @@ def time_scans(scans, config, repeats: int) -> np.ndarray:
         for i, scan in enumerate(scans):
             for r in range(repeats):
                 start = time.perf_counter()
-                lidarfeat.extract(scan, config)
+                extract(scan, config)
                 out[i, r] = time.perf_counter() - start
     finally:
         gc.enable()

@@ -15,25 +15,26 @@ Run::
 
 from __future__ import annotations
 
-import argparse
-import importlib
-import io
-import os
-import subprocess
-import sys
-import tarfile
-import tempfile
-import time
-from pathlib import Path
+# First: speed.py sets the thread pools to one thread before numpy and
+# numba are imported, and times scans the same way here.
+from speed import ROOT, pin_to_one_core, time_scans  # isort: skip
 
-import numpy as np
+import argparse  # noqa: E402
+import importlib  # noqa: E402
+import io  # noqa: E402
+import os  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import tarfile  # noqa: E402
+import tempfile  # noqa: E402
+from pathlib import Path  # noqa: E402
 
-REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO))
+import numpy as np  # noqa: E402
 
 import lidarfeat  # noqa: E402
 import lidarfeat.datasets  # noqa: E402
 
+REPO = ROOT
 REPEATS = 5
 
 
@@ -50,15 +51,6 @@ def base_package(rev: str, folder: Path):
     return module
 
 
-def timed(extract, scan) -> float:
-    times = []
-    for _ in range(REPEATS):
-        start = time.perf_counter()
-        extract(scan)
-        times.append(time.perf_counter() - start)
-    return float(np.median(times))
-
-
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--base", default="HEAD~1", help="git revision to compare with")
@@ -71,8 +63,7 @@ def main(argv=None) -> int:
     if not path.is_file():
         print(f"speed_ab: no log at {path}", file=sys.stderr)
         return 2
-    if hasattr(os, "sched_setaffinity"):
-        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+    pinned = pin_to_one_core()
     with tempfile.TemporaryDirectory() as tmp:
         try:
             base = base_package(args.base, Path(tmp))
@@ -87,12 +78,12 @@ def main(argv=None) -> int:
             base.extract(scan_base)
         t_new, t_base, same = [], [], 0
         for scan_new, scan_base in zip(new_scans, base_scans):
-            t_base.append(timed(base.extract, scan_base))
-            t_new.append(timed(lidarfeat.extract, scan_new))
+            t_base.append(time_scans([scan_base], None, REPEATS, base.extract)[0])
+            t_new.append(time_scans([scan_new], None, REPEATS, lidarfeat.extract)[0])
             a, b = base.extract(scan_base), lidarfeat.extract(scan_new)
             same += bool(np.array_equal(a.xy, b.xy) and np.array_equal(a.cov, b.cov))
     t_new, t_base = np.array(t_new) * 1e6, np.array(t_base) * 1e6
-    print(f"{args.log}: {len(t_new)} scans, median of {REPEATS} runs per scan, one core")
+    print(f"{args.log}: {len(t_new)} scans, median of {REPEATS} runs per scan, {pinned}")
     print(f"  base {args.base:>12}  median {np.median(t_base):7.1f} us")
     print(f"  this checkout       median {np.median(t_new):7.1f} us")
     print(f"  ratio of medians {np.median(t_new) / np.median(t_base):.3f}, "
