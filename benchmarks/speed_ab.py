@@ -40,11 +40,15 @@ REPEATS = 5
 
 def base_package(rev: str, folder: Path):
     """The ``lidarfeat`` package of git revision `rev`, imported as ``lidarfeat_base``."""
-    archive = subprocess.run(["git", "-C", str(REPO), "archive", rev, "lidarfeat"],
+    # Revisions before the move to the src/ layout keep the package at the top.
+    listed = subprocess.run(["git", "-C", str(REPO), "ls-tree", "--name-only", rev, "src/"],
+                            check=True, capture_output=True, text=True).stdout.split()
+    package = "src/lidarfeat" if "src/lidarfeat" in listed else "lidarfeat"
+    archive = subprocess.run(["git", "-C", str(REPO), "archive", rev, package],
                              check=True, capture_output=True).stdout
     with tarfile.open(fileobj=io.BytesIO(archive)) as tar:
         tar.extractall(folder, filter="data")
-    (folder / "lidarfeat").rename(folder / "lidarfeat_base")
+    (folder / package).rename(folder / "lidarfeat_base")
     sys.path.insert(0, str(folder))
     module = importlib.import_module("lidarfeat_base")
     importlib.import_module("lidarfeat_base.datasets")

@@ -76,7 +76,5 @@ def test_an_unknown_figure_format_is_an_error(tmp_path, capsys):
 @pytest.mark.parametrize("option", [["--scans", "0"], ["--resolution", "-1"],
                                     ["--noise", "nan"], ["--scans", "many"]])
 def test_bad_arguments_exit_with_status_2(option, capsys):
-    with pytest.raises(SystemExit) as info:
-        main(["demo", *option])
-    assert info.value.code == 2
+    assert main(["demo", *option]) == 2
     assert "error" in capsys.readouterr().err

@@ -241,7 +241,7 @@ def test_sigterm_mid_run_leaves_no_output(tmp_path):
     out = tmp_path / "f.csv"
     out.write_text("old\n")
     repo = Path(__file__).resolve().parents[1]
-    path = os.pathsep.join(filter(None, [str(repo), os.environ.get("PYTHONPATH")]))
+    path = os.pathsep.join(filter(None, [str(repo / "src"), os.environ.get("PYTHONPATH")]))
     env = {**os.environ, "PYTHONPATH": path}
     proc = subprocess.Popen(
         [sys.executable, "-c", "import sys; from lidarfeat.cli import main; sys.exit(main())",

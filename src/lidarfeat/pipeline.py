@@ -12,6 +12,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from . import _compile_notice  # noqa: F401  (before any kernel is compiled)
 from .config import Config
 from .contours import contour_kernel, free_ends
 from .covariance import covariance_kernel

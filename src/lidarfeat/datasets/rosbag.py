@@ -14,6 +14,7 @@ from typing import Iterator
 
 import numpy as np
 
+from .._extras import require
 from ..scan import Scan
 from .base import Dataset, FormatError, check_ranges
 
@@ -23,12 +24,8 @@ LASER_SCAN = "sensor_msgs/msg/LaserScan"
 
 
 def _rosbags():
-    try:
-        from rosbags.highlevel import AnyReader, AnyReaderError
-    except ImportError:
-        raise ImportError("reading ROS bags needs the rosbags package: "
-                          "pip install 'lidarfeat[bags]' (or pip install rosbags)") from None
-    return AnyReader, AnyReaderError
+    highlevel = require("rosbags.highlevel", "bags", "reading ROS bags")
+    return highlevel.AnyReader, highlevel.AnyReaderError
 
 
 def _bag_path(path: Path) -> Path:

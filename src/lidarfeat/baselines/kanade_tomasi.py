@@ -23,8 +23,8 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
-from skimage.feature import corner_shi_tomasi, corner_subpix
 
+from .._extras import require
 from ..features import Features
 from ..scan import Scan
 from .segmentation import breakpoint_segments
@@ -112,6 +112,10 @@ def splat(uv: np.ndarray, weight: np.ndarray, shape) -> np.ndarray:
     return img
 
 
+def _skimage_feature():
+    return require("skimage.feature", "eval", "the Kanade-Tomasi baseline")
+
+
 def _ideal_response(blur: float, sigma: float) -> float:
     """Peak response of a drawn right-angle corner, the unit of `min_response`."""
     arm = int(np.ceil(8 * (blur + sigma))) + 2
@@ -119,7 +123,8 @@ def _ideal_response(blur: float, sigma: float) -> float:
     img = np.zeros((size, size))
     img[arm, arm:] = 1.0
     img[arm:, arm] = 1.0
-    return float(corner_shi_tomasi(ndimage.gaussian_filter(img, blur), sigma).max())
+    response = _skimage_feature().corner_shi_tomasi(ndimage.gaussian_filter(img, blur), sigma)
+    return float(response.max())
 
 
 def _radius(sigma: float) -> int:
@@ -219,7 +224,7 @@ class KanadeTomasiDetector:
             mine = keep[owner[keep] == t]
             k = mine - first[t]
             at = np.column_stack((rows[k], cols[k])).astype(np.float64)
-            refined = corner_subpix(img, np.column_stack((rows[k], cols[k])),
+            refined = _skimage_feature().corner_subpix(img, np.column_stack((rows[k], cols[k])),
                                     window_size=self._window)
             # NaN where Förstner cannot classify the point: keep the peak there.
             good = np.all(np.isfinite(refined), axis=1)
@@ -242,7 +247,7 @@ class KanadeTomasiDetector:
             near = np.all(np.abs(cell - tile) <= 1, axis=1)
             img = ndimage.gaussian_filter(splat(uv[near] - origin, weight[near], (size, size)),
                                           self.blur)
-            response = corner_shi_tomasi(img, self.sigma) / self._unit
+            response = _skimage_feature().corner_shi_tomasi(img, self.sigma) / self._unit
             peak = ((response == ndimage.maximum_filter(response, 2 * self._peak_radius + 1))
                     & (response >= self.min_response))
             peak[:m] = peak[-m:] = False

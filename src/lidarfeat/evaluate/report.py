@@ -8,12 +8,11 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from ..writers import atomic_file
 from .repeatability import epsilon_key
 
 __all__ = ["write_json", "write_text", "save_figure", "format_table", "plot_repeatability",
@@ -23,35 +22,10 @@ __all__ = ["write_json", "write_text", "save_figure", "format_table", "plot_repe
 HEADLINE_EPSILON = 0.3
 
 
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-def _atomic(path, write) -> None:
-    path = Path(path)
-    folder = path.resolve().parent
-    if not folder.is_dir():
-        raise ValueError(f"{path}: output folder {folder} does not exist")
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        write(tmp)
-        # mkstemp makes the file private; the result should be like any other file.
-        os.chmod(tmp, 0o666 & ~_umask())
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
-
-
 def write_text(path, text: str) -> None:
     """Write `text` to `path` atomically (UTF-8)."""
-    def write(tmp):
-        with open(tmp, "w", encoding="utf-8") as f:
-            f.write(text)
-    _atomic(path, write)
+    with atomic_file(path) as f:
+        f.write(text.encode("utf-8"))
 
 
 def write_json(path, result: dict) -> None:
@@ -83,7 +57,8 @@ def _clean(value):
 def save_figure(fig, path, dpi: int = 100) -> None:
     """Save a matplotlib figure atomically, in the format of `path`'s extension."""
     fmt = Path(path).suffix.lstrip(".") or "png"
-    _atomic(path, lambda tmp: fig.savefig(tmp, format=fmt, dpi=dpi, bbox_inches="tight"))
+    with atomic_file(path) as f:
+        fig.savefig(f, format=fmt, dpi=dpi, bbox_inches="tight")
 
 
 def _cell(value, fmt: str) -> str:

@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ._extras import require
 from .features import Features
 
 __all__ = ["COLUMNS", "WRITERS", "CsvWriter", "JsonlWriter", "NpzWriter", "ParquetWriter",
@@ -177,13 +178,8 @@ class ParquetWriter(FeatureWriter):
 
     @staticmethod
     def _pyarrow():
-        try:
-            import pyarrow
-            import pyarrow.parquet
-        except ImportError:
-            raise ImportError("writing Parquet needs pyarrow: pip install 'lidarfeat[parquet]' "
-                              "(or pip install pyarrow)") from None
-        return pyarrow
+        require("pyarrow.parquet", "parquet", "writing Parquet")
+        return require("pyarrow", "parquet", "writing Parquet")
 
     def __init__(self, file):
         super().__init__(file)
@@ -310,6 +306,12 @@ def writer_for(path) -> type[FeatureWriter]:
                          f"{', '.join(WRITERS)}") from None
 
 
+#: Temporary files being written by :func:`atomic_file`, and the files it
+#: has completed: what an interrupt must remove, and what it may report.
+PARTIAL: set[str] = set()
+WRITTEN: list[str] = []
+
+
 @contextmanager
 def atomic_file(path):
     """A binary file that appears at `path` only if the block completes.
@@ -317,7 +319,9 @@ def atomic_file(path):
     The data goes to a hidden temporary file in the same folder (so the
     final rename is atomic), is flushed to disk, then renamed over `path`.
     On any exception, KeyboardInterrupt included, the temporary file is
-    removed and `path` is left as it was.
+    removed and `path` is left as it was. While it is written, its name is
+    in :data:`PARTIAL`, so that a signal handler that ends the process at
+    once (:mod:`lidarfeat.cli.interrupts`) can remove it too.
 
     Examples
     --------
@@ -335,7 +339,11 @@ def atomic_file(path):
     (b'complete', ['out.bin'])
     """
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
+    folder = path.resolve().parent
+    if not folder.is_dir():
+        raise ValueError(f"{path}: output folder {folder} does not exist")
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{path.name}.", suffix=".part")
+    PARTIAL.add(tmp)
     try:
         with os.fdopen(fd, "wb") as f:
             yield f
@@ -344,13 +352,35 @@ def atomic_file(path):
         umask = os.umask(0)
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes it private; give it a normal file's mode
-        os.replace(tmp, path)
+        with _signals_held():
+            os.replace(tmp, path)
+            PARTIAL.discard(tmp)
+            WRITTEN.append(str(path))
     except BaseException:
         try:
             os.unlink(tmp)
         except FileNotFoundError:
             pass
         raise
+    finally:
+        PARTIAL.discard(tmp)
+
+
+@contextmanager
+def _signals_held():
+    """Hold Ctrl-C and SIGTERM back while the block runs (the main thread only)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    held = {signal.SIGINT, signal.SIGTERM}
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 
 @contextmanager

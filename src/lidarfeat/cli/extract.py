@@ -11,7 +11,6 @@ import signal
 import sys
 import time
 import tomllib
-from contextlib import contextmanager
 from pathlib import Path
 
 from .. import datasets, writers
@@ -103,14 +102,11 @@ def run(args) -> int:
     progress = _Progress(total, enabled=not args.quiet and sys.stderr.isatty())
     start = time.perf_counter()
     try:
-        with _terminate_as_exit() as check_terminated, \
-                writers.feature_output(args.output) as out:
+        with writers.feature_output(args.output) as out:
             scans = itertools.islice(enumerate(log), 0, None, args.every)
             for index, stamp, feats in _extract_all(scans, config, args.workers):
-                check_terminated()
                 out.write(index, stamp, feats)
                 progress.update()
-            check_terminated()
     except BrokenPipeError:
         # The reader of standard output went away (e.g. ``| head``): stop quietly,
         # and keep Python from failing again when it flushes stdout at exit.
@@ -124,10 +120,6 @@ def run(args) -> int:
         progress.close()
         print(f"lidarfeat: error: {exc}", file=sys.stderr)
         return 1
-    except KeyboardInterrupt:
-        progress.close()
-        print("lidarfeat: interrupted; no output written", file=sys.stderr)
-        return 130
     progress.close()
     _report_skipped(log)
     if not args.quiet:
@@ -168,8 +160,8 @@ _worker_config = None
 def _init_worker(config) -> None:
     global _worker_config
     _worker_config = config
-    # The parent handles Ctrl-C and tears the pool down (with SIGTERM, which
-    # must not run the parent's handler inherited through fork).
+    # The parent alone handles Ctrl-C and SIGTERM (lidarfeat.cli.interrupts):
+    # it kills the workers, which must not run the handler inherited through fork.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
@@ -221,35 +213,6 @@ def _extract_all(scans, config, workers: int):
                 yield from _unpack(pending.popleft().get())
         while pending:
             yield from _unpack(pending.popleft().get())
-
-
-@contextmanager
-def _terminate_as_exit():
-    """Turn SIGTERM into KeyboardInterrupt at the next scan, so that partial output is cleaned up.
-
-    Yields a function to call between scans. The handler only takes note: an
-    exception raised wherever the signal lands (inside numba loading its
-    compiled kernels, or inside the worker pool's bookkeeping) can leave
-    them half-done, and the interpreter crashing at exit.
-    """
-    received = []
-
-    def handler(signum, frame):
-        received.append(signum)
-
-    def check():
-        if received:
-            raise KeyboardInterrupt
-
-    try:
-        previous = signal.signal(signal.SIGTERM, handler)
-    except ValueError:  # not the main thread: leave signals alone
-        yield check
-        return
-    try:
-        yield check
-    finally:
-        signal.signal(signal.SIGTERM, previous)
 
 
 class _Progress:

@@ -1,0 +1,73 @@
+"""The ``lidarfeat`` command line: one sub-command per module in this package.
+
+This module imports nothing slow, so that :func:`main` has its interrupt
+handler (:mod:`.interrupts`) in place before numba and matplotlib load:
+Ctrl-C at any moment ends the command with one line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+from .interrupts import handled
+
+__all__ = ["main"]
+
+#: Sub-command modules, in the order ``--help`` lists them.
+_COMMANDS = ("demo", "extract", "evaluate")
+
+
+def main(argv=None) -> int:
+    """Run the ``lidarfeat`` command line; returns the exit status.
+
+    0 on success, 1 when the work failed, 2 on bad input or a missing
+    optional dependency, 130 when interrupted. Set ``LIDARFEAT_DEBUG=1``
+    to see the traceback of an unexpected error.
+
+    Examples
+    --------
+    >>> main(["--version"])  # doctest: +ELLIPSIS
+    lidarfeat ...
+    0
+    """
+    with handled():
+        return _main(argv)
+
+
+def _main(argv) -> int:
+    import importlib
+
+    from .. import __version__
+    from .._extras import MissingExtra
+
+    parser = argparse.ArgumentParser(
+        prog="lidarfeat",
+        description="Stable, precisely located features in 2D LIDAR scans "
+        "(structure tensors of surface normals, Li & Olson 2011).",
+        epilog="Run 'lidarfeat COMMAND --help' for the options and examples of a command.")
+    parser.add_argument("--version", action="version", version=f"lidarfeat {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    for name in _COMMANDS:
+        importlib.import_module(f".{name}", __name__).add_parser(sub)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help, --version, or a usage error (status 2)
+        return int(exc.code or 0)
+    try:
+        return int(args.run(args) or 0)
+    except KeyboardInterrupt:  # raised by code, or where the signals are not ours
+        print("lidarfeat: interrupted; no output written", file=sys.stderr)
+        return 130
+    except MissingExtra as exc:
+        print(f"lidarfeat: error: {exc}", file=sys.stderr)
+        return 2
+    except Exception as exc:  # a bug: one line for the user, the traceback on request
+        if os.environ.get("LIDARFEAT_DEBUG"):
+            raise
+        print(f"lidarfeat: internal error: {type(exc).__name__}: {exc} "
+              "(set LIDARFEAT_DEBUG=1 for the traceback)", file=sys.stderr)
+        return 1
+

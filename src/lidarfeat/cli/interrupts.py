@@ -1,0 +1,71 @@
+"""Ctrl-C and SIGTERM: end the command at once, with one line, exit status 130 and no partial output.
+
+A signal can land anywhere: inside the import of numba, inside the
+compiler, inside a compiled kernel's call (where an exception raised by
+the handler comes out of numba as a ``SystemError``), or inside the worker
+pool's bookkeeping. Raising an exception there can leave that machinery
+half-done, so the handler raises nothing: it removes the temporary files
+of the outputs being written (:data:`lidarfeat.writers.PARTIAL`), stops
+the worker processes, prints one line and ends the process.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+from contextlib import contextmanager
+
+__all__ = ["EXIT_STATUS", "handled"]
+
+#: Exit status after an interrupt, as a shell reports Ctrl-C (128 + SIGINT).
+EXIT_STATUS = 130
+
+_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+#: Outputs completed before the current command started (lidarfeat.writers.WRITTEN).
+_written_before = 0
+
+
+def _handler(signum, frame) -> None:
+    writers = sys.modules.get("lidarfeat.writers")
+    for path in list(writers.PARTIAL) if writers else ():
+        try:
+            os.unlink(path)
+        except OSError:
+            pass
+    multiprocessing = sys.modules.get("multiprocessing")
+    if multiprocessing is not None:
+        for child in multiprocessing.active_children():
+            child.kill()
+    written = writers.WRITTEN[_written_before:] if writers else []
+    message = (f"interrupted; wrote only {', '.join(written)}" if written
+               else "interrupted; no output written")
+    try:
+        sys.stdout.flush()
+    except Exception:  # a closed or broken pipe: nothing more to say there
+        pass
+    os.write(2, f"lidarfeat: {message}\n".encode())
+    os._exit(EXIT_STATUS)
+
+
+@contextmanager
+def handled():
+    """Install the handler for the block (main thread only), then restore the previous ones.
+
+    Forked worker processes inherit it: they must set their own
+    (:func:`lidarfeat.cli.extract` ignores SIGINT there and restores SIGTERM's
+    default, so that the parent alone decides).
+    """
+    global _written_before
+    writers = sys.modules.get("lidarfeat.writers")
+    _written_before = len(writers.WRITTEN) if writers else 0
+    try:
+        previous = [signal.signal(s, _handler) for s in _SIGNALS]
+    except ValueError:  # not the main thread: signals are not ours to handle
+        yield
+        return
+    try:
+        yield
+    finally:
+        for s, handler in zip(_SIGNALS, previous):
+            signal.signal(s, handler)
