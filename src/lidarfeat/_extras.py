@@ -6,6 +6,9 @@ import importlib
 
 __all__ = ["MissingExtra", "require"]
 
+#: Module name -> the name it is installed by, where they differ.
+_DISTRIBUTIONS = {"skimage": "scikit-image"}
+
 
 class MissingExtra(ImportError):
     """An optional dependency is not installed; the message says which extra brings it."""
@@ -36,5 +39,6 @@ def require(module: str, extra: str, purpose: str):
         return importlib.import_module(module)
     except ImportError:
         package = module.split(".", 1)[0]
+        package = _DISTRIBUTIONS.get(package, package)
         raise MissingExtra(f"{purpose} needs {package}: "
                            f"pip install 'lidarfeat[{extra}]'") from None
