@@ -3,6 +3,14 @@
 Read through the ``rosbags`` library, an optional dependency
 (``pip install lidarfeat[bags]``), imported only when a bag is opened.
 Messages are deserialised one at a time, so memory stays flat.
+
+ROS 2 bags written before Iron (Foxy, Galactic, Humble) store no message
+definitions: their types come from the message definitions of a ROS
+distribution (``ros_distro``, default Humble for ROS 2 and Noetic for
+ROS 1); definitions that a bag stores win. Some scanners publish one
+sweep as several LaserScan messages whose angle ranges tile it (a Pilz
+PSENscan sends a 275 degree sweep as six): consecutive such fragments are
+merged into one scan (``merge_fragments="auto"``).
 """
 
 from __future__ import annotations
@@ -10,7 +18,7 @@ from __future__ import annotations
 import math
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Iterator
+from typing import Iterator, NamedTuple
 
 import numpy as np
 
@@ -18,14 +26,25 @@ from .._extras import require
 from ..scan import Scan
 from .base import Dataset, FormatError, check_ranges
 
-__all__ = ["RosBag", "LASER_SCAN"]
+__all__ = ["RosBag", "LASER_SCAN", "ROS1_DISTROS", "ROS2_DISTROS"]
 
 LASER_SCAN = "sensor_msgs/msg/LaserScan"
 
+#: Distributions whose message definitions can stand in for those a bag
+#: lacks, the default first.
+ROS1_DISTROS = ("noetic",)
+ROS2_DISTROS = ("humble", "foxy", "galactic", "iron", "jazzy", "kilted")
+
+#: A fragment joins the sweep before it when it starts this many beams
+#: (or fewer) from where that ended, at the same angle increment.
+FRAGMENT_TOLERANCE = 0.5
+#: Longest time (s) between the first and the last fragment of a sweep
+#: when the messages do not state their scan time.
+FRAGMENT_PERIOD = 0.5
+
 
 def _rosbags():
-    highlevel = require("rosbags.highlevel", "bags", "reading ROS bags")
-    return highlevel.AnyReader, highlevel.AnyReaderError
+    return require("rosbags.highlevel", "bags", "reading ROS bags")
 
 
 def _bag_path(path: Path) -> Path:
@@ -33,6 +52,36 @@ def _bag_path(path: Path) -> Path:
     if path.suffix in (".db3", ".mcap") and (path.parent / "metadata.yaml").exists():
         return path.parent
     return path
+
+
+class _Piece(NamedTuple):
+    """One LaserScan message, checked: ranges with no-returns as NaN, bearings increasing."""
+
+    ranges: np.ndarray
+    angle_min: float
+    increment: float
+    range_max: float
+    stamp: float
+    period: float
+
+    @property
+    def angle_end(self) -> float:
+        """Bearing of the beam after the last one."""
+        return self.angle_min + len(self.ranges) * self.increment
+
+    def continued_by(self, other: "_Piece", first: "_Piece") -> bool:
+        """Whether `other` is the next fragment of the sweep that `first` began and self ends."""
+        same_step = abs(other.increment - self.increment) <= 1e-6 * self.increment
+        adjacent = abs(other.angle_min - self.angle_end) <= FRAGMENT_TOLERANCE * self.increment
+        span = other.angle_end - first.angle_min
+        return (same_step and adjacent and span <= 2 * math.pi + self.increment
+                and 0 <= other.stamp - first.stamp <= first.period)
+
+
+def _merge(pieces: list) -> _Piece:
+    first = pieces[0]
+    return first._replace(ranges=np.concatenate([p.ranges for p in pieces]),
+                          range_max=max(p.range_max for p in pieces))
 
 
 class RosBag(Dataset):
@@ -48,6 +97,15 @@ class RosBag(Dataset):
         them if there are several).
     stamp : {"header", "bag"}, default "header"
         Scan time from the message header, or the time the bag recorded it.
+    ros_distro : str, optional
+        Distribution whose message definitions read a bag that stores none:
+        one of :data:`ROS2_DISTROS` for a ROS 2 bag (default ``"humble"``),
+        of :data:`ROS1_DISTROS` for a ROS 1 bag (default ``"noetic"``).
+    merge_fragments : {"auto", "off"}, default "auto"
+        ``"auto"`` merges consecutive messages whose angle ranges tile one
+        sweep (the next starts one increment after the last ended, at the
+        same increment, within one scan period, at most a full turn) into
+        one scan; ``"off"`` makes every message a scan.
     skip_bad : bool, default False
         Skip messages that cannot be read (counted in :attr:`n_bad`).
 
@@ -55,11 +113,15 @@ class RosBag(Dataset):
     -----
     Each scan keeps the message's ``angle_min``, ``angle_increment``,
     ``range_min`` and ``range_max``; NaN and +-inf ranges are no-returns
-    (REP 117). A scan with a negative ``angle_increment`` (a sensor mounted
-    upside down) is reversed so that its bearings increase. Bags have no
-    reference poses here: ``pose`` and ``odometry`` are None. ``len()`` is
-    the message count of the topic from the bag's index.
-    Errors name the message by its index on the topic, from 0.
+    (REP 117), and so are readings below ``range_min`` (the error codes of
+    some drivers) or above ``range_max``. A scan with a negative
+    ``angle_increment`` (a sensor mounted upside down) is reversed so that
+    its bearings increase. Bags have no reference poses here: ``pose`` and
+    ``odometry`` are None. ``len()`` is the message count of the topic from
+    the bag's index, or, where fragments are merged, the number of sweeps
+    (which takes one pass over the messages, the first time it is asked).
+    Errors name the message by its index on the topic, from 0; any error
+    of the reader library becomes a :class:`FormatError` naming the file.
 
     Examples
     --------
@@ -88,23 +150,40 @@ class RosBag(Dataset):
     format = "rosbag"
 
     def __init__(self, path, *, topic: str | None = None, stamp: str = "header",
+                 ros_distro: str | None = None, merge_fragments: str = "auto",
                  skip_bad: bool = False):
         super().__init__(path, skip_bad=skip_bad)
         if stamp not in ("header", "bag"):
             raise ValueError(f"stamp must be 'header' or 'bag', got {stamp!r}")
+        if merge_fragments not in ("auto", "off"):
+            raise ValueError(f"merge_fragments must be 'auto' or 'off', got {merge_fragments!r}")
         self.stamp = stamp
+        self.merge = merge_fragments == "auto"
         self.bag = _bag_path(self.path)
+        self.ros2 = self.bag.suffix != ".bag"
+        distros = ROS2_DISTROS if self.ros2 else ROS1_DISTROS
+        self.ros_distro = distros[0] if ros_distro is None else str(ros_distro).lower()
+        if self.ros_distro not in distros:
+            raise ValueError(f"ros_distro {ros_distro!r} for a ROS {2 if self.ros2 else 1} "
+                             f"bag: use one of {', '.join(distros)}")
+        self._n_sweeps = None
         with self._reader() as reader:
             self.topic, self._n = self._choose_topic(reader, topic)
 
+    def _typestore(self):
+        typesys = require("rosbags.typesys", "bags", "reading ROS bags")
+        prefix = "ROS2_" if self.ros2 else "ROS1_"
+        return typesys.get_typestore(getattr(typesys.Stores, prefix + self.ros_distro.upper()))
+
     @contextmanager
     def _reader(self):
-        AnyReader, AnyReaderError = _rosbags()
+        highlevel = _rosbags()
         try:
-            reader = AnyReader([self.bag])
+            reader = highlevel.AnyReader([self.bag], default_typestore=self._typestore())
             reader.open()
-        except (AnyReaderError, OSError, ValueError, KeyError) as exc:
-            raise FormatError(self.path, None, f"cannot read as a ROS bag ({exc})") from None
+        except Exception as exc:  # noqa: BLE001: rosbags fails by any error, asserts included
+            raise FormatError(self.path, None, f"cannot read as a ROS bag ({_describe(exc)})") \
+                from None
         try:
             yield reader
         finally:
@@ -131,10 +210,40 @@ class RosBag(Dataset):
         return topic, scans[topic]
 
     def _count(self) -> int:
-        return self._n
+        if not self.merge:
+            return self._n
+        if self._n_sweeps is None:
+            self._n_sweeps = sum(1 for _ in self._sweeps())
+        return self._n_sweeps
 
     def _read(self) -> Iterator[Scan | FormatError]:
-        _, AnyReaderError = _rosbags()
+        for item in self._sweeps() if self.merge else self._pieces():
+            if isinstance(item, FormatError):
+                yield item
+                continue
+            ranges, angle_min, increment, range_max, stamp, _ = item
+            yield Scan.from_ranges(ranges, angle_min=angle_min, angle_increment=increment,
+                                   range_max=range_max, stamp=stamp)
+
+    def _sweeps(self) -> Iterator[_Piece | FormatError]:
+        """The messages with each run of fragments of one sweep merged."""
+        run: list = []
+        for item in self._pieces():
+            if isinstance(item, FormatError):
+                if run:
+                    yield _merge(run)
+                    run = []
+                yield item
+            elif run and run[-1].continued_by(item, run[0]):
+                run.append(item)
+            else:
+                if run:
+                    yield _merge(run)
+                run = [item]
+        if run:
+            yield _merge(run)
+
+    def _pieces(self) -> Iterator[_Piece | FormatError]:
         with self._reader() as reader:
             connections = [c for c in reader.connections
                            if c.topic == self.topic and c.msgtype == LASER_SCAN]
@@ -144,22 +253,20 @@ class RosBag(Dataset):
                 where = f"message {index} on {self.topic}"
                 try:
                     item = next(messages, None)
-                except (AnyReaderError, OSError, ValueError, KeyError, EOFError) as exc:
-                    yield FormatError(self.path, where, f"cannot read the bag ({exc})")
+                except Exception as exc:  # noqa: BLE001: damage the reader cannot step over
+                    yield FormatError(self.path, where, f"cannot read the bag ({_describe(exc)})")
                     return
                 if item is None:
                     return
                 connection, bag_time, raw = item
                 try:
-                    msg = reader.deserialize(raw, connection.msgtype)
-                    yield self._scan(msg, bag_time)
-                except (AnyReaderError, ValueError, IndexError, TypeError, AttributeError) as exc:
-                    # rosbags reports a damaged message by whichever error its decoder hits.
-                    yield FormatError(self.path, where, f"LaserScan: {exc}")
+                    yield self._piece(reader.deserialize(raw, connection.msgtype), bag_time)
+                except Exception as exc:  # noqa: BLE001: a damaged message, by any decoder error
+                    yield FormatError(self.path, where, f"LaserScan: {_describe(exc)}")
                 index += 1
 
-    def _scan(self, msg, bag_time: int) -> Scan:
-        ranges = np.asarray(msg.ranges, dtype=np.float64)
+    def _piece(self, msg, bag_time: int) -> _Piece:
+        ranges = np.array(msg.ranges, dtype=np.float64)
         check_ranges(ranges, "ranges")
         n = ranges.shape[0]
         if n == 0:
@@ -181,9 +288,24 @@ class RosBag(Dataset):
             range_max = math.inf
         # A driver reports its maximum as a valid reading; only beyond it is no return.
         range_max = math.nextafter(range_max, math.inf)
+        with np.errstate(invalid="ignore"):
+            ranges[ranges < range_min] = np.nan
         if self.stamp == "header":
             stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
         else:
             stamp = bag_time / 1e9
-        return Scan.from_ranges(ranges, angle_min=angle_min, angle_increment=increment,
-                                range_min=max(range_min, 0.0), range_max=range_max, stamp=stamp)
+        scan_time = float(msg.scan_time)
+        period = scan_time if math.isfinite(scan_time) and scan_time > 0 else FRAGMENT_PERIOD
+        return _Piece(ranges, angle_min, increment, range_max, stamp, period)
+
+
+def _describe(exc: Exception) -> str:
+    """An error of the reader library in a few words; a bare assertion says where it failed."""
+    text = str(exc).strip()
+    if text:
+        return text
+    frame = exc.__traceback__
+    while frame is not None and frame.tb_next is not None:
+        frame = frame.tb_next
+    where = f" in {frame.tb_frame.f_code.co_name}" if frame is not None else ""
+    return f"{type(exc).__name__}{where}: the file is damaged or of an unsupported version"
