@@ -197,3 +197,62 @@ def test_fragments_are_merged_only_when_they_tile(tmp_path):
                                  angle_min=-1.0 + i, increment=0.5)) for i in range(3)]
     (scan,) = ds.open(write_bag(tmp_path / "c", msgs))
     assert scan.n_beams == 6
+
+
+def _moving_robot_bag(path, odometry_on):
+    """A robot driving along x at 1 m/s and turning at 0.5 rad/s, its laser 0.2 m ahead."""
+    from rosbags.rosbag2 import Writer
+
+    T = ROS2.types
+    stamp = lambda t: T["builtin_interfaces/msg/Time"](sec=int(t), nanosec=int(round(t % 1 * 1e9)))
+    header = lambda t, frame: T["std_msgs/msg/Header"](stamp=stamp(t), frame_id=frame)
+    vec = T["geometry_msgs/msg/Vector3"]
+    quat = lambda th: T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=math.sin(th / 2),
+                                                       w=math.cos(th / 2))
+
+    def transform(t, parent, child, x, th):
+        return T["geometry_msgs/msg/TransformStamped"](
+            header=header(t, parent), child_frame_id=child,
+            transform=T["geometry_msgs/msg/Transform"](translation=vec(x=x, y=0.0, z=0.0),
+                                                       rotation=quat(th)))
+
+    tf_type, odom_type = "tf2_msgs/msg/TFMessage", "nav_msgs/msg/Odometry"
+    with Writer(path, version=9) as w:
+        scan_c = w.add_connection("/scan", LASER_SCAN, typestore=ROS2)
+        static_c = w.add_connection("/tf_static", tf_type, typestore=ROS2)
+        moving_c = w.add_connection(odometry_on, tf_type if odometry_on == "/tf" else odom_type,
+                                    typestore=ROS2)
+        w.write(static_c, 0, ROS2.serialize_cdr(
+            T[tf_type](transforms=[transform(0.0, "base_link", "laser", 0.2, 0.0)]), tf_type))
+        for k in range(21):  # odometry at 20 Hz over one second
+            t = 10.0 + 0.05 * k
+            x, th = t - 10.0, 0.5 * (t - 10.0)
+            if odometry_on == "/tf":
+                msg = T[tf_type](transforms=[transform(t, "odom", "base_link", x, th)])
+            else:
+                pose = T["geometry_msgs/msg/Pose"](
+                    position=T["geometry_msgs/msg/Point"](x=x, y=0.0, z=0.0), orientation=quat(th))
+                msg = T[odom_type](
+                    header=header(t, "odom"), child_frame_id="base_link",
+                    pose=T["geometry_msgs/msg/PoseWithCovariance"](pose=pose,
+                                                                   covariance=np.zeros(36)),
+                    twist=T["geometry_msgs/msg/TwistWithCovariance"](
+                        twist=T["geometry_msgs/msg/Twist"](linear=vec(x=1.0, y=0.0, z=0.0),
+                                                           angular=vec(x=0.0, y=0.0, z=0.5)),
+                        covariance=np.zeros(36)))
+            w.write(moving_c, int(t * 1e9), ROS2.serialize_cdr(msg, msg.__msgtype__))
+        for t in (10.0, 10.33, 10.5, 11.0, 12.0):
+            scan = laser_scan(ROS2, [1.0, 2.0, 3.0], sec=int(t), nanosec=int(round(t % 1 * 1e9)))
+            w.write(scan_c, int(t * 1e9), ROS2.serialize_cdr(scan, LASER_SCAN))
+    return path
+
+
+@pytest.mark.parametrize("odometry_on", ["/odom", "/tf"])
+def test_scan_poses_come_from_odometry_and_tf(tmp_path, odometry_on):
+    scans = list(ds.open(_moving_robot_bag(tmp_path / "robot", odometry_on)))
+    for scan, t in zip(scans[:4], (10.0, 10.33, 10.5, 11.0)):
+        x, th = t - 10.0, 0.5 * (t - 10.0)
+        want = [x + 0.2 * math.cos(th), 0.2 * math.sin(th), th]  # the laser, not the base
+        np.testing.assert_allclose(scan.odometry, want, atol=2e-3)
+        assert scan.pose is None
+    assert scans[4].odometry is None  # a second after the last odometry message

@@ -10,7 +10,10 @@ distribution (``ros_distro``, default Humble for ROS 2 and Noetic for
 ROS 1); definitions that a bag stores win. Some scanners publish one
 sweep as several LaserScan messages whose angle ranges tile it (a Pilz
 PSENscan sends a 275 degree sweep as six): consecutive such fragments are
-merged into one scan (``merge_fragments="auto"``).
+merged into one scan (``merge_fragments="auto"``). Where the bag holds
+``/tf``, ``/tf_static`` or ``nav_msgs/Odometry`` messages, each scan's
+``odometry`` is the pose of its laser frame in the root of the transform
+tree (:mod:`.tf`).
 """
 
 from __future__ import annotations
@@ -25,10 +28,14 @@ import numpy as np
 from .._extras import require
 from ..scan import Scan
 from .base import Dataset, FormatError, check_ranges
+from .tf import TransformTree, yaw
 
 __all__ = ["RosBag", "LASER_SCAN", "ROS1_DISTROS", "ROS2_DISTROS"]
 
 LASER_SCAN = "sensor_msgs/msg/LaserScan"
+ODOMETRY = "nav_msgs/msg/Odometry"
+#: Message types of transforms, ROS 2 / ROS 1 Noetic, and older ROS 1.
+TF_MESSAGES = ("tf2_msgs/msg/TFMessage", "tf/msg/tfMessage")
 
 #: Distributions whose message definitions can stand in for those a bag
 #: lacks, the default first.
@@ -63,6 +70,7 @@ class _Piece(NamedTuple):
     range_max: float
     stamp: float
     period: float
+    odometry: np.ndarray | None
 
     @property
     def angle_end(self) -> float:
@@ -116,8 +124,10 @@ class RosBag(Dataset):
     (REP 117), and so are readings below ``range_min`` (the error codes of
     some drivers) or above ``range_max``. A scan with a negative
     ``angle_increment`` (a sensor mounted upside down) is reversed so that
-    its bearings increase. Bags have no reference poses here: ``pose`` and
-    ``odometry`` are None. ``len()`` is the message count of the topic from
+    its bearings increase. Bags have no reference poses: ``pose`` is None;
+    ``odometry`` is the laser frame's pose in the root of the bag's
+    transform tree (``/tf``, ``/tf_static``, ``nav_msgs/Odometry``; see
+    :mod:`.tf`), None where the bag does not say. ``len()`` is the message count of the topic from
     the bag's index, or, where fragments are merged, the number of sweeps
     (which takes one pass over the messages, the first time it is asked).
     Errors name the message by its index on the topic, from 0; any error
@@ -221,9 +231,9 @@ class RosBag(Dataset):
             if isinstance(item, FormatError):
                 yield item
                 continue
-            ranges, angle_min, increment, range_max, stamp, _ = item
+            ranges, angle_min, increment, range_max, stamp, _, odometry = item
             yield Scan.from_ranges(ranges, angle_min=angle_min, angle_increment=increment,
-                                   range_max=range_max, stamp=stamp)
+                                   range_max=range_max, stamp=stamp, odometry=odometry)
 
     def _sweeps(self) -> Iterator[_Piece | FormatError]:
         """The messages with each run of fragments of one sweep merged."""
@@ -243,8 +253,36 @@ class RosBag(Dataset):
         if run:
             yield _merge(run)
 
+    def _transforms(self, reader) -> TransformTree:
+        """Every transform and odometry message of the bag, as one tree."""
+        tree = TransformTree()
+        tf = [c for c in reader.connections if c.msgtype in TF_MESSAGES]
+        odometry = [c for c in reader.connections if c.msgtype == ODOMETRY]
+        # (An empty list of connections would read every message.)
+        for connection, _, raw in reader.messages(connections=tf) if tf else ():
+            static = connection.topic.rstrip("/").endswith("tf_static")
+            for t in reader.deserialize(raw, connection.msgtype).transforms:
+                tr = t.transform
+                tree.add(t.header.frame_id, t.child_frame_id, _seconds(t.header.stamp),
+                         (tr.translation.x, tr.translation.y, yaw(tr.rotation)), static)
+        from_tf = tree.children()
+        for connection, _, raw in reader.messages(connections=odometry) if odometry else ():
+            msg = reader.deserialize(raw, connection.msgtype)
+            if msg.child_frame_id.lstrip("/") in from_tf:
+                continue  # /tf already says where the robot is
+            pose = msg.pose.pose
+            tree.add(msg.header.frame_id, msg.child_frame_id, _seconds(msg.header.stamp),
+                     (pose.position.x, pose.position.y, yaw(pose.orientation)))
+        return tree
+
     def _pieces(self) -> Iterator[_Piece | FormatError]:
         with self._reader() as reader:
+            try:
+                tree = self._transforms(reader)
+            except Exception as exc:  # noqa: BLE001: the poses are lost, the scans are not
+                yield FormatError(self.path, None, f"cannot read the transforms and odometry "
+                                  f"({_describe(exc)})")
+                tree = TransformTree()
             connections = [c for c in reader.connections
                            if c.topic == self.topic and c.msgtype == LASER_SCAN]
             messages = reader.messages(connections=connections)
@@ -260,12 +298,13 @@ class RosBag(Dataset):
                     return
                 connection, bag_time, raw = item
                 try:
-                    yield self._piece(reader.deserialize(raw, connection.msgtype), bag_time)
+                    yield self._piece(reader.deserialize(raw, connection.msgtype), bag_time,
+                                      tree)
                 except Exception as exc:  # noqa: BLE001: a damaged message, by any decoder error
                     yield FormatError(self.path, where, f"LaserScan: {_describe(exc)}")
                 index += 1
 
-    def _piece(self, msg, bag_time: int) -> _Piece:
+    def _piece(self, msg, bag_time: int, tree: TransformTree) -> _Piece:
         ranges = np.array(msg.ranges, dtype=np.float64)
         check_ranges(ranges, "ranges")
         n = ranges.shape[0]
@@ -290,13 +329,16 @@ class RosBag(Dataset):
         range_max = math.nextafter(range_max, math.inf)
         with np.errstate(invalid="ignore"):
             ranges[ranges < range_min] = np.nan
-        if self.stamp == "header":
-            stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
-        else:
-            stamp = bag_time / 1e9
+        header_stamp = _seconds(msg.header.stamp)
+        stamp = header_stamp if self.stamp == "header" else bag_time / 1e9
         scan_time = float(msg.scan_time)
         period = scan_time if math.isfinite(scan_time) and scan_time > 0 else FRAGMENT_PERIOD
-        return _Piece(ranges, angle_min, increment, range_max, stamp, period)
+        odometry = tree.pose(msg.header.frame_id, header_stamp) if tree else None
+        return _Piece(ranges, angle_min, increment, range_max, stamp, period, odometry)
+
+
+def _seconds(stamp) -> float:
+    return stamp.sec + 1e-9 * stamp.nanosec
 
 
 def _describe(exc: Exception) -> str:
