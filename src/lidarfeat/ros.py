@@ -1,0 +1,183 @@
+"""Features as ROS messages: a ``MarkerArray`` for RViz and Foxglove, a ``PointCloud2`` for programs.
+
+The builders need no ROS installation: they take a ``make(type_name,
+**fields)`` callable that builds a message, so that the same code serves
+the message classes of rclpy or rospy (whose constructors fill the fields
+left out) and those of the ``rosbags`` library (:func:`rosbags_maker`,
+which fills them from the distribution's message definitions), with which
+:mod:`lidarfeat.writers` writes feature bags.
+
+``PointCloud2`` fields, all float32, in this order: ``x, y`` (metres, the
+scan's frame), ``scale`` (window radius, m), ``strength``, ``kind``
+(:data:`KIND_CODES`: 0 corner, 1 circle), ``cov_xx, cov_xy, cov_yy`` (m^2).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ._extras import require
+from .features import Features
+
+__all__ = ["CLOUD_FIELDS", "ELLIPSE_SIGMA", "KIND_CODES", "MARKER_NAMESPACE", "feature_cloud",
+           "feature_markers", "rosbags_maker"]
+
+#: Numeric code of each kind in the point cloud's ``kind`` field.
+KIND_CODES = {"corner": 0, "circle": 1}
+CLOUD_FIELDS = ("x", "y", "scale", "strength", "kind", "cov_xx", "cov_xy", "cov_yy")
+#: The covariance ellipses are drawn at this many standard deviations.
+ELLIPSE_SIGMA = 3.0
+MARKER_NAMESPACE = "lidarfeat"
+#: RGBA of each kind's markers (the colours of the project's figures).
+_COLOURS = {"corner": (0.84, 0.15, 0.16, 1.0), "circle": (0.17, 0.63, 0.17, 1.0)}
+_OTHER = (0.5, 0.5, 0.5, 1.0)
+#: A sphere's diameter is this fraction of its feature's scale (window radius).
+_SPHERE = 0.25
+_ELLIPSE_POINTS = 36
+# visualization_msgs/Marker constants (identical in ROS 1 and ROS 2).
+_SPHERE_TYPE, _LINE_STRIP, _ADD, _DELETEALL = 2, 4, 0, 3
+_FLOAT32 = 7  # sensor_msgs/PointField.FLOAT32
+
+
+def feature_markers(features: Features, header, make):
+    """A ``visualization_msgs/MarkerArray`` of `features`: a sphere and a covariance ellipse each.
+
+    The array starts with a DELETEALL marker, so that a viewer drops the
+    previous scan's markers; then, per feature, a sphere (diameter a quarter
+    of its scale, coloured by kind: corners red, circles green) and a line
+    strip of its :data:`ELLIPSE_SIGMA`-sigma position ellipse.
+
+    Parameters
+    ----------
+    features : Features
+        In the frame named by `header`.
+    header : std_msgs/Header message
+        Stamp and ``frame_id`` of the scan (the header of its LaserScan).
+    make : callable
+        ``make(type_name, **fields)`` returns a message of ROS type
+        `type_name` (``"visualization_msgs/msg/Marker"``, ...).
+
+    Examples
+    --------
+    >>> make = rosbags_maker("humble")
+    >>> header = make("std_msgs/msg/Header", frame_id="laser")
+    >>> array = feature_markers(Features.from_xy([[1.0, 2.0]], kind="corner"), header, make)
+    >>> [(m.ns, m.type, m.action) for m in array.markers]  # DELETEALL, SPHERE, LINE_STRIP
+    [('lidarfeat', 0, 3), ('lidarfeat', 2, 0), ('lidarfeat/covariance', 4, 0)]
+    >>> array.markers[1].pose.position.x, len(array.markers[2].points)
+    (1.0, 37)
+    """
+    markers = [make("visualization_msgs/msg/Marker", header=header, ns=MARKER_NAMESPACE, id=0,
+                    action=_DELETEALL)]
+    for i in range(len(features)):
+        colour = make("std_msgs/msg/ColorRGBA",
+                      **dict(zip("rgba", _COLOURS.get(str(features.kind[i]), _OTHER))))
+        x, y = (float(v) for v in features.xy[i])
+        size = _SPHERE * float(features.scale[i])
+        markers.append(make(
+            "visualization_msgs/msg/Marker", header=header, ns=MARKER_NAMESPACE, id=2 * i + 1,
+            type=_SPHERE_TYPE, action=_ADD, pose=_pose(make, x, y),
+            scale=make("geometry_msgs/msg/Vector3", x=size, y=size, z=size), color=colour))
+        ring = _ellipse(features.xy[i], features.cov[i])
+        markers.append(make(
+            "visualization_msgs/msg/Marker", header=header, ns=f"{MARKER_NAMESPACE}/covariance",
+            id=2 * i + 2, type=_LINE_STRIP, action=_ADD, pose=_pose(make, 0.0, 0.0),
+            scale=make("geometry_msgs/msg/Vector3", x=0.01, y=0.0, z=0.0), color=colour,
+            points=[make("geometry_msgs/msg/Point", x=float(px), y=float(py), z=0.0)
+                    for px, py in ring]))
+    return make("visualization_msgs/msg/MarkerArray", markers=markers)
+
+
+def feature_cloud(features: Features, header, make):
+    """A ``sensor_msgs/PointCloud2`` with one point per feature and the fields of :data:`CLOUD_FIELDS`.
+
+    Examples
+    --------
+    >>> make = rosbags_maker("humble")
+    >>> f = Features.from_xy([[1.0, 2.0], [3.0, 4.0]], kind=["corner", "circle"])
+    >>> cloud = feature_cloud(f, make("std_msgs/msg/Header", frame_id="laser"), make)
+    >>> cloud.width, cloud.point_step, [p.name for p in cloud.fields][:5]
+    (2, 32, ['x', 'y', 'scale', 'strength', 'kind'])
+    >>> np.frombuffer(cloud.data.tobytes(), np.float32).reshape(2, 8)[:, [0, 1, 4]].tolist()
+    [[1.0, 2.0, 0.0], [3.0, 4.0, 1.0]]
+    """
+    kind = np.array([KIND_CODES.get(str(k), -1) for k in features.kind], dtype=np.float32)
+    table = np.column_stack((features.xy, features.scale, features.strength, kind,
+                             features.cov[:, 0, 0], features.cov[:, 0, 1],
+                             features.cov[:, 1, 1])).astype("<f4")
+    step = 4 * len(CLOUD_FIELDS)
+    fields = [make("sensor_msgs/msg/PointField", name=name, offset=4 * i, datatype=_FLOAT32,
+                   count=1) for i, name in enumerate(CLOUD_FIELDS)]
+    return make("sensor_msgs/msg/PointCloud2", header=header, height=1, width=len(features),
+                fields=fields, is_bigendian=False, point_step=step,
+                row_step=step * len(features),
+                data=np.frombuffer(table.tobytes(), dtype=np.uint8), is_dense=True)
+
+
+def _pose(make, x: float, y: float):
+    return make("geometry_msgs/msg/Pose",
+                position=make("geometry_msgs/msg/Point", x=x, y=y, z=0.0),
+                orientation=make("geometry_msgs/msg/Quaternion", x=0.0, y=0.0, z=0.0, w=1.0))
+
+
+def _ellipse(xy, cov) -> np.ndarray:
+    """Closed ring of the ELLIPSE_SIGMA-sigma ellipse of `cov` around `xy`."""
+    values, vectors = np.linalg.eigh(0.5 * (cov + cov.T))
+    t = np.linspace(0.0, 2 * math.pi, _ELLIPSE_POINTS + 1)
+    unit = np.column_stack((np.cos(t), np.sin(t))) * np.sqrt(np.maximum(values, 0.0))
+    return xy + ELLIPSE_SIGMA * unit @ vectors.T
+
+
+def rosbags_maker(distro: str = "humble"):
+    """A ``make`` for the builders that builds ``rosbags`` messages of a ROS distribution.
+
+    Fields left out get their zero value (empty strings and sequences,
+    zero numbers, zero-valued nested messages), as rclpy's constructors do.
+
+    Parameters
+    ----------
+    distro : str, default "humble"
+        ``"noetic"`` for ROS 1, or a ROS 2 distribution (``"humble"``,
+        ``"jazzy"``, ...).
+
+    Examples
+    --------
+    >>> make = rosbags_maker("noetic")
+    >>> h = make("std_msgs/msg/Header", frame_id="laser")
+    >>> h.seq, h.stamp.sec, h.frame_id
+    (0, 0, 'laser')
+    """
+    typesys = require("rosbags.typesys", "bags", "writing ROS messages")
+    prefix = "ROS1_" if distro == "noetic" else "ROS2_"
+    try:
+        store = typesys.get_typestore(getattr(typesys.Stores, prefix + distro.upper()))
+    except AttributeError:
+        raise ValueError(f"unknown ROS distribution {distro!r}") from None
+
+    def make(type_name: str, /, **fields):
+        for field, (node, detail) in store.fielddefs[type_name][1]:
+            if field not in fields:
+                fields[field] = _zero(store, node, detail, make)
+        return store.types[type_name](**fields)
+
+    make.typestore = store
+    return make
+
+
+def _zero(store, node: int, detail, make):
+    """The zero value of a field, from rosbags' field definition (node type, detail)."""
+    base, name, array, sequence = 1, 2, 3, 4  # rosbags' Nodetype values
+    if node == base:
+        kind = detail[0]
+        return "" if kind == "string" else False if kind == "bool" else (
+            0.0 if kind.startswith("float") else 0)
+    if node == name:
+        return make(detail)
+    (inner_node, inner_detail), size = detail
+    n = size if node == array else 0
+    if inner_node == base and inner_detail[0] not in ("string", "bool"):
+        kind = inner_detail[0]
+        return np.zeros(n, dtype=np.uint8 if kind in ("char", "byte", "octet") else kind)
+    return [_zero(store, inner_node, inner_detail, make) for _ in range(n)]
