@@ -1,4 +1,7 @@
-"""Features as ROS messages: a ``MarkerArray`` for RViz and Foxglove, a ``PointCloud2`` for programs.
+"""ROS messages: LaserScan in, features out as a ``MarkerArray`` (RViz, Foxglove) and a ``PointCloud2``.
+
+:func:`scan_from_laserscan` reads any ``sensor_msgs/LaserScan`` message
+object (rclpy's, rospy's, rosbags') by its field names.
 
 The builders need no ROS installation: they take a ``make(type_name,
 **fields)`` callable that builds a message, so that the same code serves
@@ -20,9 +23,11 @@ import numpy as np
 
 from ._extras import require
 from .features import Features
+from .scan import Scan
 
 __all__ = ["CLOUD_FIELDS", "ELLIPSE_SIGMA", "KIND_CODES", "MARKER_NAMESPACE", "feature_cloud",
-           "feature_markers", "rosbags_maker"]
+           "feature_markers", "laserscan_arrays", "rosbags_maker", "scan_from_laserscan",
+           "stamp_seconds"]
 
 #: Numeric code of each kind in the point cloud's ``kind`` field.
 KIND_CODES = {"corner": 0, "circle": 1}
@@ -39,6 +44,96 @@ _ELLIPSE_POINTS = 36
 # visualization_msgs/Marker constants (identical in ROS 1 and ROS 2).
 _SPHERE_TYPE, _LINE_STRIP, _ADD, _DELETEALL = 2, 4, 0, 3
 _FLOAT32 = 7  # sensor_msgs/PointField.FLOAT32
+
+
+def stamp_seconds(stamp) -> float:
+    """A ROS time (``sec``/``nanosec`` in ROS 2, ``secs``/``nsecs`` in rospy) in seconds.
+
+    Examples
+    --------
+    >>> from types import SimpleNamespace as T
+    >>> stamp_seconds(T(sec=3, nanosec=500_000_000)), stamp_seconds(T(secs=3, nsecs=250_000_000))
+    (3.5, 3.25)
+    """
+    if hasattr(stamp, "sec"):
+        return stamp.sec + 1e-9 * stamp.nanosec
+    return stamp.secs + 1e-9 * stamp.nsecs
+
+
+def laserscan_arrays(msg) -> tuple[np.ndarray, float, float, float]:
+    """The ranges and geometry of a LaserScan: ``(ranges, angle_min, angle_increment, range_max)``.
+
+    Ranges are float64 with every no-return as NaN: NaN and +-inf (REP
+    117), readings below ``range_min`` (the error codes of some drivers) and
+    above ``range_max`` (`range_max` is returned just above the message's,
+    since a driver reports its maximum as a valid reading). A negative
+    increment (a sensor mounted upside down) is reversed, so that bearings
+    increase. The beam count follows the "+1" convention (the last bearing
+    is ``angle_max``), within one beam.
+
+    Raises
+    ------
+    ValueError
+        For a message that contradicts itself: no ranges, a negative range,
+        non-finite or zero angles, or a beam count off by more than one.
+    """
+    from .datasets.base import check_ranges
+
+    ranges = np.array(msg.ranges, dtype=np.float64)
+    check_ranges(ranges, "ranges")
+    n = ranges.shape[0]
+    if n == 0:
+        raise ValueError("no ranges")
+    angle_min, increment = float(msg.angle_min), float(msg.angle_increment)
+    if not (math.isfinite(angle_min) and math.isfinite(increment)) or increment == 0:
+        raise ValueError(f"bad angles (angle_min {angle_min:g}, "
+                         f"angle_increment {increment:g})")
+    expected = (float(msg.angle_max) - angle_min) / increment + 1
+    if math.isfinite(expected) and abs(expected - n) > 1.5:
+        raise ValueError(f"expected {round(expected)} ranges from angle_min, angle_max and "
+                         f"angle_increment, got {n}")
+    if increment < 0:
+        ranges = ranges[::-1].copy()
+        angle_min, increment = angle_min + (n - 1) * increment, -increment
+    range_min = float(msg.range_min) if math.isfinite(msg.range_min) else 0.0
+    range_max = float(msg.range_max)
+    if not math.isfinite(range_max) or range_max <= range_min:
+        range_max = math.inf
+    range_max = math.nextafter(range_max, math.inf)
+    with np.errstate(invalid="ignore"):
+        ranges[~(ranges >= range_min) | ~(ranges < range_max)] = np.nan
+    return ranges, angle_min, increment, range_max
+
+
+def scan_from_laserscan(msg, *, odometry=None) -> Scan:
+    """A :class:`~lidarfeat.Scan` from a ``sensor_msgs/LaserScan`` message, stamped by its header.
+
+    Parameters
+    ----------
+    msg : LaserScan message
+        Of rclpy, rospy or rosbags: any object with the LaserScan fields.
+    odometry : array_like, shape (3,), optional
+        The sensor's odometry pose, if known.
+
+    Raises
+    ------
+    ValueError
+        For a message that contradicts itself (see :func:`laserscan_arrays`).
+
+    Examples
+    --------
+    >>> from types import SimpleNamespace as M
+    >>> msg = M(header=M(stamp=M(sec=7, nanosec=0), frame_id="laser"), angle_min=-0.5,
+    ...         angle_max=0.5, angle_increment=0.5, range_min=0.05, range_max=10.0,
+    ...         scan_time=0.1, ranges=[1.0, 0.01, float("nan")])
+    >>> scan = scan_from_laserscan(msg)
+    >>> scan.ranges.tolist(), scan.n_beams, scan.stamp
+    ([1.0], 3, 7.0)
+    """
+    ranges, angle_min, increment, range_max = laserscan_arrays(msg)
+    return Scan.from_ranges(ranges, angle_min=angle_min, angle_increment=increment,
+                            range_max=range_max, stamp=stamp_seconds(msg.header.stamp),
+                            odometry=odometry)
 
 
 def feature_markers(features: Features, header, make):

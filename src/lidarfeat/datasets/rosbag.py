@@ -27,7 +27,8 @@ import numpy as np
 
 from .._extras import require
 from ..scan import Scan
-from .base import Dataset, FormatError, check_ranges
+from ..ros import laserscan_arrays, stamp_seconds
+from .base import Dataset, FormatError
 from .tf import TransformTree, yaw
 
 __all__ = ["RosBag", "LASER_SCAN", "ROS1_DISTROS", "ROS2_DISTROS"]
@@ -263,7 +264,7 @@ class RosBag(Dataset):
             static = connection.topic.rstrip("/").endswith("tf_static")
             for t in reader.deserialize(raw, connection.msgtype).transforms:
                 tr = t.transform
-                tree.add(t.header.frame_id, t.child_frame_id, _seconds(t.header.stamp),
+                tree.add(t.header.frame_id, t.child_frame_id, stamp_seconds(t.header.stamp),
                          (tr.translation.x, tr.translation.y, yaw(tr.rotation)), static)
         from_tf = tree.children()
         for connection, _, raw in reader.messages(connections=odometry) if odometry else ():
@@ -271,7 +272,7 @@ class RosBag(Dataset):
             if msg.child_frame_id.lstrip("/") in from_tf:
                 continue  # /tf already says where the robot is
             pose = msg.pose.pose
-            tree.add(msg.header.frame_id, msg.child_frame_id, _seconds(msg.header.stamp),
+            tree.add(msg.header.frame_id, msg.child_frame_id, stamp_seconds(msg.header.stamp),
                      (pose.position.x, pose.position.y, yaw(pose.orientation)))
         return tree
 
@@ -305,40 +306,13 @@ class RosBag(Dataset):
                 index += 1
 
     def _piece(self, msg, bag_time: int, tree: TransformTree) -> _Piece:
-        ranges = np.array(msg.ranges, dtype=np.float64)
-        check_ranges(ranges, "ranges")
-        n = ranges.shape[0]
-        if n == 0:
-            raise ValueError("no ranges")
-        angle_min, increment = float(msg.angle_min), float(msg.angle_increment)
-        if not (math.isfinite(angle_min) and math.isfinite(increment)) or increment == 0:
-            raise ValueError(f"bad angles (angle_min {angle_min:g}, "
-                             f"angle_increment {increment:g})")
-        expected = (float(msg.angle_max) - angle_min) / increment + 1
-        if math.isfinite(expected) and abs(expected - n) > 1.5:
-            raise ValueError(f"expected {round(expected)} ranges from angle_min, angle_max and "
-                             f"angle_increment, got {n}")
-        if increment < 0:
-            ranges = ranges[::-1]
-            angle_min, increment = angle_min + (n - 1) * increment, -increment
-        range_min = float(msg.range_min) if math.isfinite(msg.range_min) else 0.0
-        range_max = float(msg.range_max)
-        if not math.isfinite(range_max) or range_max <= range_min:
-            range_max = math.inf
-        # A driver reports its maximum as a valid reading; only beyond it is no return.
-        range_max = math.nextafter(range_max, math.inf)
-        with np.errstate(invalid="ignore"):
-            ranges[ranges < range_min] = np.nan
-        header_stamp = _seconds(msg.header.stamp)
+        ranges, angle_min, increment, range_max = laserscan_arrays(msg)
+        header_stamp = stamp_seconds(msg.header.stamp)
         stamp = header_stamp if self.stamp == "header" else bag_time / 1e9
         scan_time = float(msg.scan_time)
         period = scan_time if math.isfinite(scan_time) and scan_time > 0 else FRAGMENT_PERIOD
         odometry = tree.pose(msg.header.frame_id, header_stamp) if tree else None
         return _Piece(ranges, angle_min, increment, range_max, stamp, period, odometry)
-
-
-def _seconds(stamp) -> float:
-    return stamp.sec + 1e-9 * stamp.nanosec
 
 
 def _describe(exc: Exception) -> str:
