@@ -162,7 +162,7 @@ def headline(results: dict) -> list:
     return rows
 
 
-def headline(results: dict) -> list:
+def intel_summary(results: dict) -> list:
     """The headline figures on the Intel log, against the baselines."""
     r = results.get(HEADLINE_LOG)
     if r is None:
@@ -211,7 +211,7 @@ def write_report(out: Path, results: dict, truth: dict, args, seconds: float) ->
         "",
         *headline(results),
         "",
-        *headline(results),
+        *intel_summary(results),
     ]
     for name, r in results.items():
         lines += [f"## {name}", ""]
