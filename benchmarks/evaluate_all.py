@@ -43,6 +43,7 @@ from lidarfeat.baselines import BUILT_IN, ExternalDetections, make_detector  # n
 from lidarfeat.evaluate import report  # noqa: E402
 from lidarfeat.evaluate.run import evaluate_log  # noqa: E402
 from lidarfeat.evaluate.truth import demo_scenes, evaluate_truth  # noqa: E402
+import ros_stability  # noqa: E402  (beside this script)
 
 #: Victoria Park: the slice in the shared data, or the full laser file if present.
 VP_FILES = ("aa3_lsr2.mat", "vp_first106_scans.csv")
@@ -249,6 +250,7 @@ def write_report(out: Path, results: dict, truth: dict, args, seconds: float) ->
                          f"{_f(s['rmse_m'])} | {_f(s['nees_mean'], '.2f')} | "
                          f"{s['time_per_scan_us']:.0f} |")
         lines.append("")
+    lines += ros_stability.section(Path(args.data))
     report.write_text(out, "\n".join(lines))
 
 
