@@ -256,3 +256,13 @@ def test_scan_poses_come_from_odometry_and_tf(tmp_path, odometry_on):
         np.testing.assert_allclose(scan.odometry, want, atol=2e-3)
         assert scan.pose is None
     assert scans[4].odometry is None  # a second after the last odometry message
+
+
+def test_the_static_sick_scanner_finds_its_room_corner_in_every_scan(data_dir):
+    from lidarfeat.evaluate.stability import stability
+
+    scans = list(ds.open(data_dir / "ros" / SICK[0]))
+    sites = stability([lidarfeat.extract(s) for s in scans], radius=0.05)
+    # The detector finds it in 89 of 89 scans with 1.0 cm of scatter.
+    assert sites.kind[0] == "corner" and sites.stability[0] == 1.0
+    assert sites.spread[0] < 0.015 and np.hypot(*(sites.xy[0] - [1.33, 1.26])) < 0.05
