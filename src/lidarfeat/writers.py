@@ -3,12 +3,39 @@
 Every writer takes the features of one scan at a time, so output of any
 length streams. :func:`feature_output` picks the writer from the file name
 and writes into a temporary file next to the target, renamed into place only
-when complete: a failed or interrupted run leaves no partial output and
-never clobbers an existing one.
+when complete: a failed or interrupted run leaves no partial output. An
+existing output is replaced, atomically, only when the new one is complete.
 
-Columns (sensor frame): ``scan`` (index of the scan in the run), ``stamp``
-(seconds, empty/null/NaN when unknown), ``x``, ``y`` (metres), ``scale``
-(metres), ``strength``, ``kind``, ``cov_xx``, ``cov_xy``, ``cov_yy`` (m^2).
+Feature columns (sensor frame): ``scan`` (index of the scan in the log),
+``stamp`` (seconds, empty/null/NaN when unknown), ``x``, ``y`` (metres),
+``scale`` (metres), ``strength``, ``kind``, ``cov_xx``, ``cov_xy``,
+``cov_yy`` (m^2, sensor frame). With ``world=True`` five more follow:
+``x_world``, ``y_world`` (metres) and the pose of the scan, ``pose_x``,
+``pose_y`` (metres), ``pose_theta`` (radians).
+
+Every scan written, with or without features, is in the per-scan table:
+``scan``, ``stamp``, ``n_features`` (and ``pose_x``, ``pose_y``,
+``pose_theta`` in the world frame), so that a scan with no features can be
+told from a scan that is missing (not read, or skipped: those are listed
+under ``skipped``). Where it goes, with the provenance (``lidarfeat``
+version, ``input`` file, the full detector ``config``, ``options``):
+
+- CSV and JSON Lines: the sidecar ``OUT.meta.json`` (e.g.
+  ``features.csv.meta.json``), written atomically just before the output;
+  ``pd.DataFrame(json.load(f)["scans"])`` is the per-scan table. The CSV
+  itself stays plain (``pd.read_csv(OUT)`` reads it); each JSON line is a
+  scan anyway, empty ones included. CSV on standard output has no sidecar.
+- Parquet: the same JSON in the file's key-value metadata, key
+  ``lidarfeat`` (``pyarrow.parquet.read_metadata(OUT).metadata[b"lidarfeat"]``).
+- NPZ: arrays ``scans``, ``scans_stamp``, ``scans_n_features`` (and
+  ``scans_pose``, shape (n, 3)), and the JSON as the string array ``metadata``.
+
+The text formats write floats with the precision they carry
+(:data:`DECIMALS`, :data:`SIGNIFICANT`): positions, scales and poses to
+0.1 mm, strengths to 1e-4, angles to 1 microradian, stamps to the
+microsecond and covariances to 3 significant digits, well inside the
+features' own uncertainty (millimetres at best). Parquet and NPZ keep
+float64 values as computed.
 """
 
 from __future__ import annotations
@@ -28,46 +55,142 @@ import numpy as np
 from ._extras import require
 from .features import Features
 
-__all__ = ["COLUMNS", "WRITERS", "CsvWriter", "JsonlWriter", "NpzWriter", "ParquetWriter",
-           "atomic_file", "feature_output", "writer_for"]
+__all__ = ["COLUMNS", "WORLD_COLUMNS", "DECIMALS", "SIGNIFICANT", "WRITERS", "CsvWriter",
+           "JsonlWriter", "NpzWriter", "ParquetWriter", "atomic_file", "feature_output",
+           "sidecar_path", "writer_for"]
 
 COLUMNS = ("scan", "stamp", "x", "y", "scale", "strength", "kind", "cov_xx", "cov_xy", "cov_yy")
+#: Columns added in the world frame: the feature's position and its scan's pose.
+WORLD_COLUMNS = ("x_world", "y_world", "pose_x", "pose_y", "pose_theta")
+_POSE = ("pose_x", "pose_y", "pose_theta")
+
+#: Decimal places of each float column in the text formats.
+DECIMALS = {"stamp": 6, "x": 4, "y": 4, "scale": 4, "strength": 4, "x_world": 4,
+            "y_world": 4, "pose_x": 4, "pose_y": 4, "pose_theta": 6}
+#: Significant digits of the covariance columns in the text formats.
+SIGNIFICANT = {"cov_xx": 3, "cov_xy": 3, "cov_yy": 3}
 
 
-def _float(v) -> str:
-    # repr is the shortest text that reads back as the same double.
-    return "" if v is None or math.isnan(v) else repr(float(v))
+def _text_value(column: str, v) -> float | None:
+    """`v` rounded as the text formats write `column`; None for a missing value.
+
+    Examples
+    --------
+    >>> _text_value("x", 1.234567891), _text_value("cov_xy", -1.23456e-5)
+    (1.2346, -1.23e-05)
+    >>> _text_value("stamp", float("nan")) is None, _text_value("y", -1e-9)
+    (True, 0.0)
+    """
+    if v is None:
+        return None
+    v = float(v)
+    if math.isnan(v):
+        return None
+    if column in SIGNIFICANT:
+        return float(format(v, f".{SIGNIFICANT[column]}g"))
+    # round() gives the double nearest the decimal value, whose repr is that
+    # decimal; adding 0.0 turns a rounded -0.0 into 0.0.
+    return round(v, DECIMALS[column]) + 0.0
+
+
+def _csv_cell(column: str, v) -> str:
+    v = _text_value(column, v)
+    return "" if v is None else repr(v)
+
+
+def sidecar_path(path) -> Path:
+    """Where the metadata of a CSV or JSON Lines output goes: ``OUT.meta.json``.
+
+    Examples
+    --------
+    >>> str(sidecar_path("out/features.csv"))
+    'out/features.csv.meta.json'
+    """
+    path = Path(path)
+    return path.with_name(path.name + ".meta.json")
 
 
 class FeatureWriter:
-    """Base of the writers: ``write(scan, stamp, features)`` per scan, then ``close()``.
+    """Base of the writers: ``write(scan, stamp, features[, pose])`` per scan, then ``close()``.
 
     Parameters
     ----------
     file : binary file object
         Where to write; the writer does not close it.
+    world : bool, default False
+        Also write world-frame positions and the pose of each scan
+        (:data:`WORLD_COLUMNS`); every scan then needs its pose.
+    provenance : dict, optional
+        What made the output (e.g. ``input``, ``config``, ``options``),
+        stored in its metadata with the lidarfeat version.
 
     Attributes
     ----------
     n_scans, n_features : int
         Written so far.
+    skipped : list of dict
+        Scans left out (:meth:`skip`), with the reason.
     """
 
     #: File name ending that selects the writer.
     suffix = ""
+    #: Whether the metadata goes to a sidecar file rather than into the output.
+    sidecar = False
 
-    def __init__(self, file):
+    def __init__(self, file, *, world: bool = False, provenance: dict | None = None):
         self.file = file
+        self.world = bool(world)
+        self.provenance = dict(provenance or {})
+        self.columns = COLUMNS + (WORLD_COLUMNS if self.world else ())
         self.n_scans = 0
         self.n_features = 0
+        self.skipped: list[dict] = []
+        self.scans: dict[str, list] = {k: [] for k in ("scan", "stamp", "n_features")
+                                       + (_POSE if self.world else ())}
 
-    def write(self, scan: int, stamp: float | None, features: Features) -> None:
-        """Write the features of one scan."""
-        self._write(int(scan), None if stamp is None else float(stamp), features)
+    def write(self, scan: int, stamp: float | None, features: Features, pose=None) -> None:
+        """Write the features of one scan (`pose`: its ``(x, y, theta)``, for ``world``)."""
+        scan = int(scan)
+        stamp = None if stamp is None or math.isnan(stamp) else float(stamp)
+        if self.world:
+            if pose is None:
+                raise ValueError(f"scan {scan} has no pose: world coordinates need one")
+            pose = tuple(float(v) for v in pose)
+        self._write(scan, stamp, features, pose)
         self.n_scans += 1
         self.n_features += len(features)
+        for k, v in zip(self.scans, (scan, stamp, len(features)) + (pose or ())):
+            self.scans[k].append(v)
 
-    def _write(self, scan, stamp, features):
+    def skip(self, scan: int, reason: str) -> None:
+        """Record that `scan` is left out of the output, and why."""
+        self.skipped.append({"scan": int(scan), "reason": str(reason)})
+
+    def metadata(self) -> dict:
+        """Provenance, columns, precision, the per-scan table and the skipped scans."""
+        from . import __version__
+
+        return {"lidarfeat": __version__, **self.provenance,
+                "frame": "world" if self.world else "sensor", "columns": list(self.columns),
+                "text_precision": {"decimals": DECIMALS, "significant_digits": SIGNIFICANT},
+                "n_scans": self.n_scans, "n_features": self.n_features,
+                "scans": self.scans, "skipped": self.skipped}
+
+    def metadata_json(self) -> str:
+        """:meth:`metadata` as JSON text (NaN as null)."""
+        return json.dumps(_jsonable(self.metadata()), allow_nan=False)
+
+    def _rows(self, scan, stamp, f, pose):
+        """Per feature, the values of :attr:`columns` (floats as computed)."""
+        cols = [np.full(len(f), scan), np.full(len(f), np.nan if stamp is None else stamp),
+                f.xy[:, 0], f.xy[:, 1], f.scale, f.strength, f.kind.astype(str),
+                f.cov[:, 0, 0], f.cov[:, 0, 1], f.cov[:, 1, 1]]
+        if self.world:
+            xy = f.transformed(pose).xy
+            cols += [xy[:, 0], xy[:, 1]] + [np.full(len(f), v) for v in pose]
+        return cols
+
+    def _write(self, scan, stamp, features, pose):
         raise NotImplementedError
 
     def close(self) -> None:
@@ -81,9 +204,23 @@ class FeatureWriter:
         """Raise ImportError if an optional dependency is missing."""
 
 
+def _jsonable(value):
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, (float, np.floating)):
+        return float(value) if math.isfinite(value) else None
+    if isinstance(value, np.integer):
+        return int(value)
+    return value
+
+
 class _TextWriter(FeatureWriter):
-    def __init__(self, file):
-        super().__init__(file)
+    sidecar = True
+
+    def __init__(self, file, **options):
+        super().__init__(file, **options)
         self.text = io.TextIOWrapper(file, encoding="utf-8", newline="\n", write_through=False)
 
     def close(self):
@@ -92,39 +229,41 @@ class _TextWriter(FeatureWriter):
 
 
 class CsvWriter(_TextWriter):
-    """One row per feature, with a header.
+    """One row per feature, with a header; floats rounded as :data:`DECIMALS` says.
 
     Examples
     --------
     >>> import io
     >>> out = io.BytesIO()
     >>> w = CsvWriter(out)
-    >>> w.write(0, 1.5, Features.from_xy([[1.0, 2.0]], kind="corner"))
+    >>> w.write(0, 1.5, Features.from_xy([[1.0, 2.0 / 3.0]], kind="corner"))
     >>> w.close()
     >>> print(out.getvalue().decode())
     scan,stamp,x,y,scale,strength,kind,cov_xx,cov_xy,cov_yy
-    0,1.5,1.0,2.0,,,corner,,,
+    0,1.5,1.0,0.6667,,,corner,,,
     <BLANKLINE>
     """
 
     suffix = ".csv"
 
-    def __init__(self, file):
-        super().__init__(file)
-        self.text.write(",".join(COLUMNS) + "\n")
+    def __init__(self, file, **options):
+        super().__init__(file, **options)
+        self.text.write(",".join(self.columns) + "\n")
 
-    def _write(self, scan, stamp, f):
-        head = f"{scan},{_float(stamp)},"
+    def _write(self, scan, stamp, f, pose):
+        cols = self._rows(scan, stamp, f, pose)
+        head = f"{scan},{_csv_cell('stamp', stamp)},"
         for i in range(len(f)):
-            c = f.cov[i]
-            self.text.write(head + ",".join((
-                _float(f.xy[i, 0]), _float(f.xy[i, 1]), _float(f.scale[i]),
-                _float(f.strength[i]), str(f.kind[i]), _float(c[0, 0]), _float(c[0, 1]),
-                _float(c[1, 1]))) + "\n")
+            cells = [str(c[i]) if k == "kind" else _csv_cell(k, c[i])
+                     for k, c in zip(self.columns[2:], cols[2:])]
+            self.text.write(head + ",".join(cells) + "\n")
 
 
 class JsonlWriter(_TextWriter):
     """One JSON object per scan, every scan included; NaN becomes null.
+
+    In the world frame each object also has ``pose`` ``[x, y, theta]`` and
+    each feature ``x_world``, ``y_world``.
 
     Examples
     --------
@@ -139,34 +278,34 @@ class JsonlWriter(_TextWriter):
 
     suffix = ".jsonl"
 
-    def _write(self, scan, stamp, f):
-        def num(v):
-            v = float(v)
-            return None if math.isnan(v) else v
+    def _write(self, scan, stamp, f, pose):
+        c = dict(zip(self.columns, self._rows(scan, stamp, f, pose)))
 
-        feats = [{"x": num(f.xy[i, 0]), "y": num(f.xy[i, 1]), "scale": num(f.scale[i]),
-                  "strength": num(f.strength[i]), "kind": str(f.kind[i]),
-                  "cov": [[num(f.cov[i, 0, 0]), num(f.cov[i, 0, 1])],
-                          [num(f.cov[i, 1, 0]), num(f.cov[i, 1, 1])]]}
-                 for i in range(len(f))]
-        self.text.write(json.dumps({"scan": scan, "stamp": stamp, "features": feats},
-                                   allow_nan=False) + "\n")
+        def num(k, i):
+            return _text_value(k, c[k][i])
 
-
-def _columns(scan, stamp, f) -> dict:
-    n = len(f)
-    return {"scan": np.full(n, scan, dtype=np.int64),
-            "stamp": np.full(n, np.nan if stamp is None else stamp),
-            "x": f.xy[:, 0], "y": f.xy[:, 1], "scale": f.scale, "strength": f.strength,
-            "kind": f.kind.astype(str), "cov_xx": f.cov[:, 0, 0], "cov_xy": f.cov[:, 0, 1],
-            "cov_yy": f.cov[:, 1, 1]}
+        feats = []
+        for i in range(len(f)):
+            cxy = num("cov_xy", i)
+            feat = {"x": num("x", i), "y": num("y", i), "scale": num("scale", i),
+                    "strength": num("strength", i), "kind": str(c["kind"][i]),
+                    "cov": [[num("cov_xx", i), cxy], [cxy, num("cov_yy", i)]]}
+            if self.world:
+                feat.update(x_world=num("x_world", i), y_world=num("y_world", i))
+            feats.append(feat)
+        record = {"scan": scan, "stamp": _text_value("stamp", stamp)}
+        if self.world:
+            record["pose"] = [_text_value(k, v) for k, v in zip(_POSE, pose)]
+        record["features"] = feats
+        self.text.write(json.dumps(record, allow_nan=False) + "\n")
 
 
 class ParquetWriter(FeatureWriter):
     """One row per feature, through pyarrow (optional: ``pip install lidarfeat[parquet]``).
 
     Rows are written in row groups of about 64k features; a missing stamp
-    is null.
+    is null. The metadata (provenance, per-scan table) is the JSON value of
+    the key ``lidarfeat`` in the file's key-value metadata.
     """
 
     suffix = ".parquet"
@@ -181,22 +320,19 @@ class ParquetWriter(FeatureWriter):
         require("pyarrow.parquet", "parquet", "writing Parquet")
         return require("pyarrow", "parquet", "writing Parquet")
 
-    def __init__(self, file):
-        super().__init__(file)
+    def __init__(self, file, **options):
+        super().__init__(file, **options)
         pa = self._pyarrow()
         self.pa = pa
-        self.schema = pa.schema([("scan", pa.int64()), ("stamp", pa.float64()),
-                                 ("x", pa.float64()), ("y", pa.float64()),
-                                 ("scale", pa.float64()), ("strength", pa.float64()),
-                                 ("kind", pa.string()), ("cov_xx", pa.float64()),
-                                 ("cov_xy", pa.float64()), ("cov_yy", pa.float64())])
+        types = {"scan": pa.int64(), "kind": pa.string()}
+        self.schema = pa.schema([(k, types.get(k, pa.float64())) for k in self.columns])
         self.writer = pa.parquet.ParquetWriter(file, self.schema)
-        self.pending: list[dict] = []
+        self.pending: list[list] = []
         self.n_pending = 0
 
-    def _write(self, scan, stamp, f):
+    def _write(self, scan, stamp, f, pose):
         if len(f):
-            self.pending.append(_columns(scan, stamp, f))
+            self.pending.append(self._rows(scan, stamp, f, pose))
             self.n_pending += len(f)
         if self.n_pending >= self.ROW_GROUP:
             self._flush()
@@ -204,14 +340,15 @@ class ParquetWriter(FeatureWriter):
     def _flush(self):
         if not self.pending:
             return
-        cols = {k: np.concatenate([p[k] for p in self.pending]) for k in COLUMNS}
-        arrays = [self.pa.array(cols[k], type=self.schema.field(k).type,
-                                from_pandas=(k == "stamp")) for k in COLUMNS]
+        arrays = [self.pa.array(np.concatenate([p[j] for p in self.pending]),
+                                type=self.schema.field(k).type, from_pandas=(k == "stamp"))
+                  for j, k in enumerate(self.columns)]
         self.writer.write_table(self.pa.Table.from_arrays(arrays, schema=self.schema))
         self.pending, self.n_pending = [], 0
 
     def close(self):
         self._flush()
+        self.writer.add_key_value_metadata({"lidarfeat": self.metadata_json()})
         self.writer.close()
 
     def abort(self):
@@ -220,11 +357,14 @@ class ParquetWriter(FeatureWriter):
 
 
 class NpzWriter(FeatureWriter):
-    """Arrays ``scan, stamp, xy (N, 2), scale, strength, cov (N, 2, 2), kind``.
+    """Arrays ``scan, stamp, xy (N, 2), scale, strength, cov (N, 2, 2), kind``, and the scans.
 
     One entry per feature, like a :class:`~lidarfeat.Features` with the scan
-    index and stamp of each. Columns go to temporary files as they come and
-    are zipped at the end, so memory stays flat.
+    index and stamp of each (and ``xy_world`` (N, 2), ``pose`` (N, 3) in
+    the world frame). Per scan written: ``scans``, ``scans_stamp``,
+    ``scans_n_features`` (and ``scans_pose`` (n, 3)). ``metadata`` is the
+    JSON of :meth:`~FeatureWriter.metadata`. Columns go to temporary files
+    as they come and are zipped at the end, so memory stays flat.
 
     Examples
     --------
@@ -232,37 +372,52 @@ class NpzWriter(FeatureWriter):
     >>> out = io.BytesIO()
     >>> w = NpzWriter(out)
     >>> w.write(0, 0.5, Features.from_xy([[1.0, 2.0], [3.0, 4.0]], kind="corner"))
-    >>> w.write(1, 0.6, Features.from_xy([[5.0, 6.0]], kind="circle"))
+    >>> w.write(1, 0.6, Features.empty())
+    >>> w.write(2, 0.7, Features.from_xy([[5.0, 6.0]], kind="circle"))
     >>> w.close()
     >>> d = np.load(io.BytesIO(out.getvalue()))
     >>> d["scan"].tolist(), d["xy"].shape, d["kind"].tolist()
-    ([0, 0, 1], (3, 2), ['corner', 'corner', 'circle'])
+    ([0, 0, 2], (3, 2), ['corner', 'corner', 'circle'])
+    >>> d["scans"].tolist(), d["scans_n_features"].tolist()
+    ([0, 1, 2], [2, 0, 1])
     """
 
     suffix = ".npz"
     _LAYOUT = {"scan": ((), np.int64), "stamp": ((), np.float64), "xy": ((2,), np.float64),
                "scale": ((), np.float64), "strength": ((), np.float64),
                "cov": ((2, 2), np.float64), "kind": ((), np.int32)}
+    _WORLD = {"xy_world": ((2,), np.float64), "pose": ((3,), np.float64)}
 
-    def __init__(self, file):
-        super().__init__(file)
-        self.parts = {k: tempfile.TemporaryFile() for k in self._LAYOUT}
+    def __init__(self, file, **options):
+        super().__init__(file, **options)
+        self.layout = {**self._LAYOUT, **(self._WORLD if self.world else {})}
+        self.parts = {k: tempfile.TemporaryFile() for k in self.layout}
         self.kinds: dict[str, int] = {}
 
-    def _write(self, scan, stamp, f):
+    def _write(self, scan, stamp, f, pose):
         n = len(f)
         codes = np.array([self.kinds.setdefault(str(k), len(self.kinds)) for k in f.kind],
                          dtype=np.int32)
         values = {"scan": np.full(n, scan), "stamp": np.full(n, np.nan if stamp is None else stamp),
                   "xy": f.xy, "scale": f.scale, "strength": f.strength, "cov": f.cov,
                   "kind": codes}
-        for k, (_, dtype) in self._LAYOUT.items():
+        if self.world:
+            values.update(xy_world=f.transformed(pose).xy, pose=np.tile(pose, (n, 1)))
+        for k, (_, dtype) in self.layout.items():
             self.parts[k].write(np.ascontiguousarray(values[k], dtype=dtype).tobytes())
 
     def close(self):
         names = np.array(sorted(self.kinds, key=self.kinds.get) or [""])
+        stamps = [np.nan if s is None else s for s in self.scans["stamp"]]
+        per_scan = {"scans": np.array(self.scans["scan"], dtype=np.int64),
+                    "scans_stamp": np.array(stamps, dtype=np.float64),
+                    "scans_n_features": np.array(self.scans["n_features"], dtype=np.int64),
+                    "metadata": np.array(self.metadata_json())}
+        if self.world:
+            per_scan["scans_pose"] = np.array([self.scans[k] for k in _POSE],
+                                              dtype=np.float64).T.reshape(-1, 3)
         with zipfile.ZipFile(self.file, "w", zipfile.ZIP_STORED, allowZip64=True) as zf:
-            for k, (shape, dtype) in self._LAYOUT.items():
+            for k, (shape, dtype) in self.layout.items():
                 part = self.parts[k]
                 out_dtype = names.dtype if k == "kind" else np.dtype(dtype)
                 with zf.open(f"{k}.npy", "w", force_zip64=True) as out:
@@ -276,6 +431,9 @@ class NpzWriter(FeatureWriter):
                             chunk = names[np.frombuffer(chunk, dtype=dtype)].tobytes()
                         out.write(chunk)
                 part.close()
+            for k, array in per_scan.items():
+                with zf.open(f"{k}.npy", "w", force_zip64=True) as out:
+                    np.lib.format.write_array(out, array, allow_pickle=False)
 
     def abort(self):
         for part in self.parts.values():
@@ -384,14 +542,17 @@ def _signals_held():
 
 
 @contextmanager
-def feature_output(path=None):
+def feature_output(path=None, *, world: bool = False, provenance: dict | None = None):
     """A feature writer for `path` (format from its extension), committed atomically.
 
     Parameters
     ----------
     path : str or path-like, optional
         Output file; None or ``"-"`` writes CSV to standard output (not
-        atomic: a stream cannot be taken back).
+        atomic: a stream cannot be taken back; no sidecar). An existing
+        file is replaced when the new output is complete.
+    world, provenance
+        As for :class:`FeatureWriter`.
 
     Yields
     ------
@@ -399,15 +560,20 @@ def feature_output(path=None):
 
     Examples
     --------
-    >>> import os, tempfile
+    >>> import json, os, tempfile
     >>> p = os.path.join(tempfile.mkdtemp(), "f.csv")
-    >>> with feature_output(p) as w:
+    >>> with feature_output(p, provenance={"input": "room.log"}) as w:
     ...     w.write(0, 0.0, Features.from_xy([[1.0, 1.0]], kind="corner"))
+    ...     w.write(1, 0.1, Features.empty())
     >>> len(open(p).read().splitlines())
     2
+    >>> meta = json.load(open(p + ".meta.json"))
+    >>> meta["input"], meta["scans"]["n_features"]
+    ('room.log', [1, 0])
     """
+    options = {"world": world, "provenance": provenance}
     if path is None or str(path) == "-":
-        writer = CsvWriter(sys.stdout.buffer)
+        writer = CsvWriter(sys.stdout.buffer, **options)
         yield writer
         writer.close()
         sys.stdout.buffer.flush()
@@ -415,10 +581,15 @@ def feature_output(path=None):
     cls = writer_for(path)
     cls.check_available()
     with atomic_file(path) as f:
-        writer = cls(f)
+        writer = cls(f, **options)
         try:
             yield writer
         except BaseException:
             writer.abort()
             raise
         writer.close()
+        if cls.sidecar:
+            # Before the output itself is renamed into place: an output never
+            # appears without its metadata.
+            with atomic_file(sidecar_path(path)) as meta:
+                meta.write((writer.metadata_json() + "\n").encode("utf-8"))
