@@ -2,15 +2,18 @@
 
 import json
 import math
+import re
+import sys
 
 import numpy as np
 import pytest
 
 import lidarfeat.datasets
+import lidarfeat.evaluate.run
 from lidarfeat import simulate
 from lidarfeat.baselines import LineCornerDetector
 from lidarfeat.cli import main
-from lidarfeat.evaluate import run_detector
+from lidarfeat.evaluate import evaluate_log, run_detector
 
 N_SCANS = 16
 
@@ -57,8 +60,8 @@ def test_table_json_and_plot(log, tmp_path, capsys):
                    "--json", str(out_json), "--plot", str(out_png), "--gaps", "1,5", "-q"])
     assert status == 0
     table = capsys.readouterr().out.splitlines()
-    assert table[0].split()[:7] == ["detector", "feat/scan", "clustered", "us/scan", "rep", "1",
-                                    "thin"]
+    assert table[0].split() == ["detector", "feat/scan", "us/scan", "rep", "1", "lift", "1",
+                                "rep", "5", "lift", "5", "rms", "1"]
     assert [row.split()[0] for row in table[1:]] == ["line-corner", "tree", "copy"]
     result = json.loads(out_json.read_text())
     assert result["log"] == "office.log" and result["scans"] == N_SCANS
@@ -107,13 +110,23 @@ def test_occlusion_switch(log, tmp_path):
     (["--detectors", "sift"], "unknown detector 'sift'"),
     (["--detectors", ""], "--detectors is empty"),
     (["--json", "/no/such/folder/r.json"], "output folder does not exist"),
+    (["--plot", "r.xyz"], "unknown figure format '.xyz'"),
+    (["--plot", "/no/such/folder/r.png"], "does not exist"),
+    (["--json", "LOG"], "is the input file"),
+    (["--scales", "0.2,-1"], "need positive numbers"),
     (["--map-scan", "99", "--plot", "PNG"], "--map-scan 99"),
 ])
-def test_bad_arguments_exit_2(log, tmp_path, capsys, args, message):
+def test_bad_arguments_exit_2(log, tmp_path, capsys, monkeypatch, args, message):
     path, _ = log
-    args = [str(tmp_path / "m.png") if a == "PNG" else a for a in args]
+    args = [{"PNG": str(tmp_path / "m.png"), "LOG": str(path)}.get(a, a) for a in args]
+    monkeypatch.setattr(lidarfeat.evaluate.run, "run_detector", _must_not_run)
     assert main(["evaluate", str(path), "--gaps", "1", "-q", "--detectors", "tree", *args]) == 2
     assert message in capsys.readouterr().err
+    assert not (tmp_path / "m.png").exists()
+
+
+def _must_not_run(*args, **kwargs):
+    raise AssertionError("a detector ran before the arguments were checked")
 
 
 def test_bad_detections_file_names_file_and_line(log, tmp_path, capsys):
@@ -135,3 +148,45 @@ def test_wrong_scan_count_is_reported(log, tmp_path, capsys):
 def test_missing_log(tmp_path, capsys):
     assert main(["evaluate", str(tmp_path / "none.log"), "-q"]) == 2
     assert "none.log" in capsys.readouterr().err
+
+
+def test_table_fits_100_columns_with_every_detector_and_gap(log, tmp_path, capsys):
+    path, _ = log
+    out = tmp_path / "r.json"
+    assert main(["evaluate", str(path), "--json", str(out), "-q"]) == 0
+    table = capsys.readouterr().out.splitlines()
+    assert len(table) == 5 and max(len(line) for line in table) <= 100
+    assert table[0].endswith("rep 10  lift 10  rms 1")
+    # What the table leaves out is in the JSON.
+    d = json.loads(out.read_text())["detectors"]["structure-tensor"]
+    assert set(d["chance"]) == {"1", "5", "10"} and "thinned" in d
+
+
+def test_a_log_without_poses_says_so(tmp_path, capsys):
+    rows = ["angle_min,angle_increment," + ",".join(f"r{i}" for i in range(90))]
+    rows += ["-1.5,0.0349," + ",".join(["3.0"] * 90)] * 3
+    csv = tmp_path / "scans.csv"
+    csv.write_text("\n".join(rows) + "\n")
+    assert main(["evaluate", str(csv), "--detectors", "tree", "-q"]) == 2
+    err = capsys.readouterr().err
+    assert f"{csv}: the log has no poses (neither reference poses nor odometry)" in err
+    assert "odometry" in err and "has no odometry" not in err
+
+
+def test_progress_bar_per_scan_inside_each_detector(log, capsys, monkeypatch):
+    path, _ = log
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: True)
+    assert main(["evaluate", str(path), "--detectors", "line-corner,tree", "--gaps", "1"]) == 0
+    err = capsys.readouterr().err
+    for i, name in enumerate(("line-corner", "tree")):
+        assert re.search(rf"\r{name} \({i + 1}/2\): 100%.*\| {N_SCANS}/{N_SCANS} "
+                         r"\[\d\d:\d\d<\d\d:\d\d", err), err
+    assert "running" not in err  # the bars replace the line per detector
+
+
+def test_progress_is_called_after_every_scan(log):
+    _, scans = log
+    calls = []
+    evaluate_log(scans[:4], [LineCornerDetector()], gaps=(1,),
+                 progress=lambda name, done, total: calls.append((name, done, total)))
+    assert calls == [("line-corner", i, 4) for i in range(5)]

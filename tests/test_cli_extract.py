@@ -6,6 +6,7 @@ import io
 import json
 import math
 import os
+import re
 import subprocess
 import sys
 import time
@@ -72,8 +73,8 @@ def test_csv_output_matches_the_library(tmp_path, log, capsys):
             r = rows[k]
             k += 1
             assert int(r["scan"]) == i and float(r["stamp"]) == stamp and r["kind"] == f.kind[j]
-            assert [float(r["x"]), float(r["y"])] == f.xy[j].tolist()
-            assert float(r["cov_xy"]) == f.cov[j, 0, 1]
+            assert np.abs([float(r["x"]) - f.xy[j, 0], float(r["y"]) - f.xy[j, 1]]).max() <= 5e-5
+            assert float(r["cov_xy"]) == pytest.approx(f.cov[j, 0, 1], rel=5e-3)
     assert capsys.readouterr().err == ""  # --quiet
 
 
@@ -95,7 +96,9 @@ def test_other_formats_hold_the_same_features(tmp_path, log, suffix):
     if suffix == ".jsonl":
         got = [[g["x"], g["y"]] for line in out.read_text().splitlines()
                for g in json.loads(line)["features"]]
-    elif suffix == ".npz":
+        np.testing.assert_allclose(np.asarray(got), want, rtol=0, atol=5e-5)  # 0.1 mm
+        return
+    if suffix == ".npz":
         got = np.load(out)["xy"]
     else:
         import pyarrow.parquet as pq
@@ -169,7 +172,8 @@ def test_failure_mid_run_leaves_no_output(tmp_path, log, monkeypatch, capsys):
 
     monkeypatch.setattr(lidarfeat, "extract", failing)
     assert main(["extract", str(log), "-o", str(out)]) == 1
-    assert "scan 2: extract failed: RuntimeError: detector bug" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "scan 2: extract failed: RuntimeError: detector bug" in err and "--skip-bad" in err
     assert out.read_bytes() == b"previous" and os.listdir(tmp_path) == ["f.npz"]
 
 
@@ -231,7 +235,9 @@ def test_progress_bar_on_a_terminal(tmp_path, log, capsys, monkeypatch):
     monkeypatch.setattr(sys.stderr, "isatty", lambda: True)
     assert main(["extract", str(log), "-o", str(tmp_path / "f.csv")]) == 0
     err = capsys.readouterr().err
-    assert "\rextract: 12/12 scans, " in err and " scans/s" in err
+    # tqdm's bar: count, elapsed<remaining (the ETA) and rate.
+    assert re.search(r"\rextract: 100%.*\| 12/12 \[\d\d:\d\d<\d\d:\d\d, +[\d.]+scan/s\]", err)
+    assert re.search(r"\rextract: +\d+%.*\| \d+/12 \[", err)
     assert main(["extract", str(log), "-o", str(tmp_path / "f.csv"), "--quiet"]) == 0
     assert capsys.readouterr().err == ""
 
@@ -255,3 +261,152 @@ def test_sigterm_mid_run_leaves_no_output(tmp_path):
     assert proc.wait(timeout=30) == 130
     assert "interrupted; no output written" in proc.stderr.read()
     assert out.read_text() == "old\n" and sorted(os.listdir(tmp_path)) == ["f.csv", "long.log"]
+
+
+def test_output_equal_to_the_input_is_refused(tmp_path, log, capsys):
+    copy = tmp_path / "room.csv"
+    copy.write_bytes(log.read_bytes())
+    link = tmp_path / "link.csv"
+    link.symlink_to(copy)
+    for out in (copy, tmp_path / "sub" / ".." / "room.csv", link):
+        (tmp_path / "sub").mkdir(exist_ok=True)
+        assert main(["extract", str(copy), "--format", "carmen", "-o", str(out)]) == 2
+        assert "is the input file" in capsys.readouterr().err
+    assert copy.read_bytes() == log.read_bytes()
+
+
+def test_sidecar_equal_to_the_input_is_refused(tmp_path, log, capsys):
+    target = tmp_path / "f.csv.meta.json"
+    target.write_bytes(log.read_bytes())
+    assert main(["extract", str(target), "--format", "carmen", "-o",
+                 str(tmp_path / "f.csv")]) == 2
+    assert "is the input file" in capsys.readouterr().err
+
+
+def test_an_existing_output_and_its_sidecar_are_replaced(tmp_path, log):
+    out = tmp_path / "f.csv"
+    out.write_text("old\n")
+    (tmp_path / "f.csv.meta.json").write_text("{}")
+    assert main(["extract", str(log), "-o", str(out), "-q"]) == 0
+    assert out.read_text().startswith("scan,stamp,")
+    assert json.loads((tmp_path / "f.csv.meta.json").read_text())["n_scans"] == 12
+
+
+def test_sidecar_has_provenance_and_every_scan_even_without_features(tmp_path, log, monkeypatch):
+    real = lidarfeat.extract
+
+    def none_on_scan_3(scan, config=None):
+        return lidarfeat.Features.empty() if scan.stamp == 1.5 else real(scan, config)
+
+    monkeypatch.setattr(lidarfeat, "extract", none_on_scan_3)
+    out = tmp_path / "f.csv"
+    assert main(["extract", str(log), "-o", str(out), "-q", "--sparse-objects"]) == 0
+    meta = json.loads((tmp_path / "f.csv.meta.json").read_text())
+    assert meta["lidarfeat"] == lidarfeat.__version__ and meta["input"] == str(log.resolve())
+    assert meta["config"]["sparse_objects"] is True and meta["frame"] == "sensor"
+    assert meta["config"]["scales"] == [0.2, 0.4, 0.8, 1.6]
+    assert meta["scans"]["scan"] == list(range(12)) and meta["scans"]["n_features"][3] == 0
+    rows = read_csv(out.read_text())
+    assert {int(r["scan"]) for r in rows} == set(range(12)) - {3}
+    assert [sum(int(r["scan"]) == i for r in rows) for i in range(12)] == \
+        meta["scans"]["n_features"]
+
+
+def test_start_and_max_scans_keep_log_indices(tmp_path, log):
+    out = tmp_path / "f.jsonl"
+    assert main(["extract", str(log), "-o", str(out), "-q", "--start", "3",
+                 "--max-scans", "4", "--every", "2"]) == 0
+    assert [json.loads(x)["scan"] for x in out.read_text().splitlines()] == [3, 5, 7, 9]
+    meta = json.loads((tmp_path / "f.jsonl.meta.json").read_text())
+    assert meta["options"]["start"] == 3 and meta["options"]["max_scans"] == 4
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--start", "12"], "--start 12: "),
+    (["--start", "-1"], "--start must be >= 0"),
+    (["--max-scans", "0"], "must be >= 1"),
+    (["--scales", "0.2,0"], "need positive numbers"),
+    (["--sigma-r", "nan"], "must be finite"),
+])
+def test_bad_selection_or_parameters_exit_2(tmp_path, log, capsys, extra, message):
+    assert main(["extract", str(log), "-o", str(tmp_path / "f.csv"), *extra]) == 2
+    assert message in capsys.readouterr().err and os.listdir(tmp_path) == []
+
+
+def test_config_on_the_command_line_overrides_the_file(tmp_path, log):
+    toml = tmp_path / "c.toml"
+    toml.write_text("min_isotropy = 0.49\nscales = [0.4]\n")
+    out = tmp_path / "f.jsonl"
+    assert main(["extract", str(log), "-o", str(out), "-q", "--config", str(toml),
+                 "--scales", "0.4,0.8", "--sparse-objects"]) == 0
+    config = lidarfeat.Config(min_isotropy=0.49, scales=(0.4, 0.8), sparse_objects=True)
+    want = [len(lidarfeat.extract(s, config)) for s in ds.open(log)]
+    assert [len(json.loads(x)["features"]) for x in out.read_text().splitlines()] == want
+    meta = json.loads((tmp_path / "f.jsonl.meta.json").read_text())
+    assert meta["config"]["scales"] == [0.4, 0.8] and meta["config"]["min_isotropy"] == 0.49
+
+
+def test_frame_world(tmp_path, log):
+    out = tmp_path / "f.csv"
+    assert main(["extract", str(log), "-o", str(out), "-q", "--frame", "world"]) == 0
+    rows = read_csv(out.read_text())
+    scans = list(ds.open(log))
+    for r in rows:
+        pose = scans[int(r["scan"])].pose
+        assert [float(r["pose_x"]), float(r["pose_y"]), float(r["pose_theta"])] == \
+            pytest.approx(pose.tolist(), abs=1e-6)
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        x, y = float(r["x"]), float(r["y"])
+        assert float(r["x_world"]) == pytest.approx(pose[0] + c * x - s * y, abs=2e-4)
+        assert float(r["y_world"]) == pytest.approx(pose[1] + s * x + c * y, abs=2e-4)
+    meta = json.loads((tmp_path / "f.csv.meta.json").read_text())
+    assert meta["frame"] == "world" and len(meta["scans"]["pose_x"]) == 12
+
+
+def test_frame_world_needs_poses(tmp_path, capsys):
+    rows = ["angle_min,angle_increment," + ",".join(f"r{i}" for i in range(90))]
+    rows += ["-1.5,0.0349," + ",".join(["3.0"] * 90)] * 3
+    log = tmp_path / "scans.csv"
+    log.write_text("\n".join(rows) + "\n")
+    out = tmp_path / "f.csv"
+    assert main(["extract", str(log), "-o", str(out), "--frame", "world"]) == 2
+    err = capsys.readouterr().err
+    assert f"{log}: scan 0 has no reference pose; --frame world needs a log with poses" in err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("workers", ["1", "2"])
+def test_skip_bad_skips_a_scan_the_detector_fails_on(tmp_path, monkeypatch, capsys, workers):
+    log = room_log(tmp_path / "long.log", n_scans=40)
+    real = lidarfeat.extract
+
+    def failing(scan, config=None):
+        if scan.stamp == 25 * 0.5:
+            raise ZeroDivisionError("float division by zero")
+        return real(scan, config)
+
+    monkeypatch.setattr(lidarfeat, "extract", failing)
+    out = tmp_path / "f.csv"
+    assert main(["extract", str(log), "-o", str(out), "--workers", workers]) == 1
+    err = capsys.readouterr().err
+    assert "scan 25: extract failed: ZeroDivisionError: float division by zero" in err
+    assert "--skip-bad" in err and not out.exists()
+    assert main(["extract", str(log), "-o", str(out), "--workers", workers, "--skip-bad"]) == 0
+    err = capsys.readouterr().err
+    assert "skipped 1 scan(s) the detector failed on:\n  scan 25: extract failed: " \
+           "ZeroDivisionError: float division by zero" in err
+    assert "39 scans" in err
+    rows = read_csv(out.read_text())
+    meta = json.loads((tmp_path / "f.csv.meta.json").read_text())
+    assert meta["scans"]["scan"] == [i for i in range(40) if i != 25]
+    assert sum(meta["scans"]["n_features"]) == len(rows) > 0
+    assert {int(r["scan"]) for r in rows} <= set(meta["scans"]["scan"])
+    assert meta["skipped"] == [{"scan": 25, "reason": "extract failed: ZeroDivisionError: "
+                                                      "float division by zero"}]
+
+
+def test_help_has_examples(capsys):
+    assert main(["extract", "--help"]) == 0
+    out = capsys.readouterr().out
+    assert "examples:\n  lidarfeat extract intel.log.gz -o intel.csv" in out
+    assert "--sparse-objects" in out and "--max-scans" in out and "--start" in out

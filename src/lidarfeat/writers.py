@@ -152,14 +152,16 @@ class FeatureWriter:
         """Write the features of one scan (`pose`: its ``(x, y, theta)``, for ``world``)."""
         scan = int(scan)
         stamp = None if stamp is None or math.isnan(stamp) else float(stamp)
-        if self.world:
-            if pose is None:
-                raise ValueError(f"scan {scan} has no pose: world coordinates need one")
+        if not self.world:
+            pose = ()
+        elif pose is None:
+            raise ValueError(f"scan {scan} has no pose: world coordinates need one")
+        else:
             pose = tuple(float(v) for v in pose)
         self._write(scan, stamp, features, pose)
         self.n_scans += 1
         self.n_features += len(features)
-        for k, v in zip(self.scans, (scan, stamp, len(features)) + (pose or ())):
+        for k, v in zip(self.scans, (scan, stamp, len(features)) + pose):
             self.scans[k].append(v)
 
     def skip(self, scan: int, reason: str) -> None:

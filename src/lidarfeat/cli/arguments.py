@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import math
 
-__all__ = ["positive_int"]
+__all__ = ["positive_int", "finite_float", "positive_float", "non_negative_float",
+           "positive_floats"]
 
 
 def positive_int(text: str) -> int:
@@ -26,3 +28,75 @@ def positive_int(text: str) -> int:
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
     return value
+
+
+def finite_float(text: str) -> float:
+    """A finite number, for argparse's ``type=``.
+
+    Examples
+    --------
+    >>> finite_float("0.25")
+    0.25
+    >>> finite_float("nan")
+    Traceback (most recent call last):
+    ...
+    argparse.ArgumentTypeError: must be finite, got 'nan'
+    """
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
+    return value
+
+
+def positive_float(text: str) -> float:
+    """A finite number > 0, for argparse's ``type=``.
+
+    Examples
+    --------
+    >>> positive_float("-1")
+    Traceback (most recent call last):
+    ...
+    argparse.ArgumentTypeError: must be > 0, got -1
+    """
+    value = finite_float(text)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+    return value
+
+
+def non_negative_float(text: str) -> float:
+    """A finite number >= 0, for argparse's ``type=``.
+
+    Examples
+    --------
+    >>> non_negative_float("0")
+    0.0
+    """
+    value = finite_float(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
+    return value
+
+
+def positive_floats(text: str) -> tuple:
+    """A comma-separated list of numbers > 0, for argparse's ``type=``.
+
+    Examples
+    --------
+    >>> positive_floats("0.2,0.4")
+    (0.2, 0.4)
+    >>> positive_floats("0.2,x")
+    Traceback (most recent call last):
+    ...
+    argparse.ArgumentTypeError: '0.2,x' is not a list of numbers
+    """
+    try:
+        values = tuple(float(t) for t in text.split(",") if t.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a list of numbers") from None
+    if not values or any(not (v > 0 and math.isfinite(v)) for v in values):
+        raise argparse.ArgumentTypeError(f"need positive numbers, got {text!r}")
+    return values

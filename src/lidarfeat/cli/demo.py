@@ -20,10 +20,11 @@ from pathlib import Path
 import numpy as np
 
 from .. import simulate, writers
+from ..evaluate import report
 from ..evaluate.truth import truth_scores
 from ..features import Features
 from ..pipeline import extract
-from .arguments import positive_int
+from .arguments import non_negative_float, positive_float, positive_int
 
 __all__ = ["add_parser", "run", "FOV", "RANGE_MAX", "MATCH_RADIUS"]
 
@@ -52,38 +53,14 @@ def add_parser(sub) -> argparse.ArgumentParser:
                    help="figure file; its extension sets the format (default: demo.png)")
     p.add_argument("--scans", type=positive_int, default=60, metavar="N",
                    help="number of scans along the drive (default 60)")
-    p.add_argument("--resolution", type=_positive_float, default=0.5, metavar="DEG",
+    p.add_argument("--resolution", type=positive_float, default=0.5, metavar="DEG",
                    help="angle between beams, degrees (default 0.5)")
-    p.add_argument("--noise", type=_non_negative_float, default=0.01, metavar="M",
+    p.add_argument("--noise", type=non_negative_float, default=0.01, metavar="M",
                    help="standard deviation of the range noise, metres (default 0.01)")
     p.add_argument("--seed", type=int, default=0, metavar="S",
                    help="seed of the range noise (default 0)")
     p.set_defaults(run=run)
     return p
-
-
-def _float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
-    return value
-
-
-def _positive_float(text: str) -> float:
-    value = _float(text)
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
-    return value
-
-
-def _non_negative_float(text: str) -> float:
-    value = _float(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
-    return value
 
 
 def run(args) -> int:
@@ -101,7 +78,7 @@ def run(args) -> int:
     """
     output = Path(args.output)
     try:
-        image_format = _image_format(output)
+        image_format = report.figure_format(output)
     except ValueError as exc:
         print(f"lidarfeat: error: {exc}", file=sys.stderr)
         return 2
@@ -139,20 +116,6 @@ def run(args) -> int:
         return 2
     print(f"figure: {output}")
     return 0
-
-
-def _image_format(output: Path) -> str:
-    """The matplotlib format for `output`, checked before any work is done."""
-    from matplotlib.figure import Figure
-
-    fmt = output.suffix.lower().lstrip(".")
-    supported = Figure().canvas.get_supported_filetypes()
-    if fmt not in supported:
-        raise ValueError(f"{output}: unknown figure format {output.suffix!r}; use one of "
-                         f"{', '.join('.' + k for k in sorted(supported))}")
-    if not output.resolve().parent.is_dir():
-        raise ValueError(f"{output}: output folder {output.resolve().parent} does not exist")
-    return fmt
 
 
 def _summary(features, micros, scores, args) -> str:

@@ -10,23 +10,37 @@ from .. import datasets
 from ..baselines import BUILT_IN, make_detector
 from ..evaluate import report
 from ..evaluate.repeatability import OCCLUSION_TOLERANCE
-from ..evaluate.run import EPSILONS, GAPS, evaluate_log
-from .arguments import positive_int
-from .extract import load_config
+from ..evaluate.run import EPSILONS, GAPS, evaluate_log, reference_poses
+from .arguments import positive_floats, positive_int
+from .extract import add_config_options, check_not_input, config_from, progress_bar
 
 __all__ = ["add_parser", "run"]
+
+EXAMPLES = """\
+examples:
+  lidarfeat evaluate intel.log.gz --max-scans 200
+      every built-in detector on the first 200 scans: the table at epsilon 0.3 m
+  lidarfeat evaluate intel.log.gz --json intel.json --plot intel.png
+      every figure to JSON; repeatability against epsilon and a map of the middle scan
+  lidarfeat evaluate park.csv --detectors structure-tensor,tree --sparse-objects
+      two detectors, the structure tensor with far trunks
+  lidarfeat evaluate intel.log.gz --detectors structure-tensor,falko.txt --gaps 1,5
+      against keypoints from another program (a detections file, one entry per scan)
+"""
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
     """Add the ``evaluate`` sub-command to `sub` (from ``add_subparsers``)."""
     p = sub.add_parser(
         "evaluate", help="compare detectors on a log: repeatability, chance, lift, time",
+        formatter_class=argparse.RawDescriptionHelpFormatter, epilog=EXAMPLES,
         description="Run detectors over a log and measure, for scan pairs k apart, the "
         "repeatability of their features within epsilon (features predicted visible in the "
         "other scan, from the log's reference poses), the same figure for as many random "
         "scan points (chance), lift = repeatability / chance, the re-detection RMS and the "
-        "time per scan. Prints a table (epsilon 0.3 m); --json writes every figure. "
-        "Exit status 2 on bad input.")
+        "time per scan. Prints a table (epsilon 0.3 m) that fits 100 columns; --json writes "
+        "every figure. The log needs poses (reference poses or odometry). Exit status 2 on "
+        "bad input, checked before the detectors run.")
     p.add_argument("log", help="log file (CARMEN, Victoria Park, ROS bag, .npz, .csv)")
     p.add_argument("--detectors", default=",".join(BUILT_IN), metavar="LIST",
                    help="comma-separated: any of " + ", ".join(BUILT_IN) + ", or files of "
@@ -45,14 +59,13 @@ def add_parser(sub) -> argparse.ArgumentParser:
                    help="use only the first N scans")
     p.add_argument("--gaps", type=_int_list, default=GAPS, metavar="K,K",
                    help=f"scan gaps k (default {','.join(map(str, GAPS))})")
-    p.add_argument("--epsilons", type=_float_list, default=EPSILONS, metavar="E,E",
+    p.add_argument("--epsilons", type=positive_floats, default=EPSILONS, metavar="E,E",
                    help=f"match radii in metres (default {','.join(map(str, EPSILONS))})")
     p.add_argument("--no-occlusion", action="store_true",
                    help="count features in the other scan's field of view even when "
                    f"hidden more than {OCCLUSION_TOLERANCE} m behind what it measured")
-    p.add_argument("--config", metavar="FILE",
-                   help="TOML file of structure-tensor parameters (as for extract)")
-    p.add_argument("-q", "--quiet", action="store_true", help="no progress messages")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bars or messages")
+    add_config_options(p)
     p.set_defaults(run=run)
     return p
 
@@ -64,29 +77,25 @@ def _int_list(text: str) -> tuple:
     return values
 
 
-def _float_list(text: str) -> tuple:
-    try:
-        values = tuple(float(t) for t in text.split(",") if t.strip())
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a list of numbers") from None
-    if not values or any(not v > 0 for v in values):
-        raise argparse.ArgumentTypeError(f"need positive distances, got {text!r}")
-    return values
-
-
 def run(args) -> int:
     """Run ``lidarfeat evaluate``; returns the exit status (2 on bad input)."""
     say = (lambda *a: None) if args.quiet else (lambda *a: print(*a, file=sys.stderr))
     try:
-        config = load_config(args.config)
+        config = config_from(args)
         names = [n.strip() for n in args.detectors.split(",") if n.strip()]
         if not names:
             raise ValueError("--detectors is empty")
         detectors = [make_detector(n, config) for n in names]
-        # Fail on a bad output path before the long run, not after it.
-        for path in (args.json, args.plot):
-            if path is not None and not Path(path).resolve().parent.is_dir():
-                raise ValueError(f"{path}: output folder does not exist")
+        # Fail on a bad output path or format before the long run, not after it.
+        if args.json is not None:
+            if not Path(args.json).resolve().parent.is_dir():
+                raise ValueError(f"{args.json}: output folder does not exist")
+            check_not_input(args.json, args.log, *names)
+        if args.plot is not None:
+            report.figure_format(args.plot)
+            check_not_input(args.plot, args.log, *names)
+        if args.json is not None and args.plot is not None:
+            check_not_input(args.json, args.plot)
         log = datasets.open(args.log, format=args.format)
         say(f"reading {args.log}")
         scans = list(log)
@@ -97,23 +106,58 @@ def run(args) -> int:
         shown = len(scans) // 2 if args.map_scan is None else args.map_scan
         if args.plot and not 0 <= shown < len(scans):
             raise ValueError(f"--map-scan {shown}: the log has scans 0..{len(scans) - 1}")
-        result, features = evaluate_log(
-            scans, detectors, log=_log_name(args.log), log_scans=log_scans,
-            pose_source=args.poses,
-            gaps=args.gaps, epsilons=args.epsilons, occlusion=not args.no_occlusion,
-            progress=lambda name: say(f"running {name} on {len(scans)} scans"))
-        print(report.format_table(result))
+        try:  # before the detectors run, naming the log
+            reference_poses(scans, args.poses)
+        except ValueError as exc:
+            raise ValueError(f"{args.log}: {exc}") from None
+        with _DetectorBars(len(detectors), args.quiet, say) as bars:
+            result, features = evaluate_log(
+                scans, detectors, log=_log_name(args.log), log_scans=log_scans,
+                pose_source=args.poses,
+                gaps=args.gaps, epsilons=args.epsilons, occlusion=not args.no_occlusion,
+                progress=bars)
+        print(report.format_table(result, compact=True))
         if args.json:
             report.write_json(args.json, result)
             say(f"wrote {args.json}")
         if args.plot:
             report.plot_report(result, scans[shown], {n: f[shown] for n, f in features.items()},
-                               args.plot, title=f"scan {shown}")
+                               args.plot, title=f"scan {shown} (sensor frame)")
             say(f"wrote {args.plot}")
     except (ValueError, ImportError, OSError) as exc:  # FormatError is a ValueError
         print(f"lidarfeat evaluate: error: {exc}", file=sys.stderr)
         return 2
     return 0
+
+
+class _DetectorBars:
+    """Progress of :func:`~lidarfeat.evaluate.run.evaluate_log`: a bar of scans per detector."""
+
+    def __init__(self, n_detectors: int, quiet: bool, say):
+        self.n, self.quiet, self.say = n_detectors, quiet, say
+        self.started = 0
+        self.bar = None
+
+    def __call__(self, name, done, total):
+        if done == 0:
+            self._close()
+            self.started += 1
+            self.bar = progress_bar(total, desc=f"{name} ({self.started}/{self.n})",
+                                    quiet=self.quiet, unit="scan")
+            if self.bar.disable:  # no bars on this stream: one line per detector
+                self.say(f"running {name} on {total} scans")
+        else:
+            self.bar.update(done - self.bar.n)
+
+    def _close(self):
+        if self.bar is not None:
+            self.bar.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self._close()
 
 
 def _log_name(path) -> str:

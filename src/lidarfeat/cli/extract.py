@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import collections
+import dataclasses
 import itertools
 import multiprocessing
 import os
@@ -15,43 +16,110 @@ from pathlib import Path
 
 from .. import datasets, writers
 from ..config import Config
-from .arguments import positive_int
+from .arguments import non_negative_float, positive_float, positive_floats, positive_int
 
-__all__ = ["add_parser", "run"]
+__all__ = ["add_parser", "add_config_options", "config_from", "load_config", "progress_bar",
+           "check_not_input", "run"]
 
 #: Scans sent to a worker at a time: enough to amortise the pickling, few
 #: enough that the progress bar moves.
 CHUNK = 16
+
+EXAMPLES = """\
+examples:
+  lidarfeat extract intel.log.gz -o intel.csv
+      every scan, CSV (intel.csv.meta.json beside it: provenance, per-scan table)
+  lidarfeat extract intel.log.gz -o intel.parquet --frame world --workers 2
+      world-frame positions and scan poses too, in two processes
+  lidarfeat extract park.csv -o park.npz --sparse-objects --start 100 --max-scans 500
+      500 scans from scan 100, with the far trunks of a forest
+  lidarfeat extract run.bag --topic /scan --skip-bad -o run.jsonl
+      skip bad records and scans the detector fails on; list them at the end
+  lidarfeat extract intel.log.gz --every 10 | head
+      CSV on standard output, every 10th scan
+"""
 
 
 class ExtractError(Exception):
     """The detector failed on one scan (a bug, not bad input)."""
 
 
+def add_config_options(p) -> None:
+    """Add ``--config FILE`` and the common :class:`~lidarfeat.Config` fields to parser `p`."""
+    g = p.add_argument_group("detector parameters (override --config; lidarfeat.Config)")
+    g.add_argument("--config", metavar="FILE", help="TOML file of lidarfeat.Config fields, "
+                   "e.g. 'sparse_objects = true' or 'scales = [0.2, 0.4]'")
+    g.add_argument("--sparse-objects", action="store_true", default=None,
+                   help="also report far trunks hit by two or three beams (parks, forests)")
+    g.add_argument("--sigma-r", type=positive_float, metavar="M",
+                   help="range noise of the sensor, metres (default: measured on each scan)")
+    g.add_argument("--scales", type=positive_floats, metavar="R,R",
+                   help="window radii, metres (default 0.2,0.4,0.8,1.6)")
+    g.add_argument("--min-isotropy", type=non_negative_float, metavar="X",
+                   help="drop candidates less isotropic than this (default 0.05)")
+    g.add_argument("--max-position-std", type=positive_float, metavar="M",
+                   help="drop features located less precisely than this, metres (default 0.2)")
+
+
+#: Command-line option -> Config field, for :func:`config_from`.
+_CONFIG_OPTIONS = ("sparse_objects", "sigma_r", "scales", "min_isotropy", "max_position_std")
+
+
+def config_from(args) -> Config:
+    """The :class:`~lidarfeat.Config` of ``--config`` with the command-line fields applied.
+
+    Examples
+    --------
+    >>> import argparse
+    >>> p = argparse.ArgumentParser()
+    >>> add_config_options(p)
+    >>> config_from(p.parse_args(["--sparse-objects", "--scales", "0.3,0.6"]))
+    ... # doctest: +ELLIPSIS
+    Config(...scales=(0.3, 0.6)...sparse_objects=True)
+    """
+    config = load_config(args.config)
+    given = {k: getattr(args, k) for k in _CONFIG_OPTIONS if getattr(args, k) is not None}
+    try:
+        return dataclasses.replace(config, **given)
+    except ValueError as exc:
+        raise ValueError(f"command line: {exc}") from None
+
+
 def add_parser(sub) -> argparse.ArgumentParser:
     """Add the ``extract`` sub-command to `sub` (from ``add_subparsers``)."""
     p = sub.add_parser(
         "extract", help="extract the features of every scan of a log",
-        description="Extract structure-tensor features from every scan of a 2D LIDAR log. "
-        "The input format (CARMEN, Victoria Park, ROS bag, .npz, .csv) is guessed from "
-        "the file; the output format comes from the extension of -o (.csv, .jsonl, "
-        ".parquet, .npz), CSV on standard output without -o. Output appears only when "
-        "complete. Exit status 2 on bad input.")
+        formatter_class=argparse.RawDescriptionHelpFormatter, epilog=EXAMPLES,
+        description="Extract structure-tensor features from every scan of a 2D LIDAR log.\n"
+        "The input format (CARMEN, Victoria Park, ROS bag, .npz, .csv) is guessed from\n"
+        "the file; the output format comes from the extension of -o (.csv, .jsonl,\n"
+        ".parquet, .npz), CSV on standard output without -o. Output appears only when\n"
+        "complete and replaces an existing file of that name; every output carries the\n"
+        "provenance (version, input, config) and a table of the scans written, so a scan\n"
+        "with no features is told from one that is missing. Exit status 2 on bad input,\n"
+        "1 when the detector fails on a scan (see --skip-bad).")
     p.add_argument("input", help="log file, or rosbag2 folder")
     p.add_argument("-o", "--output", help="output file (.csv, .jsonl, .parquet, .npz); "
                    "default: CSV on standard output")
     p.add_argument("--format", choices=sorted(datasets.FORMATS),
                    help="input format, if guessing from the file is wrong")
     p.add_argument("--topic", help="LaserScan topic of a ROS bag (default: the only one)")
+    p.add_argument("--frame", choices=("sensor", "world"), default="sensor",
+                   help="sensor: positions in each scan's frame (default); world: also "
+                   "x_world, y_world and the pose of each scan (the log must have poses)")
+    p.add_argument("--start", type=int, default=0, metavar="I",
+                   help="first scan to use (default 0); scans keep their index in the log")
+    p.add_argument("--max-scans", type=positive_int, metavar="N",
+                   help="use at most N scans (default: all)")
     p.add_argument("--every", type=positive_int, default=1, metavar="N",
                    help="use every N-th scan (default 1: all)")
-    p.add_argument("--config", metavar="FILE", help="TOML file setting detector parameters "
-                   "(any field of lidarfeat.Config)")
     p.add_argument("--skip-bad", action="store_true",
-                   help="skip malformed records, report them at the end, keep going")
+                   help="skip malformed records and scans the detector fails on, list them "
+                   "at the end (and in the output's metadata), keep going")
     p.add_argument("--workers", type=positive_int, default=1, metavar="N",
                    help="processes extracting in parallel (default 1); output is identical")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar or summary")
+    add_config_options(p)
     p.set_defaults(run=run)
     return p
 
@@ -80,15 +148,53 @@ def load_config(path) -> Config:
     return Config.from_mapping(values, source=str(path))
 
 
+def check_not_input(output, *inputs) -> None:
+    """Raise ValueError if `output` is one of the `inputs` (after resolving links).
+
+    Examples
+    --------
+    >>> check_not_input("a/../log.csv", "log.csv")
+    Traceback (most recent call last):
+    ...
+    ValueError: a/../log.csv: is the input file; writing it would destroy the input
+    """
+    out = Path(output)
+    for path in inputs:
+        path = Path(path)
+        same = (out.resolve() == path.resolve()
+                or (out.exists() and path.exists() and os.path.samefile(out, path)))
+        if same:
+            raise ValueError(f"{output}: is the input file; writing it would destroy the input")
+
+
+def progress_bar(total=None, *, desc: str, quiet: bool = False, **options):
+    """A tqdm bar on standard error, silent with `quiet` or when standard error is no terminal.
+
+    Examples
+    --------
+    >>> with progress_bar(3, desc="scans", quiet=True) as bar:
+    ...     bar.update(3)
+    """
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, file=sys.stderr, dynamic_ncols=True,
+                disable=quiet or not sys.stderr.isatty(), **options)
+
+
 def run(args) -> int:
     """Run ``lidarfeat extract``; returns the exit status (2 on bad input)."""
     try:
-        config = load_config(args.config)
+        config = config_from(args)
+        if args.start < 0:
+            raise ValueError(f"--start must be >= 0, got {args.start}")
         if args.output is not None and args.output != "-":
-            writers.writer_for(args.output)
+            cls = writers.writer_for(args.output)
             folder = Path(args.output).resolve().parent
             if not folder.is_dir():
                 raise ValueError(f"{args.output}: output folder {folder} does not exist")
+            check_not_input(args.output, args.input)
+            if cls.sidecar:
+                check_not_input(writers.sidecar_path(args.output), args.input)
         options = {"skip_bad": args.skip_bad}
         if args.topic is not None:
             options["topic"] = args.topic
@@ -96,32 +202,50 @@ def run(args) -> int:
         if args.topic is not None and fmt != "rosbag":
             raise ValueError("--topic applies to ROS bags only")
         log = datasets.open(args.input, format=fmt, **options)
-        total = _length(log, args.every)
+        picked = _picked(log, args)
     except (ValueError, ImportError, OSError) as exc:
         return _fail(exc)
-    progress = _Progress(total, enabled=not args.quiet and sys.stderr.isatty())
+    provenance = {"input": str(Path(args.input).resolve()), "input_format": fmt,
+                  "config": dataclasses.asdict(config),
+                  "options": {"start": args.start, "max_scans": args.max_scans,
+                              "every": args.every, "topic": args.topic,
+                              "skip_bad": args.skip_bad}}
+    world = args.frame == "world"
+    failed = []
     start = time.perf_counter()
+    bar = progress_bar(len(picked) if picked is not None else None, desc="extract",
+                       quiet=args.quiet, unit="scan")
     try:
-        with writers.feature_output(args.output) as out:
-            scans = itertools.islice(enumerate(log), 0, None, args.every)
-            for index, stamp, feats in _extract_all(scans, config, args.workers):
-                out.write(index, stamp, feats)
-                progress.update()
+        with bar, writers.feature_output(args.output, world=world,
+                                         provenance=provenance) as out:
+            stop = None if args.max_scans is None else args.start + args.max_scans * args.every
+            scans = itertools.islice(enumerate(log), args.start, stop, args.every)
+            for index, stamp, pose, feats, error in _extract_all(scans, config, args.workers):
+                bar.update()
+                if error is not None:
+                    if not args.skip_bad:
+                        raise ExtractError(f"scan {index}: extract failed: {error} (--skip-bad "
+                                           "skips the scans the detector fails on)")
+                    failed.append(f"scan {index}: extract failed: {error}")
+                    out.skip(index, f"extract failed: {error}")
+                    continue
+                if world and pose is None:
+                    raise ValueError(f"{args.input}: scan {index} has no reference pose; "
+                                     "--frame world needs a log with poses")
+                out.write(index, stamp, feats, pose)
+            out.provenance["skipped_records"] = {"count": log.n_bad,
+                                                 "first": [str(e) for e in log.bad]}
     except BrokenPipeError:
         # The reader of standard output went away (e.g. ``| head``): stop quietly,
         # and keep Python from failing again when it flushes stdout at exit.
-        progress.close()
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 1
     except (ValueError, ImportError, OSError) as exc:  # FormatError is a ValueError
-        progress.close()
         return _fail(exc)
     except ExtractError as exc:
-        progress.close()
         print(f"lidarfeat: error: {exc}", file=sys.stderr)
         return 1
-    progress.close()
-    _report_skipped(log)
+    _report_skipped(log, failed)
     if not args.quiet:
         where = args.output if args.output not in (None, "-") else "standard output"
         print(f"lidarfeat: {out.n_scans} scans, {out.n_features} features -> {where} "
@@ -134,15 +258,24 @@ def _fail(exc) -> int:
     return 2
 
 
-def _length(log, every: int) -> int | None:
+def _picked(log, args) -> range | None:
+    """The indices of the scans to use, where the log's length is known."""
     try:
         n = len(log)
     except TypeError:
         return None
-    return (n + every - 1) // every
+    if args.start and args.start >= n:
+        raise ValueError(f"--start {args.start}: {args.input} has scans 0..{n - 1}")
+    picked = range(args.start, n, args.every)
+    return picked if args.max_scans is None else picked[:args.max_scans]
 
 
-def _report_skipped(log) -> None:
+def _report_skipped(log, failed) -> None:
+    if failed:
+        print(f"lidarfeat: skipped {len(failed)} scan(s) the detector failed on:",
+              file=sys.stderr)
+        for line in failed:
+            print(f"  {line}", file=sys.stderr)
     if not log.n_bad:
         return
     print(f"lidarfeat: skipped {log.n_bad} bad record(s):", file=sys.stderr)
@@ -167,24 +300,17 @@ def _init_worker(config) -> None:
 
 
 def _extract_batch(batch, config=None):
-    """Features of each (index, scan); an error message instead for a failing scan."""
+    """(index, stamp, pose, features, None) per (index, scan); an error message for a failure."""
     import lidarfeat
 
     config = _worker_config if config is None else config
     out = []
     for index, scan in batch:
         try:
-            out.append((index, scan.stamp, lidarfeat.extract(scan, config), None))
+            out.append((index, scan.stamp, scan.pose, lidarfeat.extract(scan, config), None))
         except Exception as exc:  # reported with the scan index, the pool must not die
-            out.append((index, scan.stamp, None, f"{type(exc).__name__}: {exc}"))
+            out.append((index, scan.stamp, scan.pose, None, f"{type(exc).__name__}: {exc}"))
     return out
-
-
-def _unpack(results):
-    for index, stamp, feats, error in results:
-        if error is not None:
-            raise ExtractError(f"scan {index}: extract failed: {error}")
-        yield index, stamp, feats
 
 
 def _batches(items, size):
@@ -194,14 +320,14 @@ def _batches(items, size):
 
 
 def _extract_all(scans, config, workers: int):
-    """(index, stamp, features) for each (index, scan), in order."""
+    """(index, stamp, pose, features, error) for each (index, scan), in order."""
     batches = _batches(scans, CHUNK)
     # The first batch runs here in any case: it compiles the detector's numba
     # kernels, which forked workers then inherit instead of compiling each.
-    yield from _unpack(_extract_batch(next(batches, []), config))
+    yield from _extract_batch(next(batches, []), config)
     if workers == 1:
         for batch in batches:
-            yield from _unpack(_extract_batch(batch, config))
+            yield from _extract_batch(batch, config)
         return
     # apply_async with a bounded queue rather than Pool.imap: imap reads its
     # whole input ahead, which would pull a long log into memory.
@@ -210,30 +336,6 @@ def _extract_all(scans, config, workers: int):
         for batch in batches:
             pending.append(pool.apply_async(_extract_batch, (batch,)))
             if len(pending) >= 2 * workers:
-                yield from _unpack(pending.popleft().get())
+                yield from pending.popleft().get()
         while pending:
-            yield from _unpack(pending.popleft().get())
-
-
-class _Progress:
-    """Scans done and scans/s on standard error, redrawn at most 10 times a second."""
-
-    def __init__(self, total: int | None, enabled: bool):
-        self.total, self.enabled = total, enabled
-        self.done = 0
-        self.start = self.last = time.perf_counter()
-
-    def update(self) -> None:
-        self.done += 1
-        now = time.perf_counter()
-        if self.enabled and (now - self.last >= 0.1 or self.done == self.total):
-            self.last = now
-            rate = self.done / max(now - self.start, 1e-9)
-            of = f"/{self.total}" if self.total is not None else ""
-            sys.stderr.write(f"\rextract: {self.done}{of} scans, {rate:.1f} scans/s")
-            sys.stderr.flush()
-
-    def close(self) -> None:
-        if self.enabled and self.done:
-            sys.stderr.write("\n")
-            sys.stderr.flush()
+            yield from pending.popleft().get()

@@ -15,7 +15,7 @@ import numpy as np
 from ..writers import atomic_file
 from .repeatability import epsilon_key
 
-__all__ = ["write_json", "write_text", "save_figure", "format_table", "plot_repeatability",
+__all__ = ["write_json", "write_text", "figure_format", "save_figure", "format_table", "plot_repeatability",
            "plot_scan", "plot_report", "HEADLINE_EPSILON"]
 
 #: The epsilon (metres) the tables show.
@@ -54,9 +54,40 @@ def _clean(value):
     return value
 
 
+def figure_format(path) -> str:
+    """The matplotlib format of a figure file, checked before any work is done.
+
+    Raises
+    ------
+    ValueError
+        If the extension is not an image format matplotlib writes, or the
+        folder does not exist.
+
+    Examples
+    --------
+    >>> figure_format("map.PNG")
+    'png'
+    >>> figure_format("map.xyz")  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    ValueError: map.xyz: unknown figure format '.xyz'; use one of ...
+    """
+    from matplotlib.figure import Figure
+
+    path = Path(path)
+    fmt = path.suffix.lower().lstrip(".")
+    supported = Figure().canvas.get_supported_filetypes()
+    if fmt not in supported:
+        raise ValueError(f"{path}: unknown figure format {path.suffix!r}; use one of "
+                         f"{', '.join('.' + k for k in sorted(supported))}")
+    if not path.resolve().parent.is_dir():
+        raise ValueError(f"{path}: output folder {path.resolve().parent} does not exist")
+    return fmt
+
+
 def save_figure(fig, path, dpi: int = 100) -> None:
     """Save a matplotlib figure atomically, in the format of `path`'s extension."""
-    fmt = Path(path).suffix.lstrip(".") or "png"
+    fmt = figure_format(path)
     with atomic_file(path) as f:
         fig.savefig(f, format=fmt, dpi=dpi, bbox_inches="tight")
 
@@ -66,7 +97,7 @@ def _cell(value, fmt: str) -> str:
 
 
 def format_table(result: dict, *, epsilon: float = HEADLINE_EPSILON,
-                 markdown: bool = False) -> str:
+                 markdown: bool = False, compact: bool = False) -> str:
     """One row per detector: features per scan, time, and each gap's figures at `epsilon`.
 
     Columns: ``feat/scan``; ``us/scan`` (mean detection time, ``-`` when not
@@ -84,6 +115,10 @@ def format_table(result: dict, *, epsilon: float = HEADLINE_EPSILON,
     epsilon : float, default 0.3
     markdown : bool, default False
         A Markdown table instead of aligned plain text.
+    compact : bool, default False
+        Only ``feat/scan``, ``us/scan``, ``rep k`` and ``lift k`` per gap, and
+        ``rms`` of the first gap: with the built-in detectors and three gaps,
+        under 100 characters wide (the full figures are in the JSON).
 
     Examples
     --------
@@ -97,10 +132,23 @@ def format_table(result: dict, *, epsilon: float = HEADLINE_EPSILON,
     | detector | feat/scan | us/scan | rep 1 | chance 1 | lift 1 | rms 1 |
     |---|---:|---:|---:|---:|---:|---:|
     | x | 6.1 | 120 | 0.800 | 0.300 | 2.67 | 0.070 |
+    >>> print(format_table(r, compact=True))
+    detector  feat/scan  us/scan  rep 1  lift 1  rms 1
+    x               6.1      120  0.800    2.67  0.070
     """
     key = epsilon_key(epsilon)
     dets = result["detectors"]
     gaps = list(next(iter(dets.values()))["repeatability"]) if dets else []
+    if compact:
+        head = ["detector", "feat/scan", "us/scan"]
+        head += [c for k in gaps for c in (f"rep {k}", f"lift {k}")]
+        head += [f"rms {gaps[0]}"] if gaps else []
+        rows = [[name, _cell(d["features_per_scan"], ".1f"), _cell(d["time_per_scan_us"], ".0f")]
+                + [c for k in gaps for c in (_cell(d["repeatability"][k].get(key), ".3f"),
+                                             _cell(d["lift"][k].get(key), ".2f"))]
+                + ([_cell(d["redetection_rms_m"][gaps[0]], ".3f")] if gaps else [])
+                for name, d in dets.items()]
+        return _aligned([head] + rows)
     thinned = all("thinned" in d for d in dets.values())
     head = ["detector", "feat/scan"] + (["clustered"] if thinned else []) + ["us/scan"]
     for k in gaps:
@@ -123,14 +171,18 @@ def format_table(result: dict, *, epsilon: float = HEADLINE_EPSILON,
                  "|---|" + "---:|" * (len(head) - 1)]
         lines += ["| " + " | ".join(r) + " |" for r in rows]
         return "\n".join(lines)
-    width = [max(len(r[i]) for r in [head] + rows) for i in range(len(head))]
+    return _aligned([head] + rows)
+
+
+def _aligned(rows) -> str:
+    width = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
 
     def line(row):
         # Names flush left, numbers flush right.
         return "  ".join(c.ljust(w) if i == 0 else c.rjust(w)
                          for i, (c, w) in enumerate(zip(row, width))).rstrip()
 
-    return "\n".join(line(r) for r in [head] + rows)
+    return "\n".join(line(r) for r in rows)
 
 
 def plot_repeatability(result: dict, axes) -> None:

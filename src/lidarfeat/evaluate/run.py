@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import time
 
 import numpy as np
@@ -34,7 +35,8 @@ def reference_poses(scans, source: str = "auto") -> np.ndarray:
     Raises
     ------
     ValueError
-        If some scan lacks the requested pose.
+        If some scan lacks the requested pose, or (``"auto"``) the scans
+        have neither.
 
     Examples
     --------
@@ -44,10 +46,18 @@ def reference_poses(scans, source: str = "auto") -> np.ndarray:
     ...                      odometry=(1.0, 2.0, 0.5))
     >>> reference_poses([s]).tolist()
     [[1.0, 2.0, 0.5]]
+    >>> reference_poses([Scan.from_ranges([1.0], angle_min=0.0, angle_increment=0.1)])
+    Traceback (most recent call last):
+    ...
+    ValueError: the log has no poses (neither reference poses nor odometry), and repeatability needs them to map features from one scan into another
     """
     if source not in ("auto", "pose", "odometry"):
         raise ValueError(f"pose source must be 'auto', 'pose' or 'odometry', got {source!r}")
     if source == "auto":
+        if all(s.pose is None and s.odometry is None for s in scans):
+            raise ValueError("the log has no poses (neither reference poses nor odometry), "
+                             "and repeatability needs them to map features from one scan "
+                             "into another")
         source = "pose" if all(s.pose is not None for s in scans) else "odometry"
     missing = [i for i, s in enumerate(scans) if getattr(s, source) is None]
     if missing:
@@ -56,7 +66,7 @@ def reference_poses(scans, source: str = "auto") -> np.ndarray:
     return np.array([getattr(s, source) for s in scans], dtype=np.float64).reshape(-1, 3)
 
 
-def run_detector(detector, scans, log_scans: int | None = None):
+def run_detector(detector, scans, log_scans: int | None = None, progress=None):
     """Detect features in every scan, timing each call.
 
     A :class:`~lidarfeat.baselines.external.ExternalDetections` is not run:
@@ -72,6 +82,9 @@ def run_detector(detector, scans, log_scans: int | None = None):
     log_scans : int, optional
         Number of scans in the whole log, when `scans` are only its first
         ones: what an external detections file must match.
+    progress : callable, optional
+        Called as ``progress(done)`` with the number of scans done, after
+        each scan (once, with all of them, for external detections).
 
     Returns
     -------
@@ -92,8 +105,10 @@ def run_detector(detector, scans, log_scans: int | None = None):
 
     if isinstance(detector, ExternalDetections):
         detector.check_scans(len(scans) if log_scans is None else log_scans)
-        return ([detector.features(i) for i in range(len(scans))],
-                np.full(len(scans), np.nan))
+        features = [detector.features(i) for i in range(len(scans))]
+        if progress is not None:
+            progress(len(scans))
+        return features, np.full(len(scans), np.nan)
     features, seconds = [], np.empty(len(scans))
     if len(scans):
         # Untimed warm-up: the first call pays for JIT compilation and caches.
@@ -106,6 +121,8 @@ def run_detector(detector, scans, log_scans: int | None = None):
             raise TypeError(f"{detector.name}.detect() returned {type(f).__name__}, "
                             "not lidarfeat.Features")
         features.append(f)
+        if progress is not None:
+            progress(i + 1)
     return features, seconds
 
 
@@ -251,7 +268,8 @@ def evaluate_log(scans, detectors, *, log: str = "", log_scans: int | None = Non
     gaps, epsilons, occlusion, tolerance, chance_draws, seed
         The protocol (see :func:`evaluate_features`).
     progress : callable, optional
-        Called with each detector's name before it runs.
+        Called as ``progress(name, done, total)``: with ``done = 0`` before
+        each detector runs, then after each of its scans.
 
     Returns
     -------
@@ -285,9 +303,9 @@ def evaluate_log(scans, detectors, *, log: str = "", log_scans: int | None = Non
     dup = sorted({n for n in names if names.count(n) > 1})
     if dup:
         raise ValueError(f"two detectors are named {dup[0]!r}; rename a detections file")
+    poses = reference_poses(scans, pose_source)
     if pose_source == "auto":
         pose_source = "pose" if all(s.pose is not None for s in scans) else "odometry"
-    poses = reference_poses(scans, pose_source)
     result = {"log": log, "scans": len(scans),
               "log_scans": len(scans) if log_scans is None else log_scans, "poses": pose_source,
               "protocol": {"gaps": [int(k) for k in gaps], "epsilons": [float(e) for e in epsilons],
@@ -297,9 +315,11 @@ def evaluate_log(scans, detectors, *, log: str = "", log_scans: int | None = Non
               "detectors": {}}
     features = {}
     for detector in detectors:
+        done = None
         if progress is not None:
-            progress(detector.name)
-        feats, seconds = run_detector(detector, scans, log_scans)
+            progress(detector.name, 0, len(scans))
+            done = functools.partial(progress, detector.name, total=len(scans))
+        feats, seconds = run_detector(detector, scans, log_scans, done)
         features[detector.name] = feats
         result["detectors"][detector.name] = evaluate_features(
             feats, scans, poses, seconds=seconds, gaps=gaps, epsilons=epsilons,
