@@ -92,8 +92,8 @@ def run(args) -> int:
                 raise ValueError(f"{args.json}: output folder does not exist")
             check_not_input(args.json, args.log, *names)
         if args.plot is not None:
-            report.figure_format(args.plot)
             check_not_input(args.plot, args.log, *names)
+            report.figure_format(args.plot)
         if args.json is not None and args.plot is not None:
             check_not_input(args.json, args.plot)
         log = datasets.open(args.log, format=args.format)

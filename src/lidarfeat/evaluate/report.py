@@ -263,3 +263,130 @@ def _colours(names) -> dict:
 
     cycle = matplotlib.rcParams["axes.prop_cycle"].by_key()["color"]
     return {n: cycle[i % len(cycle)] for i, n in enumerate(names)}
+
+
+#: Colour of each kind of feature in the figures.
+KIND_COLOURS = {"corner": "#d62728", "circle": "#2ca02c"}
+
+
+def to_world(xy, pose) -> np.ndarray:
+    """Points `xy` (N, 2) of the sensor frame in the frame where the sensor is at `pose`.
+
+    Examples
+    --------
+    >>> to_world([[1.0, 0.0]], (2.0, 0.0, np.pi / 2)).round(6).tolist()
+    [[2.0, 1.0]]
+    """
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    return np.asarray(xy, dtype=np.float64).reshape(-1, 2) @ np.array([[c, s], [-s, c]]) \
+        + np.asarray(pose[:2], dtype=np.float64)
+
+
+def concat_features(features):
+    """One :class:`~lidarfeat.Features` holding all of a sequence of them.
+
+    Examples
+    --------
+    >>> from lidarfeat import Features
+    >>> len(concat_features([Features.from_xy([[0.0, 1.0]]), Features.empty()]))
+    1
+    """
+    from ..features import Features
+
+    features = list(features)
+    if not features:
+        return Features.empty()
+    return Features(*(np.concatenate([getattr(f, k) for f in features])
+                      for k in ("xy", "scale", "strength", "cov", "kind")))
+
+
+def feature_extent(features, margin: float = 0.3):
+    """Lower-left and upper-right corners (metres) of the features' scale circles, plus `margin`.
+
+    Examples
+    --------
+    >>> from lidarfeat import Features
+    >>> lo, hi = feature_extent(Features.from_xy([[1.0, 2.0]], scale=[0.5]), margin=0.0)
+    >>> lo.tolist(), hi.tolist()
+    ([0.5, 1.5], [1.5, 2.5])
+    """
+    if not len(features):
+        return np.full(2, np.inf), np.full(2, -np.inf)
+    r = np.nan_to_num(features.scale, nan=0.0)[:, None] + margin
+    return (features.xy - r).min(axis=0), (features.xy + r).max(axis=0)
+
+
+def draw_features(ax, features, *, ellipse_sigma: float | None = None,
+                  ellipse_scale: float = 1.0, alpha: float = 1.0, linewidth: float = 1.2,
+                  zorder: float = 4) -> None:
+    """Features on `ax`: a circle of each one's scale, its centre, and its covariance ellipse.
+
+    Parameters
+    ----------
+    ax : matplotlib Axes
+    features : Features
+        In the frame of `ax` (metres).
+    ellipse_sigma : float, optional
+        Draw the ellipse of this many standard deviations (None: no ellipses).
+    ellipse_scale : float, default 1
+        Magnification of the ellipses, for covariances too small to see.
+    alpha, linewidth, zorder
+        Of the circles and centres.
+    """
+    from matplotlib.collections import PatchCollection
+    from matplotlib.patches import Circle, Ellipse
+
+    if not len(features):
+        return
+    colours = [KIND_COLOURS.get(k, "black") for k in features.kind]
+    circles = [Circle(xy, r) for xy, r in zip(features.xy, features.scale) if np.isfinite(r)]
+    ax.add_collection(PatchCollection(
+        circles, facecolors="none", edgecolors=[c for c, r in zip(colours, features.scale)
+                                                if np.isfinite(r)],
+        linewidths=linewidth, linestyles="--" if ellipse_sigma else "-", alpha=alpha,
+        zorder=zorder))
+    ax.scatter(features.xy[:, 0], features.xy[:, 1], s=12 * linewidth, c=colours, alpha=alpha,
+               linewidths=0, zorder=zorder + 0.2)
+    if ellipse_sigma is None:
+        return
+    ellipses, ellipse_colours = [], []
+    for xy, cov, colour in zip(features.xy, features.cov, colours):
+        if not np.all(np.isfinite(cov)):
+            continue
+        values, vectors = np.linalg.eigh(cov)
+        half = ellipse_sigma * ellipse_scale * np.sqrt(np.clip(values, 0.0, None))
+        angle = math.degrees(math.atan2(vectors[1, 1], vectors[0, 1]))
+        ellipses.append(Ellipse(xy, 2 * half[1], 2 * half[0], angle=angle))
+        ellipse_colours.append(colour)
+    ax.add_collection(PatchCollection(ellipses, facecolors=ellipse_colours, alpha=0.35 * alpha,
+                                      edgecolors=ellipse_colours, linewidths=0.8,
+                                      zorder=zorder + 0.1))
+
+
+def ellipse_magnification(features, sigma: float, target: float) -> float:
+    """A round factor (1, 2, 5 x 10^k, at least 1) that draws the median ellipse about `target` wide.
+
+    Parameters
+    ----------
+    features : Features
+    sigma : float
+        Standard deviations the ellipses show.
+    target : float
+        Wanted semi-major axis of the median ellipse, metres.
+
+    Examples
+    --------
+    >>> from lidarfeat import Features
+    >>> f = Features.from_xy([[0.0, 0.0]], cov=[[[1e-4, 0.0], [0.0, 1e-4]]])
+    >>> ellipse_magnification(f, 3.0, 0.3)   # 3 sigma = 3 cm, wanted 30 cm
+    10.0
+    """
+    cov = features.cov[np.all(np.isfinite(features.cov), axis=(1, 2))]
+    if not len(cov):
+        return 1.0
+    major = sigma * np.sqrt(np.median(np.linalg.eigvalsh(cov)[:, 1]))
+    if not major > 0 or major >= target:
+        return 1.0
+    wanted = target / major
+    steps = [m * 10.0 ** e for e in range(0, 6) for m in (1.0, 2.0, 5.0)]
+    return max(s for s in steps if s <= wanted)
