@@ -22,7 +22,6 @@ import numpy as np
 from .. import simulate, writers
 from ..evaluate import report
 from ..evaluate.truth import truth_scores
-from ..features import Features
 from ..pipeline import extract
 from .arguments import non_negative_float, positive_float, positive_int
 
@@ -37,7 +36,6 @@ RANGE_MAX = 30.0
 #: or trunk centre in the summary.
 MATCH_RADIUS = 0.1
 
-_COLOURS = {"corner": "#d62728", "circle": "#2ca02c"}
 _CLOUD, _LAST, _ROBOT = "#a9b4c2", "#f0a500", "#1f4e9c"
 
 
@@ -150,13 +148,18 @@ def _draw(output: Path, image_format: str, poses, scans, features) -> None:
     from matplotlib.lines import Line2D
     from matplotlib.patches import Circle
 
-    world_points = [_to_world(s.xy, pose) for s, pose in zip(scans, poses)]
+    world_points = [report.to_world(s.xy, pose) for s, pose in zip(scans, poses)]
     cloud = np.concatenate(world_points)
     last = world_points[-1]
 
-    # Frame the drive and what it saw nearby, not the odd far return.
-    lo = np.minimum(poses[:, :2].min(axis=0) - 3.0, np.percentile(cloud, 0.5, axis=0) - 1.0)
-    hi = np.maximum(poses[:, :2].max(axis=0) + 3.0, np.percentile(cloud, 99.5, axis=0) + 1.0)
+    # Frame the drive, what it saw nearby (not the odd far return), the last
+    # observation whole and every feature's circle whole.
+    lo = np.min([poses[:, :2].min(axis=0) - 3.0, np.percentile(cloud, 0.5, axis=0) - 1.0,
+                 last.min(axis=0) - 0.5], axis=0)
+    hi = np.max([poses[:, :2].max(axis=0) + 3.0, np.percentile(cloud, 99.5, axis=0) + 1.0,
+                 last.max(axis=0) + 0.5], axis=0)
+    f_lo, f_hi = report.feature_extent(report.concat_features(features))
+    lo, hi = np.minimum(lo, f_lo), np.maximum(hi, f_hi)
     width, height = hi - lo
     fig = Figure(figsize=(10.0, 10.0 * height / width + 1.0), layout="constrained")
     FigureCanvasAgg(fig)
@@ -172,12 +175,12 @@ def _draw(output: Path, image_format: str, poses, scans, features) -> None:
 
     # Every feature of every scan, faint, so that repeated detections build
     # up into solid rings; those of the last scan bold, on top.
-    for feats, alpha, lw, z in ((_concat(features[:-1]), 0.3, 0.7, 4),
+    for feats, alpha, lw, z in ((report.concat_features(features[:-1]), 0.3, 0.7, 4),
                                 (features[-1], 1.0, 1.8, 6)):
         if not len(feats):
             continue
         circles = [Circle(xy, r) for xy, r in zip(feats.xy, feats.scale)]
-        colours = [_COLOURS.get(k, "black") for k in feats.kind]
+        colours = [report.KIND_COLOURS.get(k, "black") for k in feats.kind]
         ax.add_collection(PatchCollection(circles, facecolors="none", edgecolors=colours,
                                           linewidths=lw, alpha=alpha, zorder=z))
         ax.scatter(feats.xy[:, 0], feats.xy[:, 1], s=3.0 if alpha < 1 else 9.0, c=colours,
@@ -197,10 +200,10 @@ def _draw(output: Path, image_format: str, poses, scans, features) -> None:
     ax.set_title(f"lidarfeat demo: {len(scans)} simulated scans, {n_feat} features "
                  "(circle radius = feature scale)", fontsize=11)
     legend = [
-        Line2D([], [], marker="o", ls="none", mfc="none", mec=_COLOURS["corner"], mew=1.5,
-               ms=9, label="corner feature"),
-        Line2D([], [], marker="o", ls="none", mfc="none", mec=_COLOURS["circle"], mew=1.5,
-               ms=9, label="circle feature (trunk, pillar)"),
+        Line2D([], [], marker="o", ls="none", mfc="none", mec=report.KIND_COLOURS["corner"],
+               mew=1.5, ms=9, label="corner feature"),
+        Line2D([], [], marker="o", ls="none", mfc="none", mec=report.KIND_COLOURS["circle"],
+               mew=1.5, ms=9, label="circle feature (trunk, pillar)"),
         Line2D([], [], marker=">", ls="none", color=_ROBOT, ms=7, label="robot poses"),
         Line2D([], [], color=_LAST, lw=1.5, label="last observation"),
         Line2D([], [], marker="o", ls="none", color=_CLOUD, ms=4, label="accumulated returns"),
@@ -212,22 +215,7 @@ def _draw(output: Path, image_format: str, poses, scans, features) -> None:
         fig.savefig(f, format=image_format, dpi=130)
 
 
-def _to_world(xy: np.ndarray, pose) -> np.ndarray:
-    c, s = math.cos(pose[2]), math.sin(pose[2])
-    return xy @ np.array([[c, s], [-s, c]]) + pose[:2]
-
-
 def _triangle(pose, size: float) -> np.ndarray:
     """A triangle at `pose` pointing along its heading, `size` metres long."""
     local = np.array([[size, 0.0], [-0.5 * size, 0.4 * size], [-0.5 * size, -0.4 * size]])
-    return _to_world(local, pose)
-
-
-def _concat(features) -> Features:
-    if not features:
-        return Features.empty()
-    return Features(np.concatenate([f.xy for f in features]),
-                    np.concatenate([f.scale for f in features]),
-                    np.concatenate([f.strength for f in features]),
-                    np.concatenate([f.cov for f in features]),
-                    np.concatenate([f.kind for f in features]))
+    return report.to_world(local, pose)

@@ -49,7 +49,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--plot", metavar="FILE", help="write repeatability against epsilon and "
                    "a map of one scan with every detector's features (PNG, SVG, PDF)")
     p.add_argument("--map-scan", type=int, default=None, metavar="I",
-                   help="scan to map in --plot (default: the middle one)")
+                   help="scan to map in --plot (default: the one with the most features)")
     p.add_argument("--format", choices=sorted(datasets.FORMATS),
                    help="input format, if guessing from the file is wrong")
     p.add_argument("--poses", choices=("auto", "pose", "odometry"), default="auto",
@@ -103,9 +103,9 @@ def run(args) -> int:
         scans = scans[:args.max_scans]
         if len(scans) < 2:
             raise ValueError(f"{args.log}: needs at least 2 scans, has {len(scans)}")
-        shown = len(scans) // 2 if args.map_scan is None else args.map_scan
-        if args.plot and not 0 <= shown < len(scans):
-            raise ValueError(f"--map-scan {shown}: the log has scans 0..{len(scans) - 1}")
+        if args.plot and args.map_scan is not None and not 0 <= args.map_scan < len(scans):
+            raise ValueError(f"--map-scan {args.map_scan}: the log has scans "
+                             f"0..{len(scans) - 1}")
         try:  # before the detectors run, naming the log
             reference_poses(scans, args.poses)
         except ValueError as exc:
@@ -121,6 +121,8 @@ def run(args) -> int:
             report.write_json(args.json, result)
             say(f"wrote {args.json}")
         if args.plot:
+            shown = (report.busiest_scan(features) if args.map_scan is None
+                     else args.map_scan)
             report.plot_report(result, scans[shown], {n: f[shown] for n, f in features.items()},
                                args.plot, title=f"scan {shown} (sensor frame)")
             say(f"wrote {args.plot}")

@@ -16,7 +16,9 @@ from ..writers import atomic_file
 from .repeatability import epsilon_key
 
 __all__ = ["write_json", "write_text", "figure_format", "save_figure", "format_table", "plot_repeatability",
-           "plot_scan", "plot_report", "HEADLINE_EPSILON"]
+           "plot_scan", "plot_report", "busiest_scan", "to_world", "concat_features",
+           "feature_extent", "draw_features", "ellipse_magnification", "KIND_COLOURS",
+           "HEADLINE_EPSILON"]
 
 #: The epsilon (metres) the tables show.
 HEADLINE_EPSILON = 0.3
@@ -197,31 +199,56 @@ def plot_repeatability(result: dict, axes) -> None:
             eps = [float(e) for e in d["repeatability"][k]]
             rep = [np.nan if v is None else v for v in d["repeatability"][k].values()]
             luck = [np.nan if v is None else v for v in d["chance"][k].values()]
-            ax.plot(eps, rep, "o-", color=colours[name], label=name, ms=3)
-            ax.plot(eps, luck, ":", color=colours[name], lw=1)
-        ax.set_title(f"k = {k}", fontsize=9)
-        ax.set_xlabel("epsilon (m)", fontsize=8)
+            ax.plot(eps, rep, "o-", color=colours[name], label=name, ms=4)
+            ax.plot(eps, luck, ":", color=colours[name], lw=1.2)
+        ax.set_title(f"scans k = {k} apart", fontsize=11)
+        ax.set_xlabel("epsilon (m)", fontsize=10)
         ax.set_ylim(0, 1)
         ax.grid(alpha=0.3)
-        ax.tick_params(labelsize=7)
-    np.atleast_1d(axes)[0].set_ylabel("repeatability (dotted: chance)", fontsize=8)
+        ax.tick_params(labelsize=9)
+    np.atleast_1d(axes)[0].set_ylabel("repeatability (dotted: chance)", fontsize=10)
 
 
 def plot_scan(scan, features: dict, ax, title: str = "") -> None:
-    """One scan's returns (grey) with every detector's features, sensor frame."""
+    """One scan's returns (grey) with every detector's features, sensor frame.
+
+    The legend goes outside the axes, to their right, so that it covers no data.
+    """
     xy = scan.xy
-    ax.plot(xy[:, 0], xy[:, 1], ".", color="0.45", ms=2.5, label="returns")
+    ax.plot(xy[:, 0], xy[:, 1], ".", color="0.45", ms=3, label=f"returns ({len(xy)})")
     colours = _colours(list(features))
     markers = "os^vDP*X"
     for i, (name, f) in enumerate(features.items()):
         p = np.asarray(f.xy if hasattr(f, "xy") else f).reshape(-1, 2)
-        ax.plot(p[:, 0], p[:, 1], markers[i % len(markers)], mfc="none", mew=1.0, ms=6,
+        ax.plot(p[:, 0], p[:, 1], markers[i % len(markers)], mfc="none", mew=1.3, ms=8,
                 color=colours[name], label=f"{name} ({len(p)})")
-    ax.plot([0], [0], "k>", ms=6)
+    ax.plot([0], [0], "k>", ms=8, label="sensor")
     ax.set_aspect("equal", adjustable="datalim")
-    ax.set_title(title, fontsize=9)
-    ax.tick_params(labelsize=7)
-    ax.legend(fontsize=7, loc="best", framealpha=0.8)
+    ax.set_title(title, fontsize=11)
+    ax.set_xlabel("x (m), forward", fontsize=10)
+    ax.set_ylabel("y (m), left", fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.tick_params(labelsize=9)
+    ax.legend(fontsize=9, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
+
+
+def busiest_scan(features: dict) -> int:
+    """The scan with the most features over all detectors (the middle one of ties): one worth a map.
+
+    Parameters
+    ----------
+    features : dict
+        Detector name -> list of Features (or (N, 2) arrays), one per scan.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> busiest_scan({"a": [np.zeros((1, 2)), np.zeros((3, 2)), np.zeros((3, 2))]})
+    1
+    """
+    counts = np.sum([[len(f) for f in per_scan] for per_scan in features.values()], axis=0)
+    best = np.flatnonzero(counts == counts.max())
+    return int(best[np.argmin(np.abs(best - (len(counts) - 1) / 2))])
 
 
 def plot_report(result: dict, scan, features: dict, path, title: str = "",
@@ -247,14 +274,15 @@ def plot_report(result: dict, scan, features: dict, path, title: str = "",
     from matplotlib.figure import Figure
 
     gaps = max(1, len(result["protocol"]["gaps"]))
-    fig = Figure(figsize=(3.0 * gaps, 7.0))
-    grid = fig.add_gridspec(2, gaps, height_ratios=(1, 1.6), hspace=0.3)
-    top = [fig.add_subplot(grid[0, i]) for i in range(gaps)]
+    fig = Figure(figsize=(max(9.0, 3.4 * gaps + 2.5), 9.5), layout="constrained")
+    top_row, bottom_row = fig.subfigures(2, 1, height_ratios=(1, 1.5))
+    top = np.atleast_1d(top_row.subplots(1, gaps, sharey=True))
     plot_repeatability(result, top)
-    top[-1].legend(fontsize=7, loc="lower right")
-    plot_scan(scan, features, fig.add_subplot(grid[1, :]), title)
+    handles, labels = top[0].get_legend_handles_labels()
+    top_row.legend(handles, labels, fontsize=9, loc="outside right upper")
+    plot_scan(scan, features, bottom_row.subplots(), title)
     if result.get("log"):
-        fig.suptitle(f"{result['log']} ({result['scans']} scans)", fontsize=10)
+        fig.suptitle(f"{result['log']} ({result['scans']} scans)", fontsize=12)
     save_figure(fig, path, dpi=dpi)
 
 
