@@ -225,6 +225,13 @@ class _TextWriter(FeatureWriter):
         super().__init__(file, **options)
         self.text = io.TextIOWrapper(file, encoding="utf-8", newline="\n", write_through=False)
 
+    def metadata(self):
+        # The sidecar is text too: its stamps and poses rounded as the rows are.
+        meta = super().metadata()
+        meta["scans"] = {k: v if k in ("scan", "n_features") else
+                         [_text_value(k, x) for x in v] for k, v in meta["scans"].items()}
+        return meta
+
     def close(self):
         self.text.flush()
         self.text.detach()  # the caller owns the file (it may be stdout)

@@ -39,10 +39,20 @@ MATCH_RADIUS = 0.1
 _CLOUD, _LAST, _ROBOT = "#a9b4c2", "#f0a500", "#1f4e9c"
 
 
+EXAMPLES = """\
+examples:
+  lidarfeat demo
+      60 scans at 0.5 degrees, 1 cm noise -> demo.png
+  lidarfeat demo --scans 200 --resolution 1 --noise 0.03 -o drive.pdf
+      a longer drive with a coarser, noisier sensor; PDF
+"""
+
+
 def add_parser(sub) -> argparse.ArgumentParser:
     """Add the ``demo`` sub-command to `sub` (from ``add_subparsers``)."""
     p = sub.add_parser(
         "demo", help="run the detector on a simulated drive and draw the result",
+        formatter_class=argparse.RawDescriptionHelpFormatter, epilog=EXAMPLES,
         description="Simulate a short drive through offices that open onto a park (no "
         "download needed), extract features from every scan with the default "
         "configuration, print a line per scan and a summary scored against the "

@@ -46,6 +46,7 @@ class ExtractError(Exception):
 
 def add_config_options(p) -> None:
     """Add ``--config FILE`` and the common :class:`~lidarfeat.Config` fields to parser `p`."""
+    default = Config()
     g = p.add_argument_group("detector parameters (override --config; lidarfeat.Config)")
     g.add_argument("--config", metavar="FILE", help="TOML file of lidarfeat.Config fields, "
                    "e.g. 'sparse_objects = true' or 'scales = [0.2, 0.4]'")
@@ -54,11 +55,14 @@ def add_config_options(p) -> None:
     g.add_argument("--sigma-r", type=positive_float, metavar="M",
                    help="range noise of the sensor, metres (default: measured on each scan)")
     g.add_argument("--scales", type=positive_floats, metavar="R,R",
-                   help="window radii, metres (default 0.2,0.4,0.8,1.6)")
+                   help="window radii, metres (default "
+                   f"{','.join(f'{s:g}' for s in default.scales)})")
     g.add_argument("--min-isotropy", type=non_negative_float, metavar="X",
-                   help="drop candidates less isotropic than this (default 0.05)")
+                   help="drop candidates less isotropic than this "
+                   f"(default {default.min_isotropy:g})")
     g.add_argument("--max-position-std", type=positive_float, metavar="M",
-                   help="drop features located less precisely than this, metres (default 0.2)")
+                   help="drop features located less precisely than "
+                   f"this, metres (default {default.max_position_std:g})")
 
 
 #: Command-line option -> Config field, for :func:`config_from`.
