@@ -65,6 +65,8 @@ def test_table_json_and_plot(log, tmp_path, capsys):
     assert [row.split()[0] for row in table[1:]] == ["line-corner", "tree", "copy"]
     result = json.loads(out_json.read_text())
     assert result["log"] == "office.log" and result["scans"] == N_SCANS
+    assert result["lidarfeat"] == lidarfeat.__version__ and result["input"] == str(path.resolve())
+    assert result["config"]["scales"] == [0.2, 0.4, 0.8, 1.6]
     assert result["poses"] == "pose"
     lc = result["detectors"]["line-corner"]
     assert set(lc["repeatability"]) == {"1", "5"}

@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from pathlib import Path
 
-from .. import datasets
+from .. import __version__, datasets
 from ..baselines import BUILT_IN, make_detector
 from ..evaluate import report
 from ..evaluate.repeatability import OCCLUSION_TOLERANCE
@@ -118,7 +119,9 @@ def run(args) -> int:
                 progress=bars)
         print(report.format_table(result, compact=True))
         if args.json:
-            report.write_json(args.json, result)
+            provenance = {"lidarfeat": __version__, "input": str(Path(args.log).resolve()),
+                          "config": dataclasses.asdict(config)}
+            report.write_json(args.json, {**provenance, **result})
             say(f"wrote {args.json}")
         if args.plot:
             shown = (report.busiest_scan(features) if args.map_scan is None
