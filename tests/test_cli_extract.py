@@ -5,6 +5,7 @@ import gzip
 import io
 import json
 import math
+import multiprocessing
 import os
 import re
 import subprocess
@@ -388,6 +389,7 @@ def test_skip_bad_skips_a_scan_the_detector_fails_on(tmp_path, monkeypatch, caps
     monkeypatch.setattr(lidarfeat, "extract", failing)
     out = tmp_path / "f.csv"
     assert main(["extract", str(log), "-o", str(out), "--workers", workers]) == 1
+    assert multiprocessing.active_children() == []  # the pool stopped with the run
     err = capsys.readouterr().err
     assert "scan 25: extract failed: ZeroDivisionError: float division by zero" in err
     assert "--skip-bad" in err and not out.exists()

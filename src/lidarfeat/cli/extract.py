@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import collections
+import contextlib
 import dataclasses
 import itertools
 import multiprocessing
@@ -219,12 +220,15 @@ def run(args) -> int:
     start = time.perf_counter()
     bar = progress_bar(len(picked) if picked is not None else None, desc="extract",
                        quiet=args.quiet, unit="scan")
+    stop = None if args.max_scans is None else args.start + args.max_scans * args.every
+    scans = itertools.islice(enumerate(log), args.start, stop, args.every)
+    results = _extract_all(scans, config, args.workers)
     try:
-        with bar, writers.feature_output(args.output, world=world,
-                                         provenance=provenance) as out:
-            stop = None if args.max_scans is None else args.start + args.max_scans * args.every
-            scans = itertools.islice(enumerate(log), args.start, stop, args.every)
-            for index, stamp, pose, feats, error in _extract_all(scans, config, args.workers):
+        # closing(): an error raised in the loop must stop the worker pool at
+        # once, not whenever the suspended generator happens to be collected.
+        with contextlib.closing(results), bar, writers.feature_output(
+                args.output, world=world, provenance=provenance) as out:
+            for index, stamp, pose, feats, error in results:
                 bar.update()
                 if error is not None:
                     if not args.skip_bad:
