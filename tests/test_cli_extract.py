@@ -269,9 +269,10 @@ def test_output_equal_to_the_input_is_refused(tmp_path, log, capsys):
     copy.write_bytes(log.read_bytes())
     link = tmp_path / "link.csv"
     link.symlink_to(copy)
-    for out in (copy, tmp_path / "sub" / ".." / "room.csv", link):
+    for out in (copy, tmp_path / "sub" / ".." / "room.csv", link, log):
         (tmp_path / "sub").mkdir(exist_ok=True)
-        assert main(["extract", str(copy), "--format", "carmen", "-o", str(out)]) == 2
+        source = log if out == log else copy
+        assert main(["extract", str(source), "--format", "carmen", "-o", str(out)]) == 2
         assert "is the input file" in capsys.readouterr().err
     assert copy.read_bytes() == log.read_bytes()
 

@@ -193,11 +193,11 @@ def run(args) -> int:
         if args.start < 0:
             raise ValueError(f"--start must be >= 0, got {args.start}")
         if args.output is not None and args.output != "-":
+            check_not_input(args.output, args.input)
             cls = writers.writer_for(args.output)
             folder = Path(args.output).resolve().parent
             if not folder.is_dir():
                 raise ValueError(f"{args.output}: output folder {folder} does not exist")
-            check_not_input(args.output, args.input)
             if cls.sidecar:
                 check_not_input(writers.sidecar_path(args.output), args.input)
         options = {"skip_bad": args.skip_bad}
