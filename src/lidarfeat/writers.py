@@ -57,7 +57,7 @@ from .features import Features
 
 __all__ = ["COLUMNS", "WORLD_COLUMNS", "DECIMALS", "SIGNIFICANT", "WRITERS", "CsvWriter",
            "JsonlWriter", "NpzWriter", "ParquetWriter", "atomic_file", "feature_output",
-           "sidecar_path", "writer_for"]
+           "json_ready", "sidecar_path", "writer_for"]
 
 COLUMNS = ("scan", "stamp", "x", "y", "scale", "strength", "kind", "cov_xx", "cov_xy", "cov_yy")
 #: Columns added in the world frame: the feature's position and its scan's pose.
@@ -180,7 +180,7 @@ class FeatureWriter:
 
     def metadata_json(self) -> str:
         """:meth:`metadata` as JSON text (NaN as null)."""
-        return json.dumps(_jsonable(self.metadata()), allow_nan=False)
+        return json.dumps(json_ready(self.metadata()), allow_nan=False)
 
     def _rows(self, scan, stamp, f, pose):
         """Per feature, the values of :attr:`columns` (floats as computed)."""
@@ -206,15 +206,24 @@ class FeatureWriter:
         """Raise ImportError if an optional dependency is missing."""
 
 
-def _jsonable(value):
+def json_ready(value):
+    """`value` with NumPy scalars made Python ones, tuples lists, NaN and infinity None.
+
+    Examples
+    --------
+    >>> json_ready({"a": (np.int64(1), float("nan")), 2: np.float32(0.5), "b": np.bool_(True)})
+    {'a': [1, None], '2': 0.5, 'b': True}
+    """
     if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
+        return {str(k): json_ready(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
+        return [json_ready(v) for v in value]
     if isinstance(value, (float, np.floating)):
         return float(value) if math.isfinite(value) else None
     if isinstance(value, np.integer):
         return int(value)
+    if isinstance(value, np.bool_):
+        return bool(value)
     return value
 
 

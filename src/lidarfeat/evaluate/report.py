@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..writers import atomic_file
+from ..writers import atomic_file, json_ready
 from .repeatability import epsilon_key
 
 __all__ = ["write_json", "write_text", "figure_format", "save_figure", "format_table", "plot_repeatability",
@@ -41,19 +41,7 @@ def write_json(path, result: dict) -> None:
     >>> json.load(open(p))
     {'a': None, 'b': [1.5]}
     """
-    write_text(path, json.dumps(_clean(result), indent=2, allow_nan=False) + "\n")
-
-
-def _clean(value):
-    if isinstance(value, dict):
-        return {str(k): _clean(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_clean(v) for v in value]
-    if isinstance(value, (np.integer,)):
-        return int(value)
-    if isinstance(value, (float, np.floating)):
-        return float(value) if math.isfinite(value) else None
-    return value
+    write_text(path, json.dumps(json_ready(result), indent=2, allow_nan=False) + "\n")
 
 
 def figure_format(path) -> str:
