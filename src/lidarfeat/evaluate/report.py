@@ -15,8 +15,8 @@ import numpy as np
 from ..writers import atomic_file, json_ready
 from .repeatability import epsilon_key
 
-__all__ = ["write_json", "write_text", "figure_format", "save_figure", "format_table", "plot_repeatability",
-           "plot_scan", "plot_report", "busiest_scan", "to_world", "concat_features",
+__all__ = ["write_json", "write_text", "figure_format", "save_figure", "format_table",
+           "plot_repeatability", "plot_scan", "plot_report", "busiest_scan", "to_world", "concat_features",
            "feature_extent", "draw_features", "ellipse_magnification", "KIND_COLOURS",
            "HEADLINE_EPSILON"]
 
@@ -380,7 +380,7 @@ def draw_features(ax, features, *, ellipse_sigma: float | None = None,
 
 
 def ellipse_magnification(features, sigma: float, target: float) -> float:
-    """A round factor (1, 2, 5 x 10^k, at least 1) that draws the median ellipse about `target` wide.
+    """A round factor (1, 2, 5 x 10^k, at least 1) drawing the median ellipse about `target` wide.
 
     Parameters
     ----------
