@@ -12,11 +12,13 @@ from pathlib import Path
 
 import numpy as np
 
-from ..writers import atomic_file
+from ..writers import atomic_file, json_ready
 from .repeatability import epsilon_key
 
-__all__ = ["write_json", "write_text", "save_figure", "format_table", "plot_repeatability",
-           "plot_scan", "plot_report", "HEADLINE_EPSILON"]
+__all__ = ["write_json", "write_text", "figure_format", "save_figure", "format_table",
+           "plot_repeatability", "plot_scan", "plot_report", "busiest_scan", "to_world", "concat_features",
+           "feature_extent", "draw_features", "ellipse_magnification", "KIND_COLOURS",
+           "HEADLINE_EPSILON"]
 
 #: The epsilon (metres) the tables show.
 HEADLINE_EPSILON = 0.3
@@ -39,24 +41,43 @@ def write_json(path, result: dict) -> None:
     >>> json.load(open(p))
     {'a': None, 'b': [1.5]}
     """
-    write_text(path, json.dumps(_clean(result), indent=2, allow_nan=False) + "\n")
+    write_text(path, json.dumps(json_ready(result), indent=2, allow_nan=False) + "\n")
 
 
-def _clean(value):
-    if isinstance(value, dict):
-        return {str(k): _clean(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_clean(v) for v in value]
-    if isinstance(value, (np.integer,)):
-        return int(value)
-    if isinstance(value, (float, np.floating)):
-        return float(value) if math.isfinite(value) else None
-    return value
+def figure_format(path) -> str:
+    """The matplotlib format of a figure file, checked before any work is done.
+
+    Raises
+    ------
+    ValueError
+        If the extension is not an image format matplotlib writes, or the
+        folder does not exist.
+
+    Examples
+    --------
+    >>> figure_format("map.PNG")
+    'png'
+    >>> figure_format("map.xyz")  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    ValueError: map.xyz: unknown figure format '.xyz'; use one of ...
+    """
+    from matplotlib.figure import Figure
+
+    path = Path(path)
+    fmt = path.suffix.lower().lstrip(".")
+    supported = Figure().canvas.get_supported_filetypes()
+    if fmt not in supported:
+        raise ValueError(f"{path}: unknown figure format {path.suffix!r}; use one of "
+                         f"{', '.join('.' + k for k in sorted(supported))}")
+    if not path.resolve().parent.is_dir():
+        raise ValueError(f"{path}: output folder {path.resolve().parent} does not exist")
+    return fmt
 
 
 def save_figure(fig, path, dpi: int = 100) -> None:
     """Save a matplotlib figure atomically, in the format of `path`'s extension."""
-    fmt = Path(path).suffix.lstrip(".") or "png"
+    fmt = figure_format(path)
     with atomic_file(path) as f:
         fig.savefig(f, format=fmt, dpi=dpi, bbox_inches="tight")
 
@@ -66,7 +87,7 @@ def _cell(value, fmt: str) -> str:
 
 
 def format_table(result: dict, *, epsilon: float = HEADLINE_EPSILON,
-                 markdown: bool = False) -> str:
+                 markdown: bool = False, compact: bool = False) -> str:
     """One row per detector: features per scan, time, and each gap's figures at `epsilon`.
 
     Columns: ``feat/scan``; ``us/scan`` (mean detection time, ``-`` when not
@@ -84,6 +105,10 @@ def format_table(result: dict, *, epsilon: float = HEADLINE_EPSILON,
     epsilon : float, default 0.3
     markdown : bool, default False
         A Markdown table instead of aligned plain text.
+    compact : bool, default False
+        Only ``feat/scan``, ``us/scan``, ``rep k`` and ``lift k`` per gap, and
+        ``rms`` of the first gap: with the built-in detectors and three gaps,
+        under 100 characters wide (the full figures are in the JSON).
 
     Examples
     --------
@@ -97,10 +122,23 @@ def format_table(result: dict, *, epsilon: float = HEADLINE_EPSILON,
     | detector | feat/scan | us/scan | rep 1 | chance 1 | lift 1 | rms 1 |
     |---|---:|---:|---:|---:|---:|---:|
     | x | 6.1 | 120 | 0.800 | 0.300 | 2.67 | 0.070 |
+    >>> print(format_table(r, compact=True))
+    detector  feat/scan  us/scan  rep 1  lift 1  rms 1
+    x               6.1      120  0.800    2.67  0.070
     """
     key = epsilon_key(epsilon)
     dets = result["detectors"]
     gaps = list(next(iter(dets.values()))["repeatability"]) if dets else []
+    if compact:
+        head = ["detector", "feat/scan", "us/scan"]
+        head += [c for k in gaps for c in (f"rep {k}", f"lift {k}")]
+        head += [f"rms {gaps[0]}"] if gaps else []
+        rows = [[name, _cell(d["features_per_scan"], ".1f"), _cell(d["time_per_scan_us"], ".0f")]
+                + [c for k in gaps for c in (_cell(d["repeatability"][k].get(key), ".3f"),
+                                             _cell(d["lift"][k].get(key), ".2f"))]
+                + ([_cell(d["redetection_rms_m"][gaps[0]], ".3f")] if gaps else [])
+                for name, d in dets.items()]
+        return _aligned([head] + rows)
     thinned = all("thinned" in d for d in dets.values())
     head = ["detector", "feat/scan"] + (["clustered"] if thinned else []) + ["us/scan"]
     for k in gaps:
@@ -123,14 +161,18 @@ def format_table(result: dict, *, epsilon: float = HEADLINE_EPSILON,
                  "|---|" + "---:|" * (len(head) - 1)]
         lines += ["| " + " | ".join(r) + " |" for r in rows]
         return "\n".join(lines)
-    width = [max(len(r[i]) for r in [head] + rows) for i in range(len(head))]
+    return _aligned([head] + rows)
+
+
+def _aligned(rows) -> str:
+    width = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
 
     def line(row):
         # Names flush left, numbers flush right.
         return "  ".join(c.ljust(w) if i == 0 else c.rjust(w)
                          for i, (c, w) in enumerate(zip(row, width))).rstrip()
 
-    return "\n".join(line(r) for r in [head] + rows)
+    return "\n".join(line(r) for r in rows)
 
 
 def plot_repeatability(result: dict, axes) -> None:
@@ -145,31 +187,56 @@ def plot_repeatability(result: dict, axes) -> None:
             eps = [float(e) for e in d["repeatability"][k]]
             rep = [np.nan if v is None else v for v in d["repeatability"][k].values()]
             luck = [np.nan if v is None else v for v in d["chance"][k].values()]
-            ax.plot(eps, rep, "o-", color=colours[name], label=name, ms=3)
-            ax.plot(eps, luck, ":", color=colours[name], lw=1)
-        ax.set_title(f"k = {k}", fontsize=9)
-        ax.set_xlabel("epsilon (m)", fontsize=8)
+            ax.plot(eps, rep, "o-", color=colours[name], label=name, ms=4)
+            ax.plot(eps, luck, ":", color=colours[name], lw=1.2)
+        ax.set_title(f"scans k = {k} apart", fontsize=11)
+        ax.set_xlabel("epsilon (m)", fontsize=10)
         ax.set_ylim(0, 1)
         ax.grid(alpha=0.3)
-        ax.tick_params(labelsize=7)
-    np.atleast_1d(axes)[0].set_ylabel("repeatability (dotted: chance)", fontsize=8)
+        ax.tick_params(labelsize=9)
+    np.atleast_1d(axes)[0].set_ylabel("repeatability (dotted: chance)", fontsize=10)
 
 
 def plot_scan(scan, features: dict, ax, title: str = "") -> None:
-    """One scan's returns (grey) with every detector's features, sensor frame."""
+    """One scan's returns (grey) with every detector's features, sensor frame.
+
+    The legend goes outside the axes, to their right, so that it covers no data.
+    """
     xy = scan.xy
-    ax.plot(xy[:, 0], xy[:, 1], ".", color="0.45", ms=2.5, label="returns")
+    ax.plot(xy[:, 0], xy[:, 1], ".", color="0.45", ms=3, label=f"returns ({len(xy)})")
     colours = _colours(list(features))
     markers = "os^vDP*X"
     for i, (name, f) in enumerate(features.items()):
         p = np.asarray(f.xy if hasattr(f, "xy") else f).reshape(-1, 2)
-        ax.plot(p[:, 0], p[:, 1], markers[i % len(markers)], mfc="none", mew=1.0, ms=6,
+        ax.plot(p[:, 0], p[:, 1], markers[i % len(markers)], mfc="none", mew=1.3, ms=8,
                 color=colours[name], label=f"{name} ({len(p)})")
-    ax.plot([0], [0], "k>", ms=6)
+    ax.plot([0], [0], "k>", ms=8, label="sensor")
     ax.set_aspect("equal", adjustable="datalim")
-    ax.set_title(title, fontsize=9)
-    ax.tick_params(labelsize=7)
-    ax.legend(fontsize=7, loc="best", framealpha=0.8)
+    ax.set_title(title, fontsize=11)
+    ax.set_xlabel("x (m), forward", fontsize=10)
+    ax.set_ylabel("y (m), left", fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.tick_params(labelsize=9)
+    ax.legend(fontsize=9, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
+
+
+def busiest_scan(features: dict) -> int:
+    """The scan with the most features over all detectors (the middle one of ties): one worth a map.
+
+    Parameters
+    ----------
+    features : dict
+        Detector name -> list of Features (or (N, 2) arrays), one per scan.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> busiest_scan({"a": [np.zeros((1, 2)), np.zeros((3, 2)), np.zeros((3, 2))]})
+    1
+    """
+    counts = np.sum([[len(f) for f in per_scan] for per_scan in features.values()], axis=0)
+    best = np.flatnonzero(counts == counts.max())
+    return int(best[np.argmin(np.abs(best - (len(counts) - 1) / 2))])
 
 
 def plot_report(result: dict, scan, features: dict, path, title: str = "",
@@ -195,14 +262,15 @@ def plot_report(result: dict, scan, features: dict, path, title: str = "",
     from matplotlib.figure import Figure
 
     gaps = max(1, len(result["protocol"]["gaps"]))
-    fig = Figure(figsize=(3.0 * gaps, 7.0))
-    grid = fig.add_gridspec(2, gaps, height_ratios=(1, 1.6), hspace=0.3)
-    top = [fig.add_subplot(grid[0, i]) for i in range(gaps)]
+    fig = Figure(figsize=(max(9.0, 3.4 * gaps + 2.5), 9.5), layout="constrained")
+    top_row, bottom_row = fig.subfigures(2, 1, height_ratios=(1, 1.5))
+    top = np.atleast_1d(top_row.subplots(1, gaps, sharey=True))
     plot_repeatability(result, top)
-    top[-1].legend(fontsize=7, loc="lower right")
-    plot_scan(scan, features, fig.add_subplot(grid[1, :]), title)
+    handles, labels = top[0].get_legend_handles_labels()
+    top_row.legend(handles, labels, fontsize=9, loc="outside right upper")
+    plot_scan(scan, features, bottom_row.subplots(), title)
     if result.get("log"):
-        fig.suptitle(f"{result['log']} ({result['scans']} scans)", fontsize=10)
+        fig.suptitle(f"{result['log']} ({result['scans']} scans)", fontsize=12)
     save_figure(fig, path, dpi=dpi)
 
 
@@ -211,3 +279,130 @@ def _colours(names) -> dict:
 
     cycle = matplotlib.rcParams["axes.prop_cycle"].by_key()["color"]
     return {n: cycle[i % len(cycle)] for i, n in enumerate(names)}
+
+
+#: Colour of each kind of feature in the figures.
+KIND_COLOURS = {"corner": "#d62728", "circle": "#2ca02c"}
+
+
+def to_world(xy, pose) -> np.ndarray:
+    """Points `xy` (N, 2) of the sensor frame in the frame where the sensor is at `pose`.
+
+    Examples
+    --------
+    >>> to_world([[1.0, 0.0]], (2.0, 0.0, np.pi / 2)).round(6).tolist()
+    [[2.0, 1.0]]
+    """
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    return np.asarray(xy, dtype=np.float64).reshape(-1, 2) @ np.array([[c, s], [-s, c]]) \
+        + np.asarray(pose[:2], dtype=np.float64)
+
+
+def concat_features(features):
+    """One :class:`~lidarfeat.Features` holding all of a sequence of them.
+
+    Examples
+    --------
+    >>> from lidarfeat import Features
+    >>> len(concat_features([Features.from_xy([[0.0, 1.0]]), Features.empty()]))
+    1
+    """
+    from ..features import Features
+
+    features = list(features)
+    if not features:
+        return Features.empty()
+    return Features(*(np.concatenate([getattr(f, k) for f in features])
+                      for k in ("xy", "scale", "strength", "cov", "kind")))
+
+
+def feature_extent(features, margin: float = 0.3):
+    """Lower-left and upper-right corners (metres) of the features' scale circles, plus `margin`.
+
+    Examples
+    --------
+    >>> from lidarfeat import Features
+    >>> lo, hi = feature_extent(Features.from_xy([[1.0, 2.0]], scale=[0.5]), margin=0.0)
+    >>> lo.tolist(), hi.tolist()
+    ([0.5, 1.5], [1.5, 2.5])
+    """
+    if not len(features):
+        return np.full(2, np.inf), np.full(2, -np.inf)
+    r = np.nan_to_num(features.scale, nan=0.0)[:, None] + margin
+    return (features.xy - r).min(axis=0), (features.xy + r).max(axis=0)
+
+
+def draw_features(ax, features, *, ellipse_sigma: float | None = None,
+                  ellipse_scale: float = 1.0, alpha: float = 1.0, linewidth: float = 1.2,
+                  zorder: float = 4) -> None:
+    """Features on `ax`: a circle of each one's scale, its centre, and its covariance ellipse.
+
+    Parameters
+    ----------
+    ax : matplotlib Axes
+    features : Features
+        In the frame of `ax` (metres).
+    ellipse_sigma : float, optional
+        Draw the ellipse of this many standard deviations (None: no ellipses).
+    ellipse_scale : float, default 1
+        Magnification of the ellipses, for covariances too small to see.
+    alpha, linewidth, zorder
+        Of the circles and centres.
+    """
+    from matplotlib.collections import PatchCollection
+    from matplotlib.patches import Circle, Ellipse
+
+    if not len(features):
+        return
+    colours = [KIND_COLOURS.get(k, "black") for k in features.kind]
+    circles = [Circle(xy, r) for xy, r in zip(features.xy, features.scale) if np.isfinite(r)]
+    ax.add_collection(PatchCollection(
+        circles, facecolors="none", edgecolors=[c for c, r in zip(colours, features.scale)
+                                                if np.isfinite(r)],
+        linewidths=linewidth, linestyles="--" if ellipse_sigma else "-", alpha=alpha,
+        zorder=zorder))
+    ax.scatter(features.xy[:, 0], features.xy[:, 1], s=12 * linewidth, c=colours, alpha=alpha,
+               linewidths=0, zorder=zorder + 0.2)
+    if ellipse_sigma is None:
+        return
+    ellipses, ellipse_colours = [], []
+    for xy, cov, colour in zip(features.xy, features.cov, colours):
+        if not np.all(np.isfinite(cov)):
+            continue
+        values, vectors = np.linalg.eigh(cov)
+        half = ellipse_sigma * ellipse_scale * np.sqrt(np.clip(values, 0.0, None))
+        angle = math.degrees(math.atan2(vectors[1, 1], vectors[0, 1]))
+        ellipses.append(Ellipse(xy, 2 * half[1], 2 * half[0], angle=angle))
+        ellipse_colours.append(colour)
+    ax.add_collection(PatchCollection(ellipses, facecolors=ellipse_colours, alpha=0.35 * alpha,
+                                      edgecolors=ellipse_colours, linewidths=0.8,
+                                      zorder=zorder + 0.1))
+
+
+def ellipse_magnification(features, sigma: float, target: float) -> float:
+    """A round factor (1, 2, 5 x 10^k, at least 1) drawing the median ellipse about `target` wide.
+
+    Parameters
+    ----------
+    features : Features
+    sigma : float
+        Standard deviations the ellipses show.
+    target : float
+        Wanted semi-major axis of the median ellipse, metres.
+
+    Examples
+    --------
+    >>> from lidarfeat import Features
+    >>> f = Features.from_xy([[0.0, 0.0]], cov=[[[1e-4, 0.0], [0.0, 1e-4]]])
+    >>> ellipse_magnification(f, 3.0, 0.3)   # 3 sigma = 3 cm, wanted 30 cm
+    10.0
+    """
+    cov = features.cov[np.all(np.isfinite(features.cov), axis=(1, 2))]
+    if not len(cov):
+        return 1.0
+    major = sigma * np.sqrt(np.median(np.linalg.eigvalsh(cov)[:, 1]))
+    if not major > 0 or major >= target:
+        return 1.0
+    wanted = target / major
+    steps = [m * 10.0 ** e for e in range(0, 6) for m in (1.0, 2.0, 5.0)]
+    return max(s for s in steps if s <= wanted)
