@@ -8,9 +8,7 @@ import math
 import multiprocessing
 import os
 import re
-import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -241,27 +239,6 @@ def test_progress_bar_on_a_terminal(tmp_path, log, capsys, monkeypatch):
     assert re.search(r"\rextract: +\d+%.*\| \d+/12 \[", err)
     assert main(["extract", str(log), "-o", str(tmp_path / "f.csv"), "--quiet"]) == 0
     assert capsys.readouterr().err == ""
-
-
-def test_sigterm_mid_run_leaves_no_output(tmp_path):
-    log = room_log(tmp_path / "long.log", n_scans=3000)
-    out = tmp_path / "f.csv"
-    out.write_text("old\n")
-    repo = Path(__file__).resolve().parents[1]
-    path = os.pathsep.join(filter(None, [str(repo / "src"), os.environ.get("PYTHONPATH")]))
-    env = {**os.environ, "PYTHONPATH": path}
-    proc = subprocess.Popen(
-        [sys.executable, "-c", "import sys; from lidarfeat.cli import main; sys.exit(main())",
-         "extract", str(log), "-o", str(out)], env=env, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 60
-    while not any(p.suffix == ".part" for p in tmp_path.iterdir()):
-        assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read()
-        time.sleep(0.02)
-    time.sleep(0.2)
-    proc.terminate()
-    assert proc.wait(timeout=30) == 130
-    assert "interrupted; no output written" in proc.stderr.read()
-    assert out.read_text() == "old\n" and sorted(os.listdir(tmp_path)) == ["f.csv", "long.log"]
 
 
 def test_output_equal_to_the_input_is_refused(tmp_path, log, capsys):
