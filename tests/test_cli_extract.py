@@ -206,7 +206,7 @@ def test_config_file(tmp_path, log, capsys):
 @pytest.mark.parametrize("extra, message", [
     (["-o", "f.xlsx"], "unknown output format '.xlsx'"),
     (["-o", "missing/f.csv"], "does not exist"),
-    (["--topic", "/scan"], "--topic applies to ROS bags only"),
+    (["--topic", "/scan"], "apply to ROS bag inputs only"),
     (["--format", "npz"], "not a readable .npz archive"),
 ])
 def test_usage_errors_exit_2(tmp_path, log, capsys, monkeypatch, extra, message):

@@ -63,3 +63,66 @@ def test_feature_messages_survive_serialisation(distro):
 def test_an_unknown_distribution_is_named():
     with pytest.raises(ValueError, match="unknown ROS distribution 'rolling2'"):
         rosbags_maker("rolling2")
+
+
+def _read_back(path):
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([path]) as reader:
+        out = {}
+        for c, t, raw in reader.messages():
+            out.setdefault(c.topic, []).append((t, reader.deserialize(raw, c.msgtype)))
+        return out
+
+
+def _header(msg):
+    return (msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id)
+
+
+@pytest.mark.parametrize("kind,name,option", [("ros1", "f.bag", []),
+                                              ("ros2", "f", ["--output-format", "ros2"]),
+                                              ("ros2", "f", ["--output-format", "ros2-mcap"])])
+def test_extract_writes_a_bag_of_scans_and_features(data_dir, tmp_path, kind, name, option):
+    from lidarfeat.cli import main
+
+    bag = data_dir / "ros" / "hokuyo-urg04lx-two-scanners-static.bag"
+    out = tmp_path / name
+    args = ["extract", str(bag), "--topic", "/front_scan", "--max-scans", "25", "-q", "-o",
+            str(out), *option]
+    assert main(args) == 0
+    got = _read_back(out)
+    scans, markers = got["/front_scan"], got["/front_scan/features"]
+    clouds = got["/front_scan/features/cloud"]
+    assert len(scans) == len(markers) == len(clouds) == 25
+    want = list(lidarfeat.datasets.open(bag, topic="/front_scan"))[:25]
+    for (t, scan), (tm, array), (tc, cloud), original in zip(scans, markers, clouds, want):
+        assert t == tm == tc                                  # recorded with its scan
+        assert _header(cloud) == _header(scan) == _header(array.markers[0])
+        assert scan.header.frame_id == "front_scanner"
+        feats = lidarfeat.extract(original)
+        assert cloud.width == len(feats) and len(array.markers) == 2 * len(feats) + 1
+        np.testing.assert_array_equal(np.asarray(scan.ranges, dtype=np.float32)[original.beam],
+                                      original.ranges.astype(np.float32))
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([name, f"{name}.meta.json"])
+
+
+def test_a_fragmented_sweep_gets_one_feature_message(tmp_path):
+    from lidarfeat.cli import main
+    from test_datasets_rosbag_real import _fragmented_bag
+
+    source = _fragmented_bag(tmp_path / "psen", n_sweeps=3)
+    assert main(["extract", str(source), "-q", "-o", str(tmp_path / "f.bag")]) == 0
+    got = _read_back(tmp_path / "f.bag")
+    assert len(got["/scan"]) == 18 and len(got["/scan/features"]) == 3
+    stamps = [m.header.stamp.sec for _, m in got["/scan/features/cloud"]]
+    assert stamps == [10, 11, 12]
+
+
+def test_bag_output_needs_a_bag_input(tmp_path, capsys):
+    from lidarfeat.cli import main
+    from test_cli_extract import room_log
+
+    log = room_log(tmp_path / "room.log")
+    assert main(["extract", str(log), "-o", str(tmp_path / "f.bag")]) == 2
+    assert "ROS bag inputs only" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["room.log"]

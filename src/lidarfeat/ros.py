@@ -24,8 +24,9 @@ import numpy as np
 from ._extras import require
 from .features import Features
 from .scan import Scan
+from .writers import FeatureWriter
 
-__all__ = ["CLOUD_FIELDS", "ELLIPSE_SIGMA", "KIND_CODES", "MARKER_NAMESPACE", "feature_cloud",
+__all__ = ["BAG_FORMATS", "CLOUD_FIELDS", "FeatureBagWriter", "ELLIPSE_SIGMA", "KIND_CODES", "MARKER_NAMESPACE", "feature_cloud",
            "feature_markers", "laserscan_arrays", "rosbags_maker", "scan_from_laserscan",
            "stamp_seconds"]
 
@@ -276,3 +277,107 @@ def _zero(store, node: int, detail, make):
         kind = inner_detail[0]
         return np.zeros(n, dtype=np.uint8 if kind in ("char", "byte", "octet") else kind)
     return [_zero(store, inner_node, inner_detail, make) for _ in range(n)]
+
+
+#: Output kinds of :class:`FeatureBagWriter`: ROS 1 bag file, ROS 2 bag folder.
+BAG_FORMATS = ("ros1", "ros2", "ros2-mcap")
+
+
+class FeatureBagWriter(FeatureWriter):
+    """A ROS bag of the scans and their features, written scan by scan like the other writers.
+
+    For each scan written, its LaserScan message(s) from the input bag are
+    copied under their topic, and two feature messages are added, stamped
+    with the scan's header (stamp and ``frame_id``) and recorded at the
+    scan's bag time: ``TOPIC/features``, a ``visualization_msgs/MarkerArray``
+    (:func:`feature_markers`), and ``TOPIC/features/cloud``, a
+    ``sensor_msgs/PointCloud2`` (:func:`feature_cloud`). A ROS 1 bag is
+    written with Noetic's message definitions, a ROS 2 bag with those of
+    the input's distribution (Humble for a ROS 1 input); messages of the
+    other ROS version are converted field by field. The per-scan table and
+    provenance go to the sidecar ``OUT.meta.json``, as for CSV.
+
+    Parameters
+    ----------
+    path : path-like
+        Where to create the bag, which must not exist yet (a file for
+        ``"ros1"``, a folder for the ROS 2 kinds; :func:`lidarfeat.writers.feature_output`
+        passes a temporary one and renames it when complete).
+    source : lidarfeat.datasets.rosbag.RosBag
+        The bag the scans come from.
+    kind : {"ros1", "ros2", "ros2-mcap"}
+    world, provenance
+        As for :class:`lidarfeat.writers.FeatureWriter`.
+    """
+
+    sidecar = True
+
+    def __init__(self, path, *, source, kind: str, world: bool = False,
+                 provenance: dict | None = None):
+        if kind not in BAG_FORMATS:
+            raise ValueError(f"unknown bag format {kind!r}; use one of {', '.join(BAG_FORMATS)}")
+        super().__init__(None, world=world, provenance=provenance)
+        self.source = source
+        self.make = rosbags_maker("noetic" if kind == "ros1" else
+                                  (source.ros_distro if source.ros2 else "humble"))
+        store = self.make.typestore
+        if kind == "ros1":
+            self.bag = require("rosbags.rosbag1", "bags", "writing ROS bags").Writer(path)
+            self._serialize = store.serialize_ros1
+        else:
+            rosbag2 = require("rosbags.rosbag2", "bags", "writing ROS bags")
+            plugin = (rosbag2.StoragePlugin.MCAP if kind == "ros2-mcap"
+                      else rosbag2.StoragePlugin.SQLITE3)
+            self.bag = rosbag2.Writer(path, version=9, storage_plugin=plugin)
+            self._serialize = store.serialize_cdr
+        self.bag.open()
+        topic = source.topic.rstrip("/")
+        self._connections = {
+            msgtype: self.bag.add_connection(name, msgtype, typestore=store)
+            for name, msgtype in ((source.topic, "sensor_msgs/msg/LaserScan"),
+                                  (f"{topic}/features", "visualization_msgs/msg/MarkerArray"),
+                                  (f"{topic}/features/cloud", "sensor_msgs/msg/PointCloud2"))}
+        self._messages = source.scan_messages()
+        self._next = 0
+
+    def _write(self, scan, stamp, features, pose):
+        # The source is read alongside: skip to the scan's messages.
+        for self._next in range(self._next, scan + 1):
+            messages = next(self._messages, None)
+            if messages is None:
+                raise ValueError(f"{self.source.path}: has no scan {scan} to copy")
+        self._next = scan + 1
+        first_time, first = messages[0]
+        for bag_time, msg in messages:
+            self._put("sensor_msgs/msg/LaserScan", bag_time, _converted(msg, self.make))
+        header = self.make("std_msgs/msg/Header", frame_id=first.header.frame_id,
+                           stamp=self.make("builtin_interfaces/msg/Time",
+                                           sec=int(first.header.stamp.sec),
+                                           nanosec=int(first.header.stamp.nanosec)))
+        self._put("visualization_msgs/msg/MarkerArray", first_time,
+                  feature_markers(features, header, self.make))
+        self._put("sensor_msgs/msg/PointCloud2", first_time,
+                  feature_cloud(features, header, self.make))
+
+    def _put(self, msgtype: str, bag_time: int, msg) -> None:
+        self.bag.write(self._connections[msgtype], int(bag_time), self._serialize(msg, msgtype))
+
+    def close(self) -> None:
+        self._messages.close()
+        self.bag.close()
+
+    abort = close
+
+    @classmethod
+    def check_available(cls) -> None:
+        require("rosbags.rosbag2", "bags", "writing ROS bags")
+
+
+def _converted(value, make):
+    """A rosbags message rebuilt with `make`'s message definitions (ROS 1 <-> ROS 2)."""
+    msgtype = getattr(value, "__msgtype__", None)
+    if msgtype is None:
+        return [_converted(v, make) for v in value] if isinstance(value, list) else value
+    fields = {name: _converted(getattr(value, name), make)
+              for name, _ in make.typestore.fielddefs[msgtype][1] if hasattr(value, name)}
+    return make(msgtype, **fields)

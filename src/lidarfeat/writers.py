@@ -56,7 +56,8 @@ from ._extras import require
 from .features import Features
 
 __all__ = ["COLUMNS", "WORLD_COLUMNS", "DECIMALS", "SIGNIFICANT", "WRITERS", "CsvWriter",
-           "JsonlWriter", "NpzWriter", "ParquetWriter", "atomic_file", "feature_output",
+           "JsonlWriter", "NpzWriter", "ParquetWriter", "atomic_file", "atomic_path",
+           "feature_output",
            "json_ready", "sidecar_path", "writer_for"]
 
 COLUMNS = ("scan", "stamp", "x", "y", "scale", "strength", "kind", "cov_xx", "cov_xy", "cov_yy")
@@ -543,6 +544,52 @@ def atomic_file(path):
 
 
 @contextmanager
+def atomic_path(path):
+    """A path to create a file or folder at, that appears at `path` only if the block completes.
+
+    Yields a path that does not exist yet, inside a hidden temporary folder
+    beside `path`, for writers that create their output themselves (a ROS 2
+    bag is a folder). When the block completes, what it made there is
+    renamed to `path`, replacing what was there (a file replaces a file, a
+    folder a folder); on any exception nothing is left behind. While it is
+    written, the temporary folder is in :data:`PARTIAL`, as
+    :func:`atomic_file`'s files are.
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> top = tempfile.mkdtemp()
+    >>> with atomic_path(os.path.join(top, "bag")) as folder:
+    ...     os.mkdir(folder)
+    ...     _ = open(os.path.join(folder, "metadata.yaml"), "w").write("x")
+    >>> sorted(os.listdir(top)), os.listdir(os.path.join(top, "bag"))
+    (['bag'], ['metadata.yaml'])
+    """
+    import shutil
+
+    path = Path(path)
+    parent = path.resolve().parent
+    if not parent.is_dir():
+        raise ValueError(f"{path}: output folder {parent} does not exist")
+    tmp = Path(tempfile.mkdtemp(dir=parent, prefix=f".{path.name}.", suffix=".part"))
+    PARTIAL.add(str(tmp))
+    try:
+        yield tmp / path.name
+        made = tmp / path.name
+        if path.exists() and path.is_dir() != made.is_dir():
+            raise ValueError(f"{path}: exists and is a {'folder' if path.is_dir() else 'file'}; "
+                             "choose another output")
+        with _signals_held():
+            if path.is_dir():
+                os.replace(path, tmp / ".replaced")
+            os.replace(made, path)
+            WRITTEN.append(str(path))
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+        PARTIAL.discard(str(tmp))
+
+
+@contextmanager
 def _signals_held():
     """Hold Ctrl-C and SIGTERM back while the block runs (the main thread only)."""
     import signal
@@ -560,7 +607,8 @@ def _signals_held():
 
 
 @contextmanager
-def feature_output(path=None, *, world: bool = False, provenance: dict | None = None):
+def feature_output(path=None, *, world: bool = False, provenance: dict | None = None,
+                   source=None, bag_format: str | None = None):
     """A feature writer for `path` (format from its extension), committed atomically.
 
     Parameters
@@ -571,6 +619,11 @@ def feature_output(path=None, *, world: bool = False, provenance: dict | None = 
         file is replaced when the new output is complete.
     world, provenance
         As for :class:`FeatureWriter`.
+    source, bag_format
+        For a ROS bag of the scans and their features
+        (:class:`lidarfeat.ros.FeatureBagWriter`): the
+        :class:`~lidarfeat.datasets.rosbag.RosBag` read, and ``"ros1"``,
+        ``"ros2"`` or ``"ros2-mcap"``.
 
     Yields
     ------
@@ -590,6 +643,21 @@ def feature_output(path=None, *, world: bool = False, provenance: dict | None = 
     ('room.log', [1, 0])
     """
     options = {"world": world, "provenance": provenance}
+    if bag_format is not None:
+        from .ros import FeatureBagWriter
+
+        FeatureBagWriter.check_available()
+        with atomic_path(path) as fresh:
+            writer = FeatureBagWriter(fresh, source=source, kind=bag_format, **options)
+            try:
+                yield writer
+            except BaseException:
+                writer.abort()
+                raise
+            writer.close()
+            with atomic_file(sidecar_path(path)) as meta:
+                meta.write((writer.metadata_json() + "\n").encode("utf-8"))
+        return
     if path is None or str(path) == "-":
         writer = CsvWriter(sys.stdout.buffer, **options)
         yield writer

@@ -12,11 +12,16 @@ import os
 import signal
 import sys
 import time
-import tomllib
 from pathlib import Path
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # the same parser, before it joined the standard library
+    import tomli as tomllib
 
 from .. import datasets, writers
 from ..config import Config
+from ..ros import BAG_FORMATS
 from .arguments import non_negative_float, positive_float, positive_floats, positive_int
 
 __all__ = ["add_parser", "add_config_options", "config_from", "load_config", "progress_bar",
@@ -38,6 +43,10 @@ examples:
       skip bad records and scans the detector fails on; list them at the end
   lidarfeat extract intel.log.gz --every 10 | head
       CSV on standard output, every 10th scan
+  lidarfeat extract run.bag -o features.bag
+      a ROS 1 bag of the scans and their features (MarkerArray, PointCloud2)
+  lidarfeat extract humble_run/ -o features/ --output-format ros2
+      the same as a ROS 2 bag folder (ros2-mcap: mcap storage)
 """
 
 
@@ -98,14 +107,21 @@ def add_parser(sub) -> argparse.ArgumentParser:
         description="Extract structure-tensor features from every scan of a 2D LIDAR log.\n"
         "The input format (CARMEN, Victoria Park, ROS bag, .npz, .csv) is guessed from\n"
         "the file; the output format comes from the extension of -o (.csv, .jsonl,\n"
-        ".parquet, .npz), CSV on standard output without -o. Output appears only when\n"
+        ".parquet, .npz, or .bag for a ROS 1 bag of scans and features; a ROS 2 bag\n"
+        "with --output-format), CSV on standard output without -o. Output appears only when\n"
         "complete and replaces an existing file of that name; every output carries the\n"
         "provenance (version, input, config) and a table of the scans written, so a scan\n"
         "with no features is told from one that is missing. Exit status 2 on bad input,\n"
         "1 when the detector fails on a scan (see --skip-bad).")
     p.add_argument("input", help="log file, or rosbag2 folder")
-    p.add_argument("-o", "--output", help="output file (.csv, .jsonl, .parquet, .npz); "
-                   "default: CSV on standard output")
+    p.add_argument("-o", "--output", help="output file (.csv, .jsonl, .parquet, .npz, .bag) "
+                   "or ROS 2 bag folder; default: CSV on standard output")
+    p.add_argument("--output-format", choices=BAG_FORMATS, metavar="{ros1,ros2,ros2-mcap}",
+                   help="write a ROS bag of the input bag's scans and their features: ros1 "
+                   "(the default for -o X.bag), ros2 (a bag folder, sqlite3) or ros2-mcap")
+    p.add_argument("--ros-distro", metavar="NAME",
+                   help="message definitions for a bag that stores none (default: humble "
+                   "for ROS 2, noetic for ROS 1)")
     p.add_argument("--format", choices=sorted(datasets.FORMATS),
                    help="input format, if guessing from the file is wrong")
     p.add_argument("--topic", help="LaserScan topic of a ROS bag (default: the only one)")
@@ -192,20 +208,27 @@ def run(args) -> int:
         config = config_from(args)
         if args.start < 0:
             raise ValueError(f"--start must be >= 0, got {args.start}")
+        bag_format = args.output_format
+        if bag_format is None and args.output and Path(args.output).suffix.lower() == ".bag":
+            bag_format = "ros1"
         if args.output is not None and args.output != "-":
             check_not_input(args.output, args.input)
-            cls = writers.writer_for(args.output)
+            sidecar = True if bag_format else writers.writer_for(args.output).sidecar
             folder = Path(args.output).resolve().parent
             if not folder.is_dir():
                 raise ValueError(f"{args.output}: output folder {folder} does not exist")
-            if cls.sidecar:
+            if sidecar:
                 check_not_input(writers.sidecar_path(args.output), args.input)
+        elif bag_format is not None:
+            raise ValueError("--output-format needs -o: the bag's file or folder")
         options = {"skip_bad": args.skip_bad}
-        if args.topic is not None:
-            options["topic"] = args.topic
+        for name in ("topic", "ros_distro"):
+            if getattr(args, name) is not None:
+                options[name] = getattr(args, name)
         fmt = args.format or datasets.guess_format(args.input)
-        if args.topic is not None and fmt != "rosbag":
-            raise ValueError("--topic applies to ROS bags only")
+        if fmt != "rosbag" and (len(options) > 1 or bag_format):
+            raise ValueError("--topic, --ros-distro and ROS bag output apply to ROS bag "
+                             "inputs only")
         log = datasets.open(args.input, format=fmt, **options)
         picked = _picked(log, args)
     except (ValueError, ImportError, OSError) as exc:
@@ -227,7 +250,8 @@ def run(args) -> int:
         # closing(): an error raised in the loop must stop the worker pool at
         # once, not whenever the suspended generator happens to be collected.
         with contextlib.closing(results), bar, writers.feature_output(
-                args.output, world=world, provenance=provenance) as out:
+                args.output, world=world, provenance=provenance, source=log,
+                bag_format=bag_format) as out:
             for index, stamp, pose, feats, error in results:
                 bar.update()
                 if error is not None:

@@ -12,6 +12,7 @@ the worker processes, prints one line and ends the process.
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import sys
 from contextlib import contextmanager
@@ -29,6 +30,9 @@ _written_before = 0
 def _handler(signum, frame) -> None:
     writers = sys.modules.get("lidarfeat.writers")
     for path in list(writers.PARTIAL) if writers else ():
+        if os.path.isdir(path):
+            shutil.rmtree(path, ignore_errors=True)
+            continue
         try:
             os.unlink(path)
         except OSError:

@@ -72,6 +72,8 @@ class _Piece(NamedTuple):
     stamp: float
     period: float
     odometry: np.ndarray | None
+    #: The message(s) it came from: (bag time in ns, deserialised message).
+    messages: tuple
 
     @property
     def angle_end(self) -> float:
@@ -90,7 +92,8 @@ class _Piece(NamedTuple):
 def _merge(pieces: list) -> _Piece:
     first = pieces[0]
     return first._replace(ranges=np.concatenate([p.ranges for p in pieces]),
-                          range_max=max(p.range_max for p in pieces))
+                          range_max=max(p.range_max for p in pieces),
+                          messages=sum((p.messages for p in pieces), ()))
 
 
 class RosBag(Dataset):
@@ -232,9 +235,24 @@ class RosBag(Dataset):
             if isinstance(item, FormatError):
                 yield item
                 continue
-            ranges, angle_min, increment, range_max, stamp, _, odometry = item
-            yield Scan.from_ranges(ranges, angle_min=angle_min, angle_increment=increment,
-                                   range_max=range_max, stamp=stamp, odometry=odometry)
+            yield Scan.from_ranges(item.ranges, angle_min=item.angle_min,
+                                   angle_increment=item.increment, range_max=item.range_max,
+                                   stamp=item.stamp, odometry=item.odometry)
+
+    def scan_messages(self) -> Iterator[tuple]:
+        """The LaserScan messages behind each scan, in the order iteration yields the scans.
+
+        Yields
+        ------
+        tuple of (int, message)
+            Per scan, its message(s) (several for a merged sweep) as (bag
+            time in nanoseconds, message as rosbags deserialised it); bad
+            records are passed over, as iteration with ``skip_bad=True``
+            does.
+        """
+        for item in self._sweeps() if self.merge else self._pieces():
+            if not isinstance(item, FormatError):
+                yield item.messages
 
     def _sweeps(self) -> Iterator[_Piece | FormatError]:
         """The messages with each run of fragments of one sweep merged."""
@@ -312,7 +330,8 @@ class RosBag(Dataset):
         scan_time = float(msg.scan_time)
         period = scan_time if math.isfinite(scan_time) and scan_time > 0 else FRAGMENT_PERIOD
         odometry = tree.pose(msg.header.frame_id, header_stamp) if tree else None
-        return _Piece(ranges, angle_min, increment, range_max, stamp, period, odometry)
+        return _Piece(ranges, angle_min, increment, range_max, stamp, period, odometry,
+                      ((bag_time, msg),))
 
 
 def _describe(exc: Exception) -> str:
