@@ -266,3 +266,20 @@ def test_the_static_sick_scanner_finds_its_room_corner_in_every_scan(data_dir):
     # The detector finds it in 89 of 89 scans with 1.0 cm of scatter.
     assert sites.kind[0] == "corner" and sites.stability[0] == 1.0
     assert sites.spread[0] < 0.015 and np.hypot(*(sites.xy[0] - [1.33, 1.26])) < 0.05
+
+
+def test_evaluate_a_static_bag(data_dir, tmp_path, capsys):
+    import json
+
+    bag = data_dir / "ros" / URG_FRONT[0]
+    assert main(["evaluate", str(bag), "--topic", "/front_scan", "-q"]) == 2
+    assert "--poses static" in capsys.readouterr().err
+    out = tmp_path / "r.json"
+    assert main(["evaluate", str(bag), "--topic", "/front_scan", "--poses", "static",
+                 "--detectors", "structure-tensor", "--max-scans", "60", "-q",
+                 "--json", str(out)]) == 0
+    assert "stability (static sensor" in capsys.readouterr().out
+    figures = json.loads(out.read_text())["detectors"]["structure-tensor"]
+    # The URG's walls wobble by about 3 cm: 4 sites recur in half of the first 60 scans,
+    # and 0.77 of the features repeat in the next scan.
+    assert figures["stability"]["sites_50"] >= 3 and figures["repeatability"]["1"]["0.3"] > 0.7

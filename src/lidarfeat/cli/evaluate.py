@@ -11,7 +11,8 @@ from .. import __version__, datasets
 from ..baselines import BUILT_IN, make_detector
 from ..evaluate import report
 from ..evaluate.repeatability import OCCLUSION_TOLERANCE
-from ..evaluate.run import EPSILONS, GAPS, evaluate_log, reference_poses
+from ..evaluate.run import EPSILONS, GAPS, POSE_SOURCES, evaluate_log, reference_poses
+from ..evaluate.stability import stability
 from .arguments import positive_floats, positive_int
 from .extract import add_config_options, check_not_input, config_from, progress_bar
 
@@ -53,9 +54,15 @@ def add_parser(sub) -> argparse.ArgumentParser:
                    help="scan to map in --plot (default: the one with the most features)")
     p.add_argument("--format", choices=sorted(datasets.FORMATS),
                    help="input format, if guessing from the file is wrong")
-    p.add_argument("--poses", choices=("auto", "pose", "odometry"), default="auto",
-                   help="reference poses: the log's corrected poses, its odometry, or "
-                   "(auto) the poses where every scan has one, else odometry")
+    p.add_argument("--poses", choices=POSE_SOURCES, default="auto",
+                   help="reference poses: the log's corrected poses, its odometry (a bag's "
+                   "/odom and /tf), (auto) the poses where every scan has one, else "
+                   "odometry; static: a sensor that stands still (also reports how often "
+                   "each feature recurs)")
+    p.add_argument("--topic", help="LaserScan topic of a ROS bag (default: the only one)")
+    p.add_argument("--ros-distro", metavar="NAME",
+                   help="message definitions for a bag that stores none (default: humble "
+                   "for ROS 2, noetic for ROS 1)")
     p.add_argument("--max-scans", type=positive_int, metavar="N",
                    help="use only the first N scans")
     p.add_argument("--gaps", type=_int_list, default=GAPS, metavar="K,K",
@@ -69,6 +76,30 @@ def add_parser(sub) -> argparse.ArgumentParser:
     add_config_options(p)
     p.set_defaults(run=run)
     return p
+
+
+#: Radius (m) within which a static sensor's feature counts as found again.
+STABILITY_RADIUS = 0.05
+
+
+def _report_stability(result: dict, features: dict) -> None:
+    """Per detector, how often its features recur under a static sensor (into `result` too)."""
+    print(f"\nstability (static sensor; a feature found again within "
+          f"{100 * STABILITY_RADIUS:.0f} cm):")
+    for name, feats in features.items():
+        sites = stability(feats, STABILITY_RADIUS)
+        top = [{"x": float(x), "y": float(y), "kind": str(k), "stability": float(st),
+                "spread_m": float(sp)}
+               for (x, y), k, st, sp in zip(sites.xy[:10], sites.kind, sites.stability,
+                                            sites.spread)]
+        result["detectors"][name]["stability"] = {
+            "radius_m": STABILITY_RADIUS, "sites": len(sites),
+            "sites_90": int(sum(sites.stability >= 0.9)),
+            "sites_50": int(sum(sites.stability >= 0.5)), "most_stable": top}
+        best = ", ".join(f"{100 * t['stability']:.0f} % ({100 * t['spread_m']:.1f} cm)"
+                         for t in top[:3]) or "none"
+        print(f"  {name}: {len(sites)} sites, {sum(sites.stability >= 0.9)} found in 90 % of "
+              f"the scans or more, {sum(sites.stability >= 0.5)} in half; best: {best}")
 
 
 def _int_list(text: str) -> tuple:
@@ -97,7 +128,12 @@ def run(args) -> int:
             report.figure_format(args.plot)
         if args.json is not None and args.plot is not None:
             check_not_input(args.json, args.plot)
-        log = datasets.open(args.log, format=args.format)
+        options = {k: getattr(args, k) for k in ("topic", "ros_distro")
+                   if getattr(args, k) is not None}
+        fmt = args.format or datasets.guess_format(args.log)
+        if options and fmt != "rosbag":
+            raise ValueError("--topic and --ros-distro apply to ROS bags only")
+        log = datasets.open(args.log, format=fmt, **options)
         say(f"reading {args.log}")
         scans = list(log)
         log_scans = len(scans)
@@ -110,7 +146,9 @@ def run(args) -> int:
         try:  # before the detectors run, naming the log
             reference_poses(scans, args.poses)
         except ValueError as exc:
-            raise ValueError(f"{args.log}: {exc}") from None
+            hint = ("; for a sensor that stood still, use --poses static"
+                    if fmt == "rosbag" and args.poses == "auto" else "")
+            raise ValueError(f"{args.log}: {exc}{hint}") from None
         with _DetectorBars(len(detectors), args.quiet, say) as bars:
             result, features = evaluate_log(
                 scans, detectors, log=_log_name(args.log), log_scans=log_scans,
@@ -118,6 +156,8 @@ def run(args) -> int:
                 gaps=args.gaps, epsilons=args.epsilons, occlusion=not args.no_occlusion,
                 progress=bars)
         print(report.format_table(result, compact=True))
+        if args.poses == "static":
+            _report_stability(result, features)
         if args.json:
             provenance = {"lidarfeat": __version__, "input": str(Path(args.log).resolve()),
                           "config": dataclasses.asdict(config)}

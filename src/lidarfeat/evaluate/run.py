@@ -13,7 +13,7 @@ from .repeatability import (OCCLUSION_TOLERANCE, _positions, chance, clustered_s
                             epsilon_key, repeatability, thin)
 
 __all__ = ["run_detector", "evaluate_features", "evaluate_detector", "evaluate_log",
-           "reference_poses", "GAPS", "EPSILONS", "RMS_EPSILON", "AGREEMENT_RADIUS"]
+           "reference_poses", "POSE_SOURCES", "GAPS", "EPSILONS", "RMS_EPSILON", "AGREEMENT_RADIUS"]
 
 #: Scan gaps and match radii (metres) of the protocol.
 GAPS = (1, 5, 10)
@@ -25,12 +25,17 @@ RMS_EPSILON = 0.3
 AGREEMENT_RADIUS = 0.5
 
 
+#: Where the poses of :func:`reference_poses` come from.
+POSE_SOURCES = ("auto", "pose", "odometry", "static")
+
+
 def reference_poses(scans, source: str = "auto") -> np.ndarray:
-    """The poses to evaluate against: ``"pose"``, ``"odometry"`` or ``"auto"``.
+    """The poses to evaluate against: ``"pose"``, ``"odometry"``, ``"auto"`` or ``"static"``.
 
     ``"auto"`` takes the reference poses when every scan has one (CARMEN
     corrected logs) and the odometry otherwise (Victoria Park, whose loader
-    integrates the dead reckoning).
+    integrates the dead reckoning; a ROS bag's ``/odom`` and ``/tf``).
+    ``"static"`` is for a sensor that stands still: every pose is the origin.
 
     Raises
     ------
@@ -51,8 +56,11 @@ def reference_poses(scans, source: str = "auto") -> np.ndarray:
     ...
     ValueError: the log has no poses (neither reference poses nor odometry), and repeatability needs them to map features from one scan into another
     """
-    if source not in ("auto", "pose", "odometry"):
-        raise ValueError(f"pose source must be 'auto', 'pose' or 'odometry', got {source!r}")
+    if source not in POSE_SOURCES:
+        raise ValueError(f"pose source must be one of {', '.join(POSE_SOURCES)}, "
+                         f"got {source!r}")
+    if source == "static":
+        return np.zeros((len(scans), 3))
     if source == "auto":
         if all(s.pose is None and s.odometry is None for s in scans):
             raise ValueError("the log has no poses (neither reference poses nor odometry), "
@@ -263,7 +271,7 @@ def evaluate_log(scans, detectors, *, log: str = "", log_scans: int | None = Non
     log_scans : int, optional
         Scans in the whole log when `scans` are only its first ones (see
         :func:`run_detector`); reported as ``log_scans``.
-    pose_source : {"auto", "pose", "odometry"}
+    pose_source : {"auto", "pose", "odometry", "static"}
         See :func:`reference_poses`.
     gaps, epsilons, occlusion, tolerance, chance_draws, seed
         The protocol (see :func:`evaluate_features`).
