@@ -220,16 +220,22 @@ def _moving_robot_bag(path, odometry_on):
     with Writer(path, version=9) as w:
         scan_c = w.add_connection("/scan", LASER_SCAN, typestore=ROS2)
         static_c = w.add_connection("/tf_static", tf_type, typestore=ROS2)
-        moving_c = w.add_connection(odometry_on, tf_type if odometry_on == "/tf" else odom_type,
-                                    typestore=ROS2)
+        moving = {"/tf": [w.add_connection("/tf", tf_type, typestore=ROS2)],
+                  "/odom": [w.add_connection("/odom", odom_type, typestore=ROS2)]}
+        moving["both"] = moving["/tf"] + moving["/odom"]
         w.write(static_c, 0, ROS2.serialize_cdr(
             T[tf_type](transforms=[transform(0.0, "base_link", "laser", 0.2, 0.0)]), tf_type))
         for k in range(21):  # odometry at 20 Hz over one second
             t = 10.0 + 0.05 * k
             x, th = t - 10.0, 0.5 * (t - 10.0)
-            if odometry_on == "/tf":
-                msg = T[tf_type](transforms=[transform(t, "odom", "base_link", x, th)])
-            else:
+            for c in moving[odometry_on]:
+                if c.topic == "/tf":
+                    msg = T[tf_type](transforms=[transform(t, "odom", "base_link", x, th)])
+                    w.write(c, int(t * 1e9), ROS2.serialize_cdr(msg, tf_type))
+                    continue
+                # Odometry that disagrees with /tf where both are present: /tf wins.
+                if odometry_on == "both":
+                    x, th = x + 5.0, th + 1.0
                 pose = T["geometry_msgs/msg/Pose"](
                     position=T["geometry_msgs/msg/Point"](x=x, y=0.0, z=0.0), orientation=quat(th))
                 msg = T[odom_type](
@@ -240,14 +246,14 @@ def _moving_robot_bag(path, odometry_on):
                         twist=T["geometry_msgs/msg/Twist"](linear=vec(x=1.0, y=0.0, z=0.0),
                                                            angular=vec(x=0.0, y=0.0, z=0.5)),
                         covariance=np.zeros(36)))
-            w.write(moving_c, int(t * 1e9), ROS2.serialize_cdr(msg, msg.__msgtype__))
+                w.write(c, int(t * 1e9), ROS2.serialize_cdr(msg, odom_type))
         for t in (10.0, 10.33, 10.5, 11.0, 12.0):
             scan = laser_scan(ROS2, [1.0, 2.0, 3.0], sec=int(t), nanosec=int(round(t % 1 * 1e9)))
             w.write(scan_c, int(t * 1e9), ROS2.serialize_cdr(scan, LASER_SCAN))
     return path
 
 
-@pytest.mark.parametrize("odometry_on", ["/odom", "/tf"])
+@pytest.mark.parametrize("odometry_on", ["/odom", "/tf", "both"])
 def test_scan_poses_come_from_odometry_and_tf(tmp_path, odometry_on):
     scans = list(ds.open(_moving_robot_bag(tmp_path / "robot", odometry_on)))
     for scan, t in zip(scans[:4], (10.0, 10.33, 10.5, 11.0)):
