@@ -8,6 +8,7 @@ Ctrl-C at any moment ends the command with one line.
 from __future__ import annotations
 
 import argparse
+import logging
 import os
 import sys
 
@@ -17,6 +18,23 @@ __all__ = ["main"]
 
 #: Sub-command modules, in the order ``--help`` lists them.
 _COMMANDS = ("demo", "extract", "evaluate")
+
+
+class _NoteLines(logging.Handler):
+    """The library's notes (warnings such as what a loader inferred), one line each on stderr.
+
+    It writes to the standard error of the moment, not the one at start-up,
+    so that a caller that redirects it (tests, a notebook) gets the lines.
+    """
+
+    def emit(self, record: logging.LogRecord) -> None:
+        print(f"lidarfeat: {record.getMessage()}", file=sys.stderr)
+
+
+def _notes_to_stderr() -> None:
+    package = logging.getLogger("lidarfeat")
+    if not any(isinstance(h, _NoteLines) for h in package.handlers):
+        package.addHandler(_NoteLines(logging.WARNING))
 
 
 def main(argv=None) -> int:
@@ -32,6 +50,7 @@ def main(argv=None) -> int:
     lidarfeat ...
     0
     """
+    _notes_to_stderr()
     with handled():
         return _main(argv)
 

@@ -177,12 +177,32 @@ def count_lines(path, predicate) -> int:
     return n
 
 
+#: Bytes read from the start of a file to tell text from binary data.
+TEXT_PROBE = 4096
+
+#: A file whose first bytes are more than this fraction of control
+#: characters and undecodable bytes is not a text file (a text log with a
+#: damaged line in it stays far below).
+BINARY_FRACTION = 0.3
+
+
+def _binary_fraction(data: bytes) -> float:
+    """Share of `data` that is control characters (other than whitespace) or not UTF-8."""
+    if not data:
+        return 0.0
+    text = data.decode("utf-8", errors="replace")
+    bad = sum(1 for c in text if c == "\ufffd" or (c < " " and c not in "\t\n\r\x0b\x0c"))
+    return bad / len(text)
+
+
 def text_lines(path, file=None) -> Iterator[tuple[int, str] | FormatError]:
     """The lines of a text file, plain or gzip, numbered from 1, streamed.
 
-    Undecodable bytes become U+FFFD, so that they show up as a malformed
-    record rather than a decoding traceback. A damaged gzip stream ends the
-    lines with a :class:`FormatError` saying so.
+    A UTF-8 byte order mark at the start is dropped. Undecodable bytes
+    become U+FFFD, so that they show up as a malformed record rather than
+    a decoding traceback; a file that starts with binary data is reported
+    as ``not a text file`` without its bytes. A damaged gzip stream ends
+    the lines with a :class:`FormatError` saying so.
 
     Parameters
     ----------
@@ -202,12 +222,23 @@ def text_lines(path, file=None) -> Iterator[tuple[int, str] | FormatError]:
     ...     _ = f.truncate(os.path.getsize(p) - 6)
     >>> [str(x) if isinstance(x, FormatError) else x for x in text_lines(p)][-1]
     '...a.log.gz:3: truncated gzip file (the compressed stream ends early)'
+    >>> with open(p, "wb") as f:
+    ...     _ = f.write(bytes(range(256)))
+    >>> [str(x) for x in text_lines(p)]
+    ['...a.log.gz: not a text file (binary data in its first bytes)']
     """
     name = str(path) if file is None else file
     raw = gzip.open(path, "rb") if is_gzip(path) else open(path, "rb")
     lineno = 0
     try:
-        with io.TextIOWrapper(raw, encoding="utf-8", errors="replace", newline=None) as f:
+        try:
+            head = raw.peek(TEXT_PROBE)[:TEXT_PROBE]
+        except (EOFError, OSError, zlib.error):
+            head = b""  # a damaged gzip stream: reported below, where it breaks
+        if _binary_fraction(head) > BINARY_FRACTION:
+            yield FormatError(name, None, "not a text file (binary data in its first bytes)")
+            return
+        with io.TextIOWrapper(raw, encoding="utf-8-sig", errors="replace", newline=None) as f:
             while True:
                 try:
                     line = f.readline()
@@ -229,25 +260,38 @@ def text_lines(path, file=None) -> Iterator[tuple[int, str] | FormatError]:
 def parse_numbers(tokens, what: str) -> np.ndarray:
     """Tokens as float64, or a ValueError naming the first bad one.
 
+    Only numbers as a log writes them are accepted: Python and NumPy also
+    read ``2_68`` as 268 and non-ASCII digits as digits, which in a log
+    are damage.
+
     Examples
     --------
-    >>> parse_numbers(["1", "2.5"], "ranges")
-    array([1. , 2.5])
+    >>> parse_numbers(["1", "2.5", "nan"], "ranges")
+    array([1. , 2.5, nan])
     >>> parse_numbers(["1", "x"], "ranges")
     Traceback (most recent call last):
     ...
     ValueError: ranges: 'x' (item 2) is not a number
+    >>> parse_numbers(["1", "2_68"], "ranges")
+    Traceback (most recent call last):
+    ...
+    ValueError: ranges: '2_68' (item 2) is not a number
     """
     try:
-        return np.array(tokens, dtype=np.float64)
+        values = np.array(tokens, dtype=np.float64)
+        joined = "".join(tokens)
+        if "_" not in joined and joined.isascii():
+            return values
     except ValueError:
-        for i, tok in enumerate(tokens):
-            try:
-                float(tok)
-            except ValueError:
-                raise ValueError(
-                    f"{what}: {tok.strip()!r} (item {i + 1}) is not a number") from None
-        raise
+        pass
+    for i, tok in enumerate(tokens):
+        try:
+            if "_" in tok or not tok.isascii():
+                raise ValueError
+            float(tok)
+        except ValueError:
+            raise ValueError(f"{what}: {tok.strip()!r} (item {i + 1}) is not a number") from None
+    raise ValueError(f"{what}: not numbers")
 
 
 def check_ranges(ranges: np.ndarray, what: str) -> None:

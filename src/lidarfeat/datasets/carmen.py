@@ -9,16 +9,25 @@ corrected pose of scan *i*) give reference poses. See ``docs/datasets.md``.
 
 from __future__ import annotations
 
+import collections
+import difflib
+import functools
+import logging
 import math
+import os
 from dataclasses import dataclass
 from typing import Iterator
 
 import numpy as np
 
 from ..scan import Scan
-from .base import Dataset, FormatError, check_ranges, count_lines, parse_numbers, text_lines
+from .base import Dataset, FormatError, check_ranges, parse_numbers, text_lines
 
 __all__ = ["CarmenLog", "CONVENTIONS", "LASER_MESSAGES"]
+
+#: The channel on which the reader says how it chose a log's no-return value
+#: (one line per log; the command line prints it on standard error).
+logger = logging.getLogger(__name__)
 
 #: Laser message types, in the order of preference when a log has several.
 LASER_MESSAGES = ("FLASER", "RLASER", "ROBOTLASER1", "ROBOTLASER2",
@@ -43,6 +52,28 @@ SATURATION_BAND = 0.15
 #: returns reach 81.82 m outdoors (freiburg-campus).
 SICK_ERROR_CODES = 81.83
 
+#: CARMEN messages this reader knows and does not read; an unknown word that
+#: resembles a laser message type is a damaged laser line instead.
+OTHER_MESSAGES = frozenset({
+    "PARAM", "SYNC", "ODOM", "TRUEPOS", "NEFF", "VERTEX2", "VERTEX_SE2", "EDGE2", "EDGE_SE2",
+    "LASER3", "LASER4", "SONAR", "BUMPER", "SCANMARK", "POSITIONLASER", "GPSNMEA", "NMEAGGA",
+    "NMEARMC", "IMU", "ROBOTVELOCITY", "BASEVELOCITY", "VECTORMOVE"})
+
+#: How alike (difflib ratio) an unknown word and a laser message type must be
+#: for the line to count as a damaged laser line: one letter changed, added or
+#: lost in any of the names, while no other CARMEN message type comes near.
+LASER_LIKENESS = 0.8
+
+#: Readings are counted per centimetre up to this range (metres) to find the
+#: no-return value; farther ones share one last bin.
+HISTOGRAM_RANGE = 200.0
+
+#: A value counts as the top of a log's readings when at least this fraction
+#: of the readings (and at least 2) sit at it, so that a few damaged readings
+#: cannot move it; the same count of readings above a stated maximum (and
+#: below the no-return value) shows the statement is wrong.
+ROBUST_FRACTION = 1e-5
+
 _FIELDS_AFTER_FLASER = 9  # x y theta odom_x odom_y odom_theta ipc_timestamp host logger_ts
 _FIELDS_AFTER_ROBOTLASER = 14  # laser pose, robot pose, tv rv fsd ssd turn_axis, 3 stamps
 _FIELDS_AFTER_RAWLASER = 3  # timestamp host logger_timestamp
@@ -53,7 +84,6 @@ class _Record:
     """One laser line, parsed but not yet turned into a Scan."""
 
     line: int
-    index: int
     ranges: np.ndarray
     angle_min: float
     angle_increment: float
@@ -61,7 +91,27 @@ class _Record:
     mount: np.ndarray  # laser pose in the robot frame
     robot_pose: np.ndarray | None  # pose field of FLASER / RLASER
     odometry: np.ndarray | None  # laser pose from odometry
-    stamp: float | None
+    stamp: float
+    vertex: np.ndarray | None = None  # reference robot pose from the pose graph
+
+
+@dataclass
+class _Survey:
+    """What a first pass over a log tells: the scans and their readings."""
+
+    key: tuple  # (size, mtime) of the file it describes
+    n_scans: int  # laser lines of the chosen type, bad ones included
+    histogram: np.ndarray  # readings per centimetre; the last bin: all beyond
+    maxima: np.ndarray  # scans per centimetre of their largest reading, binned alike
+    stated: float | None  # the maximum range the log states (most frequent)
+
+
+@dataclass
+class _NoReturn:
+    """The no-return threshold of a log, and how it was chosen."""
+
+    threshold: float
+    note: str | None  # what was inferred, for the user; None when stated and borne out
 
 
 def _compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -86,6 +136,36 @@ def _is_number(token: str) -> bool:
     return True
 
 
+def _is_count(token: str) -> bool:
+    return token.isascii() and token.isdigit()
+
+
+@functools.lru_cache(maxsize=256)
+def _resembled(word: str) -> tuple[str, ...]:
+    """The laser message types an unknown message word is a damaged form of (best first)."""
+    cleaned = "".join(c for c in word.upper() if c.isascii() and (c.isalnum() or c == "_"))
+    if cleaned in OTHER_MESSAGES:
+        return ()
+    scored = sorted(((difflib.SequenceMatcher(None, cleaned, name).ratio(), name)
+                     for name in LASER_MESSAGES), reverse=True)
+    return tuple(name for ratio, name in scored if ratio >= LASER_LIKENESS)
+
+
+def _laser_layout(tok) -> tuple[str, ...]:
+    """The laser message types whose layout an unknown line has (FLASER's or ROBOTLASER's)."""
+    if len(tok) > 11 and _is_count(tok[1]) and len(tok) == 2 + int(tok[1]) + _FIELDS_AFTER_FLASER:
+        return ("FLASER", "RLASER")
+    if len(tok) > 9 and _is_count(tok[8]):
+        n = int(tok[8])
+        if len(tok) > 9 + n and _is_count(tok[9 + n]):
+            rest = len(tok) - 10 - n - int(tok[9 + n])
+            if rest == _FIELDS_AFTER_ROBOTLASER:
+                return ("ROBOTLASER1", "ROBOTLASER2")
+            if rest == _FIELDS_AFTER_RAWLASER:
+                return ("RAWLASER1", "RAWLASER2", "RAWLASER3", "RAWLASER4")
+    return ()
+
+
 class CarmenLog(Dataset):
     """Scans of a CARMEN log, streamed.
 
@@ -98,14 +178,12 @@ class CarmenLog(Dataset):
         the first laser message type that appears in the log (the others
         are ignored, so that two lasers are never mixed in one stream).
     max_range : float, optional
-        Ranges at or above this (metres) are no-returns. Default: found in
-        the data (see Notes), else the stated maximum, else none.
+        Ranges at or above this (metres) are no-returns. Default: the
+        maximum the log states, checked against its readings (see Notes).
     convention : {"fov/n", "fov/(n-1)"}, optional
         Beam bearings of FLASER / RLASER; default by beam count, as
         measured (:data:`DEFAULT_CONVENTION`). ROBOTLASER and RAWLASER
         state their own start angle and resolution, which are used as is.
-    sample : int, default 100
-        Number of leading scans read ahead to find the no-return value.
     skip_bad : bool, default False
         Skip malformed records (counted in :attr:`n_bad`) instead of raising.
 
@@ -115,23 +193,35 @@ class CarmenLog(Dataset):
     field is the robot's and is moved by ``PARAM robot_frontlaser_offset``
     (``robot_rearlaser_offset``, facing backwards, for RLASER); ROBOTLASER
     lines carry the laser pose themselves. ``pose`` is the reference pose:
-    the vertex of the same index where the log has a pose graph, else the
+    the scan's vertex where the log has a pose graph, else the
     FLASER/RLASER pose field (the corrected pose in a "corrected" log);
     ``odometry`` is the odometry pose (FLASER odom fields, ROBOTLASER laser
-    pose). RAWLASER lines have neither.
+    pose). RAWLASER lines have neither. Vertex *i* belongs to scan *i*,
+    counting every line of the laser type, damaged ones included; in a log
+    that writes each vertex just before its scan, the scan takes the id of
+    that vertex, so that a scan line lost in between does not move the
+    poses of the scans after it. A vertex id given twice is a bad record.
 
-    *No-return.* A reading of "nothing seen" is written as the sensor's
-    maximum, which ``PARAM robot_front_laser_max`` or the ROBOTLASER
-    maximum-range field do not always give (csail states 50 m and writes
-    81.91 m). The reader takes the largest reading of the first `sample`
-    scans; if readings pile up within 0.15 m below it (at least 0.1 % of
-    the readings, and more than in the 0.3 m below that band), the band is
-    no-return, else the stated maximum applies. A pile-up at 81.83 m or
-    above is a SICK's error codes (8183-8191 cm), and exactly those are
-    no-returns, since genuine outdoor returns reach 81.82 m.
+    *No-return.* "Nothing seen" is written as a maximum reading. Before
+    yielding the first scan the reader reads the whole log once and counts
+    its readings per centimetre. The maximum the log states (``PARAM
+    robot_front_laser_max`` / ``robot_rear_laser_max``, or the ROBOTLASER
+    maximum-range field, its most frequent value) is used unless readings
+    contradict it: a pile-up of readings below it (then that is the
+    no-return value), or more than a few readings between it and the
+    no-return value (genuine returns beyond the stated maximum). Otherwise,
+    or where nothing is stated, the readings decide: their top (the
+    largest value at least a 1e-5 fraction of them reach, so that damaged
+    readings cannot move it) is no-return if readings pile up within 0.15
+    m below it (at least 0.1 % of them, and more than in the 0.3 m below
+    that band); a pile-up at 81.83 m or above is a SICK's error codes
+    (8183-8191 cm), and exactly those are no-returns, since genuine
+    outdoor returns reach 81.82 m. What was inferred is said in one line
+    on the ``lidarfeat.datasets.carmen`` logger (level WARNING).
 
-    *Length.* ``len()`` counts the laser lines of the chosen type in one
-    pass over the file without parsing them (bad lines included).
+    *Length.* ``len()`` is the number of laser lines of the chosen type,
+    bad ones included, from the same first pass (made once per log): it is
+    the number of scans iteration yields plus those it skips as bad.
 
     Examples
     --------
@@ -157,7 +247,7 @@ class CarmenLog(Dataset):
     format = "carmen"
 
     def __init__(self, path, *, message: str | None = None, max_range: float | None = None,
-                 convention: str | None = None, sample: int = 100, skip_bad: bool = False):
+                 convention: str | None = None, skip_bad: bool = False):
         super().__init__(path, skip_bad=skip_bad)
         if message is not None and message not in LASER_MESSAGES:
             raise ValueError(f"unknown CARMEN laser message {message!r}; "
@@ -167,12 +257,10 @@ class CarmenLog(Dataset):
                              f"known: {', '.join(CONVENTIONS)}")
         if max_range is not None and not max_range > 0:
             raise ValueError(f"max_range must be > 0, got {max_range!r}")
-        if int(sample) < 1:
-            raise ValueError(f"sample must be >= 1, got {sample!r}")
         self.message = message
         self.max_range = None if max_range is None else float(max_range)
         self.convention = convention
-        self.sample = int(sample)
+        self._surveyed: _Survey | None = None
 
     @classmethod
     def sniff(cls, head: str) -> bool:
@@ -190,104 +278,251 @@ class CarmenLog(Dataset):
                                                      "SYNC", "TRUEPOS", "NEFF"}))
 
     def _count(self) -> int:
-        lasers = tuple(m.encode() for m in LASER_MESSAGES)
-        wanted = None if self.message is None else self.message.encode()
+        return self._survey().n_scans
 
-        def is_scan(line):
-            nonlocal wanted
-            word = line.split(None, 1)[0] if line.strip() else b""
-            if wanted is None and word in lasers:
-                wanted = word
-            return word == wanted
+    # -- the first pass ------------------------------------------------------------
 
-        return count_lines(self.path, is_scan)
+    def _survey(self) -> _Survey:
+        """The first pass over the log (made once, again only if the file changed)."""
+        stat = os.stat(self.path)
+        key = (stat.st_size, stat.st_mtime_ns)
+        if self._surveyed is not None and self._surveyed.key == key:
+            return self._surveyed
+        bins = int(HISTOGRAM_RANGE * 100) + 1
+        histogram = np.zeros(bins, dtype=np.int64)
+        maxima = np.zeros(bins, dtype=np.int64)
+        pending: list[np.ndarray] = []
+        tops: list[int] = []
+        n_pending = 0
+        stated: collections.Counter = collections.Counter()
+        reader = _Reader(self)
+        for record in reader.records():
+            if isinstance(record, FormatError):
+                continue
+            if record.stated_max is not None:
+                stated[record.stated_max] += 1
+            r = record.ranges
+            r = r[np.isfinite(r) & (r > 0)]
+            if not r.size:
+                continue
+            cm = np.minimum(np.rint(r * 100.0), bins - 1).astype(np.int64)
+            pending.append(cm)
+            tops.append(int(cm.max()))
+            n_pending += cm.size
+            if n_pending > 1 << 16:  # a bounded buffer keeps the pass's memory flat
+                histogram += np.bincount(np.concatenate(pending), minlength=bins)
+                maxima += np.bincount(tops, minlength=bins)
+                pending, tops, n_pending = [], [], 0
+        if pending:
+            histogram += np.bincount(np.concatenate(pending), minlength=bins)
+            maxima += np.bincount(tops, minlength=bins)
+        if self.message is None:
+            self.message = reader.message
+        self._surveyed = _Survey(key, reader.n_scans, histogram, maxima,
+                                 stated.most_common(1)[0][0] if stated else None)
+        if self.max_range is None:
+            choice = _no_return(self._surveyed)
+            if choice.note is not None and reader.n_scans:
+                logger.warning("%s: %s", self.path, choice.note)
+        return self._surveyed
 
     # -- reading -----------------------------------------------------------------
 
     def _read(self) -> Iterator[Scan | FormatError]:
-        name = str(self.path)
-        state = {"front_offset": 0.0, "rear_offset": 0.0, "front_max": None, "rear_max": None,
-                 "message": self.message, "index": 0}
-        vertices: dict[int, np.ndarray] = {}
-        # The first `sample` scans wait here until the no-return value is known.
-        ahead: list[_Record | FormatError] = []
-        n_ahead = 0
-        range_max = self.max_range
-        empty = True
-        for item in text_lines(self.path, name):
-            empty = empty and isinstance(item, tuple) and not item[1].strip()
-            if isinstance(item, FormatError):
-                record = item
-            else:
-                lineno, line = item
-                try:
-                    record = self._parse_line(lineno, line, state, vertices)
-                except ValueError as exc:
-                    record = FormatError(name, lineno, str(exc))
-                if record is None:
-                    continue
-            if range_max is not None:
-                yield self._to_scan(record, range_max, vertices)
-                continue
-            ahead.append(record)
-            n_ahead += isinstance(record, _Record)
-            if n_ahead == self.sample:
-                range_max = self._find_max_range(ahead)
-                yield from (self._to_scan(r, range_max, vertices) for r in ahead)
-                ahead = []
-        if ahead:
-            range_max = self._find_max_range(ahead)
-            yield from (self._to_scan(r, range_max, vertices) for r in ahead)
-        if empty:
-            yield FormatError(name, None, "empty file")
+        survey = self._survey()
+        range_max = self.max_range if self.max_range is not None else \
+            _no_return(survey).threshold
+        for record in _Reader(self).records():
+            yield record if isinstance(record, FormatError) else self._to_scan(record, range_max)
 
-    def _parse_line(self, lineno, line, state, vertices) -> _Record | None:
+    def _to_scan(self, record: _Record, range_max: float) -> Scan | FormatError:
+        if record.vertex is not None:
+            pose = _compose(record.vertex, record.mount)
+        elif record.robot_pose is not None:
+            pose = _compose(record.robot_pose, record.mount)
+        else:
+            pose = None
+        try:
+            return Scan.from_ranges(record.ranges, angle_min=record.angle_min,
+                                    angle_increment=record.angle_increment,
+                                    range_max=range_max, stamp=record.stamp,
+                                    pose=pose, odometry=record.odometry)
+        except ValueError as exc:
+            return FormatError(self.path, record.line, str(exc))
+
+
+def _no_return(survey: _Survey) -> _NoReturn:
+    """The no-return threshold of a surveyed log (see :class:`CarmenLog`, Notes)."""
+    h = survey.histogram
+    total = int(h.sum())
+    enough = max(2, math.ceil(ROBUST_FRACTION * total))
+    pile = _pile_up(survey, enough)
+    stated = survey.stated
+    if stated is not None:
+        # Readings the statement calls no-return but the data call genuine.
+        upper = h.size - 1 if pile is None or pile[2] <= stated else round(pile[2] * 100)
+        beyond = int(h[min(round(stated * 100), upper):upper].sum())
+        if beyond < enough:
+            return _NoReturn(stated, None)
+        if pile is None or pile[2] <= stated:
+            return _NoReturn(math.inf, f"{beyond} readings exceed the stated maximum range "
+                             f"{stated:g} m, and no value piles up above it: every reading "
+                             "is taken as a return")
+        return _NoReturn(pile[2], f"{beyond} readings exceed the stated maximum range "
+                         f"{stated:g} m; readings from {pile[2]:g} m up are taken as no-returns "
+                         f"instead (the most frequent maximum of a scan, {pile[0]:g} m, "
+                         f"in {pile[1]} scans)")
+    if pile is None:
+        return _NoReturn(math.inf, "no maximum range stated, and no value is the maximum of "
+                         "many scans: every reading is taken as a return")
+    return _NoReturn(pile[2], f"no maximum range stated; readings from {pile[2]:g} m up are "
+                     f"taken as no-returns (the most frequent maximum of a scan, "
+                     f"{pile[0]:g} m, in {pile[1]} of {survey.n_scans} scans)")
+
+
+def _pile_up(survey: _Survey, enough: int) -> tuple[float, int, float] | None:
+    """The no-return value the readings show: (value m, scans it tops, threshold m), or None."""
+    h, maxima = survey.histogram, survey.maxima
+    mode = int(np.argmax(maxima[:-1]))
+    scans_at = int(maxima[mode])
+    if scans_at < max(1, 0.01 * maxima.sum()):
+        return None
+    band = round(SATURATION_BAND * 100)
+    # A corrected log scatters the value over a few centimetres: the top of
+    # the scatter, where enough readings still reach, sets the band.
+    reached = np.flatnonzero(h[mode:mode + band + 1] >= enough)
+    top = mode + int(reached[-1]) if reached.size else mode
+    in_band = int(h[max(top - band, 0):top + 1].sum())
+    below = int(h[max(top - 3 * band, 0):max(top - band, 0)].sum())
+    scans_beyond = int(maxima[top + band + 1:].sum())
+    if in_band < max(2, 1e-3 * h.sum()) or in_band <= below or scans_beyond >= scans_at:
+        return None
+    value = top / 100.0
+    return (mode / 100.0, scans_at,
+            SICK_ERROR_CODES if value >= SICK_ERROR_CODES else value - SATURATION_BAND)
+
+
+class _Reader:
+    """One pass over a CARMEN log: its laser records and bad records, in order."""
+
+    def __init__(self, log: CarmenLog):
+        self.log = log
+        self.name = str(log.path)
+        self.message = log.message
+        self.front_offset = self.rear_offset = 0.0
+        self.front_max: float | None = None
+        self.rear_max: float | None = None
+        self.n_scans = 0  # laser lines of the chosen type so far, bad ones included
+        self.next_id = 0  # the id the next scan takes unless a vertex just before it says
+        self.vertices: dict[int, np.ndarray] = {}
+        self.vertex_lines: dict[int, int] = {}  # id -> line, for every vertex seen
+        self.since_scan: list[int] = []  # ids of the vertices read since the last scan
+        self.interleaved: bool | None = None  # does each vertex come just before its scan?
+
+    def records(self) -> Iterator[_Record | FormatError]:
+        empty = True
+        for item in text_lines(self.log.path, self.name):
+            if isinstance(item, FormatError):
+                yield item
+                continue
+            lineno, line = item
+            empty = empty and not line.strip()
+            try:
+                record = self._parse_line(lineno, line)
+            except ValueError as exc:
+                record = FormatError(self.name, lineno, str(exc))
+            if record is not None:
+                yield record
+        if empty:
+            yield FormatError(self.name, None, "empty file")
+
+    def _scan_id(self) -> int:
+        """The id of the scan now read: see :class:`CarmenLog`, Notes (poses)."""
+        if self.interleaved is None:
+            self.interleaved = len(self.since_scan) == 1
+        if self.interleaved and self.since_scan:
+            sid = self.since_scan[-1]
+        else:
+            sid = self.next_id
+        self.since_scan = []
+        self.next_id = sid + 1
+        self.n_scans += 1
+        return sid
+
+    def _parse_line(self, lineno, line) -> _Record | None:
         tok = line.split()
         if not tok or tok[0].startswith("#"):
             return None
         word = tok[0]
-        # Message types are upper-case words; anything else is not a CARMEN line
-        # (binary junk, a cut-off line glued to the next).
-        if not (word[0].isalpha() and word.isupper() and word.replace("_", "").isalnum()):
-            raise ValueError(f"{word[:20]!r} is not a CARMEN message type")
+        if word in LASER_MESSAGES:
+            if self.message is None:
+                self.message = word
+            if word != self.message:
+                return None
+            vertex = self.vertices.pop(self._scan_id(), None)
+            if word in ("FLASER", "RLASER"):
+                record = self._parse_flaser(lineno, tok)
+            else:
+                record = self._parse_robotlaser(lineno, tok)
+            record.vertex = vertex
+            return record
         if word == "PARAM":
-            self._parse_param(tok, state)
+            self._parse_param(tok)
             return None
         if word in ("VERTEX2", "VERTEX_SE2"):
-            if len(tok) < 5:
-                raise ValueError(f"{word}: expected 'id x y theta', got {len(tok) - 1} fields")
-            try:
-                vid = int(tok[1])
-            except ValueError:
-                raise ValueError(f"{word}: vertex id {tok[1]!r} is not an integer") from None
-            vertices[vid] = parse_numbers(tok[2:5], f"{word} pose")
+            self._parse_vertex(lineno, tok)
             return None
-        if word not in LASER_MESSAGES:
+        if word in OTHER_MESSAGES:
             return None
-        if state["message"] is None:
-            state["message"] = word
-        if word != state["message"]:
-            return None
-        index = state["index"]
-        state["index"] += 1
-        if word in ("FLASER", "RLASER"):
-            return self._parse_flaser(lineno, index, tok, state)
-        return self._parse_robotlaser(lineno, index, tok)
+        # An unknown word. A damaged laser line still takes its scan's place,
+        # or the pose graph would shift onto the wrong scans after it.
+        like = _resembled(word) or _laser_layout(tok)
+        if like:
+            if self.message is None:
+                self.message = like[0]
+            if self.message in like:
+                self.vertices.pop(self._scan_id(), None)
+            guess = self.message if self.message in like else like[0]
+            raise ValueError(f"{word[:20]!r} is not a CARMEN message type "
+                             f"(a damaged {guess} line?)")
+        # Message types are upper-case words; anything else is not a CARMEN line
+        # (binary junk, a cut-off line glued to the next).
+        if not (word[0].isalpha() and word.isascii() and word.isupper()
+                and word.replace("_", "").isalnum()):
+            raise ValueError(f"{word[:20]!r} is not a CARMEN message type")
+        return None
 
-    @staticmethod
-    def _parse_param(tok, state) -> None:
+    def _parse_vertex(self, lineno, tok) -> None:
+        word = tok[0]
+        if len(tok) < 5:
+            raise ValueError(f"{word}: expected 'id x y theta', got {len(tok) - 1} fields")
+        if not _is_count(tok[1]):
+            raise ValueError(f"{word}: vertex id {tok[1]!r} is not an integer")
+        vid = int(tok[1])
+        pose = parse_numbers(tok[2:5], f"{word} pose")
+        if not np.all(np.isfinite(pose)):
+            raise ValueError(f"{word}: pose of vertex {vid} is not finite")
+        if vid in self.vertex_lines:
+            raise ValueError(f"{word}: vertex {vid} given twice (first at line "
+                             f"{self.vertex_lines[vid]})")
+        self.vertex_lines[vid] = lineno
+        self.vertices[vid] = pose
+        self.since_scan.append(vid)
+
+    def _parse_param(self, tok) -> None:
         if len(tok) < 3:
             return
         key = {"robot_frontlaser_offset": "front_offset", "robot_rearlaser_offset": "rear_offset",
                "robot_front_laser_max": "front_max", "robot_rear_laser_max": "rear_max"}.get(tok[1])
         if key is None:
             return
-        try:
-            state[key] = float(tok[2])
-        except ValueError:
-            raise ValueError(f"PARAM {tok[1]}: {tok[2]!r} is not a number") from None
+        value = parse_numbers(tok[2:3], f"PARAM {tok[1]}")[0]
+        if not math.isfinite(value) or (key.endswith("max") and not value > 0):
+            raise ValueError(f"PARAM {tok[1]}: {tok[2]!r} is not a "
+                             f"{'positive ' if key.endswith('max') else ''}finite number")
+        setattr(self, key, float(value))
 
-    def _parse_flaser(self, lineno, index, tok, state) -> _Record:
+    def _parse_flaser(self, lineno, tok) -> _Record:
         word = tok[0]
         n = self._beam_count(word, tok, 1)
         if len(tok) != 2 + n + _FIELDS_AFTER_FLASER:
@@ -299,21 +534,21 @@ class CarmenLog(Dataset):
         ranges = parse_numbers(tok[2:2 + n], f"{word} ranges")
         check_ranges(ranges, f"{word} ranges")
         tail = parse_numbers(tok[2 + n:2 + n + 7], f"{word} pose and timestamp")
-        if not np.all(np.isfinite(tail)):
-            raise ValueError(f"{word}: pose or timestamp is not finite")
-        convention = self.convention or DEFAULT_CONVENTION.get(n, "fov/(n-1)")
+        if not np.all(np.isfinite(tail[:6])):
+            raise ValueError(f"{word}: pose is not finite")
+        stamp = _stamp(word, tail[6], tok[2 + n + 6])
+        convention = self.log.convention or DEFAULT_CONVENTION.get(n, "fov/(n-1)")
         increment = math.pi / (n if convention == "fov/n" else max(n - 1, 1))
         if word == "FLASER":
-            mount = np.array([state["front_offset"], 0.0, 0.0])
-            stated = state["front_max"]
+            mount = np.array([self.front_offset, 0.0, 0.0])
+            stated = self.front_max
         else:
-            mount = np.array([-state["rear_offset"], 0.0, math.pi])
-            stated = state["rear_max"]
-        return _Record(lineno, index, ranges, -math.pi / 2, increment, stated, mount,
-                       robot_pose=tail[0:3], odometry=_compose(tail[3:6], mount),
-                       stamp=float(tail[6]))
+            mount = np.array([-self.rear_offset, 0.0, math.pi])
+            stated = self.rear_max
+        return _Record(lineno, ranges, -math.pi / 2, increment, stated, mount,
+                       robot_pose=tail[0:3], odometry=_compose(tail[3:6], mount), stamp=stamp)
 
-    def _parse_robotlaser(self, lineno, index, tok) -> _Record:
+    def _parse_robotlaser(self, lineno, tok) -> _Record:
         word = tok[0]
         raw = word.startswith("RAWLASER")
         if len(tok) < 9:
@@ -326,23 +561,17 @@ class CarmenLog(Dataset):
             raise ValueError(f"{word}: bad geometry (start angle {start:g}, "
                              f"resolution {resolution:g})")
         n = self._beam_count(word, tok, 8)
-        if len(tok) < 10 + n:
-            raise ValueError(f"{word}: expected {n} ranges and a remission count, "
-                             f"got {len(tok) - 9} fields (truncated line?)")
+        after = _FIELDS_AFTER_RAWLASER if raw else _FIELDS_AFTER_ROBOTLASER
+        if len(tok) < 10 + n or not _is_count(tok[9 + n]):
+            raise ValueError(self._robotlaser_shape(word, tok, n, after))
         ranges = parse_numbers(tok[9:9 + n], f"{word} ranges")
         check_ranges(ranges, f"{word} ranges")
-        n_rem = self._beam_count(word, tok, 9 + n, what="remission count")
-        after = _FIELDS_AFTER_RAWLASER if raw else _FIELDS_AFTER_ROBOTLASER
+        n_rem = int(tok[9 + n])
         expected = 10 + n + n_rem + after
         if len(tok) != expected:
-            if not _is_number(tok[-2]) and len(tok) > after:
-                raise ValueError(f"{word}: expected {n} ranges and {n_rem} remissions "
-                                 f"before the {after} trailing fields, got "
-                                 f"{len(tok) - 10 - after} values")
-            raise ValueError(f"{word}: expected {expected} fields, got {len(tok)} "
-                             "(truncated line?)")
+            raise ValueError(self._robotlaser_shape(word, tok, n, after))
         rest = tok[10 + n + n_rem:]
-        stamp = parse_numbers(rest[-3:-2], f"{word} timestamp")[0]
+        stamp = _stamp(word, parse_numbers(rest[-3:-2], f"{word} timestamp")[0], rest[-3])
         if raw:
             mount, odometry, robot_pose = np.zeros(3), None, None
         else:
@@ -352,56 +581,37 @@ class CarmenLog(Dataset):
             odometry, robot_odometry = poses[0:3], poses[3:6]
             mount = _relative(robot_odometry, odometry)
             robot_pose = None
-        return _Record(lineno, index, ranges, start, resolution,
-                       stated if stated > 0 else None, mount, robot_pose, odometry,
-                       float(stamp) if math.isfinite(stamp) else None)
+        return _Record(lineno, ranges, start, resolution,
+                       stated if math.isfinite(stated) and stated > 0 else None, mount,
+                       robot_pose, odometry, stamp)
+
+    @staticmethod
+    def _robotlaser_shape(word, tok, n, after) -> str:
+        """Why a ROBOTLASER / RAWLASER line has the wrong number of fields."""
+        # The line is whole (ends with host and logger time stamp) if the beam count
+        # alone is wrong: then some other count of ranges makes it add up.
+        if len(tok) > after and not _is_number(tok[-2]):
+            for m in range(len(tok) - 10):
+                if _is_count(tok[9 + m]) and len(tok) == 10 + m + int(tok[9 + m]) + after:
+                    return f"{word}: beam count is {n}, but the line holds {m} ranges"
+            return (f"{word}: expected {n} ranges, a remission count and its remissions "
+                    f"before the {after} trailing fields; the counts do not add up")
+        return (f"{word}: expected {n} ranges, a remission count, the remissions and "
+                f"{after} trailing fields, got {len(tok)} fields in all (truncated line?)")
 
     @staticmethod
     def _beam_count(word, tok, at, what="beam count") -> int:
         if len(tok) <= at:
             raise ValueError(f"{word}: missing {what}")
-        try:
-            n = int(tok[at])
-        except ValueError:
-            raise ValueError(f"{word}: {what} {tok[at]!r} is not an integer") from None
+        if not _is_count(tok[at].lstrip("+-")):
+            raise ValueError(f"{word}: {what} {tok[at]!r} is not an integer")
+        n = int(tok[at])
         if n < 0:
             raise ValueError(f"{word}: negative {what} {n}")
         return n
 
-    def _find_max_range(self, records) -> float:
-        good = [r for r in records if isinstance(r, _Record)]
-        stated = [r.stated_max for r in good if r.stated_max is not None]
-        fallback = min(stated) if stated else math.inf
-        if not good:
-            return fallback
-        values = np.concatenate([r.ranges for r in good])
-        values = values[np.isfinite(values) & (values > 0)]
-        if values.size == 0:
-            return fallback
-        top = float(values.max())
-        in_band = np.count_nonzero(values >= top - SATURATION_BAND)
-        below = np.count_nonzero((values < top - SATURATION_BAND)
-                                 & (values >= top - 3 * SATURATION_BAND))
-        if in_band >= max(2, 1e-3 * values.size) and in_band > below:
-            if top >= SICK_ERROR_CODES:
-                return SICK_ERROR_CODES
-            return top - SATURATION_BAND
-        return fallback
 
-    def _to_scan(self, record, range_max: float, vertices) -> Scan | FormatError:
-        if isinstance(record, FormatError):
-            return record
-        vertex = vertices.pop(record.index, None)
-        if vertex is not None:
-            pose = _compose(vertex, record.mount)
-        elif record.robot_pose is not None:
-            pose = _compose(record.robot_pose, record.mount)
-        else:
-            pose = None
-        try:
-            return Scan.from_ranges(record.ranges, angle_min=record.angle_min,
-                                    angle_increment=record.angle_increment,
-                                    range_max=range_max, stamp=record.stamp,
-                                    pose=pose, odometry=record.odometry)
-        except ValueError as exc:
-            return FormatError(self.path, record.line, str(exc))
+def _stamp(word: str, value: float, token: str) -> float:
+    if not math.isfinite(value):
+        raise ValueError(f"{word}: timestamp {token!r} is not finite")
+    return float(value)
