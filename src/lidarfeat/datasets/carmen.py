@@ -146,7 +146,9 @@ def _resembled(word: str) -> tuple[str, ...]:
     cleaned = "".join(c for c in word.upper() if c.isascii() and (c.isalnum() or c == "_"))
     if cleaned in OTHER_MESSAGES:
         return ()
-    scored = sorted(((difflib.SequenceMatcher(None, cleaned, name).ratio(), name)
+    # A cut-off word (three letters at least) resembles every type it begins.
+    scored = sorted(((1.0 if len(cleaned) >= 3 and name.startswith(cleaned) else
+                      difflib.SequenceMatcher(None, cleaned, name).ratio(), name)
                      for name in LASER_MESSAGES), reverse=True)
     return tuple(name for ratio, name in scored if ratio >= LASER_LIKENESS)
 
@@ -203,21 +205,26 @@ class CarmenLog(Dataset):
     poses of the scans after it. A vertex id given twice is a bad record.
 
     *No-return.* "Nothing seen" is written as a maximum reading. Before
-    yielding the first scan the reader reads the whole log once and counts
-    its readings per centimetre. The maximum the log states (``PARAM
+    yielding the first scan the reader reads the whole log once, counting
+    its readings and the largest reading of each scan per centimetre. The
+    readings show a no-return value when one value is the largest reading
+    of the most scans (at least 1 % of them, and more than the scans that
+    read farther), with readings piling up within 0.15 m below the top of
+    its scatter (at least 0.1 % of all readings, and more than in the 0.3 m
+    below that band; the top is the highest value that a 1e-5 fraction of
+    the readings reach, so that damaged readings cannot move it). Such a
+    pile-up at 81.83 m or above is a SICK's error codes (8183-8191 cm), and
+    exactly those are no-returns, since genuine outdoor returns reach 81.82
+    m; otherwise the band is. The maximum the log states (``PARAM
     robot_front_laser_max`` / ``robot_rear_laser_max``, or the ROBOTLASER
-    maximum-range field, its most frequent value) is used unless readings
-    contradict it: a pile-up of readings below it (then that is the
-    no-return value), or more than a few readings between it and the
-    no-return value (genuine returns beyond the stated maximum). Otherwise,
-    or where nothing is stated, the readings decide: their top (the
-    largest value at least a 1e-5 fraction of them reach, so that damaged
-    readings cannot move it) is no-return if readings pile up within 0.15
-    m below it (at least 0.1 % of them, and more than in the 0.3 m below
-    that band); a pile-up at 81.83 m or above is a SICK's error codes
-    (8183-8191 cm), and exactly those are no-returns, since genuine
-    outdoor returns reach 81.82 m. What was inferred is said in one line
-    on the ``lidarfeat.datasets.carmen`` logger (level WARNING).
+    maximum-range field, its most frequent value) is used unless the
+    readings contradict it: more than a few readings between it and the
+    no-return value (returns beyond the stated maximum; csail states 50 m,
+    and every reading above 50 m is its no-return 81.91 m, so 50 m stands,
+    while freiburg-campus has genuine returns above its stated 80.99 m), or
+    SICK error codes below it. Where the log states nothing, or is
+    contradicted, the readings decide, and what was inferred is said in
+    one line on the ``lidarfeat.datasets.carmen`` logger (level WARNING).
 
     *Length.* ``len()`` is the number of laser lines of the chosen type,
     bad ones included, from the same first pass (made once per log): it is
@@ -358,6 +365,11 @@ def _no_return(survey: _Survey) -> _NoReturn:
     enough = max(2, math.ceil(ROBUST_FRACTION * total))
     pile = _pile_up(survey, enough)
     stated = survey.stated
+    if stated is not None and pile is not None and stated > pile[2] == SICK_ERROR_CODES:
+        return _NoReturn(pile[2], f"the stated maximum range {stated:g} m lies above a SICK's "
+                         f"no-return codes (81.83 m and up), the most frequent maximum of a "
+                         f"scan ({pile[0]:g} m, in {pile[1]} scans): readings from 81.83 m up "
+                         "are taken as no-returns")
     if stated is not None:
         # Readings the statement calls no-return but the data call genuine.
         upper = h.size - 1 if pile is None or pile[2] <= stated else round(pile[2] * 100)
@@ -423,6 +435,7 @@ class _Reader:
         empty = True
         for item in text_lines(self.log.path, self.name):
             if isinstance(item, FormatError):
+                empty = False
                 yield item
                 continue
             lineno, line = item
@@ -503,6 +516,8 @@ class _Reader:
         if not np.all(np.isfinite(pose)):
             raise ValueError(f"{word}: pose of vertex {vid} is not finite")
         if vid in self.vertex_lines:
+            # Either of the two may be the damaged one: the scan gets neither.
+            self.vertices.pop(vid, None)
             raise ValueError(f"{word}: vertex {vid} given twice (first at line "
                              f"{self.vertex_lines[vid]})")
         self.vertex_lines[vid] = lineno
