@@ -272,3 +272,20 @@ def test_nan_pose_in_a_vertex_is_a_bad_record(tmp_path):
     log, scans = read_all(write(tmp_path, lines), skip_bad=True)
     assert log.n_bad == 1 and "pose of vertex 1 is not finite" in str(log.bad[0])
     assert scans[1].pose is None and math.isclose(scans[2].pose[0], 12.0)
+
+
+def test_junk_splitting_the_message_word_is_a_counted_bad_record(tmp_path):
+    lines = [flaser([1.0, 2.0, 3.0], stamp=i) for i in range(4)]
+    lines[1] = lines[1].replace("FLASER", "F KEv\x03XLASER", 1)
+    log, scans = read_all(write(tmp_path, lines), skip_bad=True)
+    assert [s.stamp for s in scans] == [0, 2, 3] and log.n_bad == 1 and len(log) == 4
+    assert "(a damaged FLASER line?)" in str(log.bad[0])
+
+
+def test_first_scan_line_lost_in_an_interleaved_pose_graph(tmp_path):
+    lines = pose_graph()
+    _, clean = read_all(write(tmp_path, lines, "clean.log"))
+    lines[1] = lines[1].split(" ", 1)[1]  # its message word gone: not even a damaged laser line
+    log, scans = read_all(write(tmp_path, lines, "damaged.log"), skip_bad=True)
+    same_scans(scans, clean[1:])
+    assert log.n_bad == 1 and "'0' is not a CARMEN message type" in str(log.bad[0])

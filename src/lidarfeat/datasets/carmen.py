@@ -104,6 +104,7 @@ class _Survey:
     histogram: np.ndarray  # readings per centimetre; the last bin: all beyond
     maxima: np.ndarray  # scans per centimetre of their largest reading, binned alike
     stated: float | None  # the maximum range the log states (most frequent)
+    interleaved: bool  # does each vertex come just before its scan (most scans follow one)?
 
 
 @dataclass
@@ -147,10 +148,12 @@ def _resembled(word: str) -> tuple[str, ...]:
     if cleaned in OTHER_MESSAGES:
         return ()
     # A cut-off word (three letters at least) resembles every type it begins.
-    scored = sorted(((1.0 if len(cleaned) >= 3 and name.startswith(cleaned) else
-                      difflib.SequenceMatcher(None, cleaned, name).ratio(), name)
-                     for name in LASER_MESSAGES), reverse=True)
-    return tuple(name for ratio, name in scored if ratio >= LASER_LIKENESS)
+    scored = sorted((-(1.0 if len(cleaned) >= 3 and name.startswith(cleaned) else
+                       difflib.SequenceMatcher(None, cleaned, name).ratio()), k, name)
+                    for k, name in enumerate(LASER_MESSAGES))
+    alike = tuple(name for ratio, _, name in scored if -ratio >= LASER_LIKENESS)
+    # Junk glued to the word leaves its "LASER" to tell what the line was.
+    return alike or (LASER_MESSAGES if "LASER" in cleaned else ())
 
 
 def _laser_layout(tok) -> tuple[str, ...]:
@@ -302,7 +305,7 @@ class CarmenLog(Dataset):
         tops: list[int] = []
         n_pending = 0
         stated: collections.Counter = collections.Counter()
-        reader = _Reader(self)
+        reader = _Reader(self, interleaved=False)
         for record in reader.records():
             if isinstance(record, FormatError):
                 continue
@@ -312,7 +315,7 @@ class CarmenLog(Dataset):
             r = r[np.isfinite(r) & (r > 0)]
             if not r.size:
                 continue
-            cm = np.minimum(np.rint(r * 100.0), bins - 1).astype(np.int64)
+            cm = np.rint(np.minimum(r, HISTOGRAM_RANGE) * 100.0).astype(np.int64)
             pending.append(cm)
             tops.append(int(cm.max()))
             n_pending += cm.size
@@ -326,7 +329,8 @@ class CarmenLog(Dataset):
         if self.message is None:
             self.message = reader.message
         self._surveyed = _Survey(key, reader.n_scans, histogram, maxima,
-                                 stated.most_common(1)[0][0] if stated else None)
+                                 stated.most_common(1)[0][0] if stated else None,
+                                 reader.n_scans > 1 and 2 * reader.n_after_vertex > reader.n_scans)
         if self.max_range is None:
             choice = _no_return(self._surveyed)
             if choice.note is not None and reader.n_scans:
@@ -339,7 +343,7 @@ class CarmenLog(Dataset):
         survey = self._survey()
         range_max = self.max_range if self.max_range is not None else \
             _no_return(survey).threshold
-        for record in _Reader(self).records():
+        for record in _Reader(self, survey.interleaved).records():
             yield record if isinstance(record, FormatError) else self._to_scan(record, range_max)
 
     def _to_scan(self, record: _Record, range_max: float) -> Scan | FormatError:
@@ -417,8 +421,9 @@ def _pile_up(survey: _Survey, enough: int) -> tuple[float, int, float] | None:
 class _Reader:
     """One pass over a CARMEN log: its laser records and bad records, in order."""
 
-    def __init__(self, log: CarmenLog):
+    def __init__(self, log: CarmenLog, interleaved: bool):
         self.log = log
+        self.interleaved = interleaved
         self.name = str(log.path)
         self.message = log.message
         self.front_offset = self.rear_offset = 0.0
@@ -429,7 +434,8 @@ class _Reader:
         self.vertices: dict[int, np.ndarray] = {}
         self.vertex_lines: dict[int, int] = {}  # id -> line, for every vertex seen
         self.since_scan: list[int] = []  # ids of the vertices read since the last scan
-        self.interleaved: bool | None = None  # does each vertex come just before its scan?
+        self.n_after_vertex = 0  # scans with a vertex read since the scan before them
+        self.damaged_first: list[tuple[str, ...]] = []  # damaged laser lines before the type is known
 
     def records(self) -> Iterator[_Record | FormatError]:
         empty = True
@@ -451,8 +457,7 @@ class _Reader:
 
     def _scan_id(self) -> int:
         """The id of the scan now read: see :class:`CarmenLog`, Notes (poses)."""
-        if self.interleaved is None:
-            self.interleaved = len(self.since_scan) == 1
+        self.n_after_vertex += bool(self.since_scan)
         if self.interleaved and self.since_scan:
             sid = self.since_scan[-1]
         else:
@@ -470,6 +475,11 @@ class _Reader:
         if word in LASER_MESSAGES:
             if self.message is None:
                 self.message = word
+                # Damaged laser lines before the first whole one: those of this type count.
+                for like in self.damaged_first:
+                    if word in like:
+                        self.n_scans += 1
+                        self.next_id += 1
             if word != self.message:
                 return None
             vertex = self.vertices.pop(self._scan_id(), None)
@@ -489,13 +499,20 @@ class _Reader:
             return None
         # An unknown word. A damaged laser line still takes its scan's place,
         # or the pose graph would shift onto the wrong scans after it.
-        like = _resembled(word) or _laser_layout(tok)
+        # Junk can also split the word, or come before it as a word of its own.
+        like = (_resembled(word) or _laser_layout(tok)
+                or next((r for r in map(_resembled, tok[1:3]) if r), ()))
         if like:
             if self.message is None:
-                self.message = like[0]
-            if self.message in like:
+                # Which laser this is becomes known with the first whole laser line.
+                self.damaged_first.append(like)
+                self.since_scan = []
+                guess = " or ".join(like[:2])
+            elif self.message in like:
                 self.vertices.pop(self._scan_id(), None)
-            guess = self.message if self.message in like else like[0]
+                guess = self.message
+            else:
+                guess = like[0]
             raise ValueError(f"{word[:20]!r} is not a CARMEN message type "
                              f"(a damaged {guess} line?)")
         # Message types are upper-case words; anything else is not a CARMEN line
