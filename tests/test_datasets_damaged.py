@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import lidarfeat.cli
+import lidarfeat.datasets as ds
 from lidarfeat.datasets import FormatError
 from lidarfeat.datasets.carmen import CarmenLog
 from test_datasets_carmen import flaser, robotlaser, write
@@ -289,3 +290,11 @@ def test_first_scan_line_lost_in_an_interleaved_pose_graph(tmp_path):
     log, scans = read_all(write(tmp_path, lines, "damaged.log"), skip_bad=True)
     same_scans(scans, clean[1:])
     assert log.n_bad == 1 and "'0' is not a CARMEN message type" in str(log.bad[0])
+
+
+def test_underscore_in_a_csv_range_is_rejected(tmp_path):
+    path = tmp_path / "scans.csv"
+    path.write_text("angle_min,angle_increment,r0,r1\n0,0.1,1.0,2_68\n")
+    with pytest.raises(FormatError) as info:
+        list(ds.open(path))
+    assert str(info.value) == f"{path}:2: r1: '2_68' is not a number"

@@ -12,8 +12,8 @@ import numpy as np
 
 from ..scan import Scan
 
-__all__ = ["Dataset", "FormatError", "check_ranges", "count_lines", "is_gzip", "parse_numbers",
-           "text_lines"]
+__all__ = ["Dataset", "FormatError", "check_ranges", "count_lines", "is_gzip", "is_log_number",
+           "parse_numbers", "text_lines"]
 
 #: How many skipped records a loader keeps for the report; the count is exact.
 MAX_KEPT_ERRORS = 20
@@ -257,12 +257,30 @@ def text_lines(path, file=None) -> Iterator[tuple[int, str] | FormatError]:
         raw.close()
 
 
+def is_log_number(token: str) -> bool:
+    """Whether `token` is a number as a log writes it.
+
+    ``float`` and NumPy also read ``2_68`` as 268 and non-ASCII digits as
+    digits; in a log those are damage.
+
+    Examples
+    --------
+    >>> [is_log_number(t) for t in ("2.68", "-1e6", "nan", "2_68", "\u0662", "x")]
+    [True, True, True, False, False, False]
+    """
+    if "_" in token or not token.isascii():
+        return False
+    try:
+        float(token)
+    except ValueError:
+        return False
+    return True
+
+
 def parse_numbers(tokens, what: str) -> np.ndarray:
     """Tokens as float64, or a ValueError naming the first bad one.
 
-    Only numbers as a log writes them are accepted: Python and NumPy also
-    read ``2_68`` as 268 and non-ASCII digits as digits, which in a log
-    are damage.
+    Only numbers as a log writes them are accepted (:func:`is_log_number`).
 
     Examples
     --------
@@ -284,14 +302,8 @@ def parse_numbers(tokens, what: str) -> np.ndarray:
             return values
     except ValueError:
         pass
-    for i, tok in enumerate(tokens):
-        try:
-            if "_" in tok or not tok.isascii():
-                raise ValueError
-            float(tok)
-        except ValueError:
-            raise ValueError(f"{what}: {tok.strip()!r} (item {i + 1}) is not a number") from None
-    raise ValueError(f"{what}: not numbers")
+    i, tok = next((i, tok) for i, tok in enumerate(tokens) if not is_log_number(tok))
+    raise ValueError(f"{what}: {tok.strip()!r} (item {i + 1}) is not a number")
 
 
 def check_ranges(ranges: np.ndarray, what: str) -> None:

@@ -21,7 +21,7 @@ from typing import Iterator
 import numpy as np
 
 from ..scan import Scan
-from .base import Dataset, FormatError, check_ranges, parse_numbers, text_lines
+from .base import Dataset, FormatError, check_ranges, is_log_number, parse_numbers, text_lines
 
 __all__ = ["CarmenLog", "CONVENTIONS", "LASER_MESSAGES"]
 
@@ -127,14 +127,6 @@ def _relative(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     dx, dy = b[0] - a[0], b[1] - a[1]
     return np.array([c * dx + s * dy, -s * dx + c * dy,
                      math.atan2(math.sin(b[2] - a[2]), math.cos(b[2] - a[2]))])
-
-
-def _is_number(token: str) -> bool:
-    try:
-        float(token)
-    except ValueError:
-        return False
-    return True
 
 
 def _is_count(token: str) -> bool:
@@ -559,7 +551,7 @@ class _Reader:
         n = self._beam_count(word, tok, 1)
         if len(tok) != 2 + n + _FIELDS_AFTER_FLASER:
             got = len(tok) - 2 - _FIELDS_AFTER_FLASER
-            if got >= 0 and not _is_number(tok[-2]):
+            if got >= 0 and not is_log_number(tok[-2]):
                 raise ValueError(f"{word}: expected {n} ranges, got {got}")
             raise ValueError(f"{word}: expected {2 + n + _FIELDS_AFTER_FLASER} fields "
                              f"({n} ranges), got {len(tok)} (truncated line?)")
@@ -622,7 +614,7 @@ class _Reader:
         """Why a ROBOTLASER / RAWLASER line has the wrong number of fields."""
         # The line is whole (ends with host and logger time stamp) if the beam count
         # alone is wrong: then some other count of ranges makes it add up.
-        if len(tok) > after and not _is_number(tok[-2]):
+        if len(tok) > after and not is_log_number(tok[-2]):
             for m in range(len(tok) - 10):
                 if _is_count(tok[9 + m]) and len(tok) == 10 + m + int(tok[9 + m]) + after:
                     return f"{word}: beam count is {n}, but the line holds {m} ranges"

@@ -26,7 +26,7 @@ from typing import Iterator
 import numpy as np
 
 from ..scan import Scan
-from .base import Dataset, FormatError, check_ranges, count_lines, text_lines
+from .base import Dataset, FormatError, check_ranges, count_lines, is_log_number, text_lines
 
 __all__ = ["CsvScans"]
 
@@ -39,10 +39,9 @@ def _number(text: str, what: str) -> float:
     text = text.strip()
     if not text:
         return math.nan
-    try:
-        return float(text)
-    except ValueError:
-        raise ValueError(f"{what}: {text!r} is not a number") from None
+    if not is_log_number(text):
+        raise ValueError(f"{what}: {text!r} is not a number")
+    return float(text)
 
 
 class CsvScans(Dataset):
