@@ -107,7 +107,11 @@ class Template:
 
 
 def _restamp(line: str, stamp: float) -> str:
-    """The line with its ipc and logger time stamps set to `stamp` (unique per scan)."""
+    """The line with its ipc and logger time stamps set to `stamp`.
+
+    The stamps of a log (1000 + 11 i) differ in two digits at least, so that
+    one flipped digit cannot make a scan pass for another.
+    """
     tok = line.split()
     tok[-3] = tok[-1] = f"{stamp:.6f}"
     return " ".join(tok)
@@ -122,7 +126,7 @@ def _flaser_template(name: str, text: str, n_scans: int) -> Template:
     for i in range(n_scans):
         lines.extend(odom)
         scan_lines.append(len(lines))
-        lines.append(_restamp(scans[i % len(scans)], 1000.0 + i))
+        lines.append(_restamp(scans[i % len(scans)], 1000.0 + 11 * i))
     return Template(name, tuple(lines), tuple(scan_lines), ())
 
 
@@ -136,7 +140,7 @@ def _pose_graph_template(name: str, text: str, n_scans: int) -> Template:
         vertex_scan.append((len(lines), i))
         lines.append(f"VERTEX2 {i} {float(x) + 0.5 * i:.6f} {y} {theta}")
         scan_lines.append(len(lines))
-        lines.append(_restamp(scans[i % len(scans)], 2000.0 + i))
+        lines.append(_restamp(scans[i % len(scans)], 2000.0 + 11 * i))
     return Template(name, tuple(lines), tuple(scan_lines), tuple(vertex_scan))
 
 

@@ -123,8 +123,9 @@ def test_bad_record_exit_2_names_file_and_line_and_writes_nothing(tmp_path, caps
     out = tmp_path / "f.csv"
     assert main(["extract", str(log), "-o", str(out)]) == 2
     err = capsys.readouterr().err
-    assert err.startswith(f"lidarfeat: error: {log}:6: FLASER: ") and "Traceback" not in err
-    assert os.listdir(tmp_path) == ["bad.log"]
+    # the error is the last line; a note on how the log was read may come before it
+    assert err.splitlines()[-1].startswith(f"lidarfeat: error: {log}:6: FLASER: ")
+    assert "Traceback" not in err and os.listdir(tmp_path) == ["bad.log"]
 
 
 def test_bad_record_keeps_existing_output(tmp_path, log):

@@ -125,11 +125,13 @@ def test_robotlaser_maximum_is_the_most_frequent_stated(tmp_path):
 def test_command_line_prints_the_inference_as_one_line(tmp_path, capsys):
     path = write(tmp_path, intel_like(5))
     out = tmp_path / "f.csv"
-    assert lidarfeat.cli.main(["extract", str(path), "-o", str(out), "-q"]) == 0
+    assert lidarfeat.cli.main(["extract", str(path), "-o", str(out)]) == 0
     notes = [line for line in capsys.readouterr().err.splitlines() if "no-returns" in line]
     assert notes == [f"lidarfeat: {path}: no maximum range stated; readings from 81.83 m up "
                      "are taken as no-returns (the most frequent maximum of a scan, 81.83 m, "
                      "in 5 of 5 scans)"]
+    assert lidarfeat.cli.main(["extract", str(path), "-o", str(out), "--quiet"]) == 0
+    assert capsys.readouterr().err == ""
 
 
 # -- damaged message types and the pose graph ------------------------------------------

@@ -31,12 +31,6 @@ class _NoteLines(logging.Handler):
         print(f"lidarfeat: {record.getMessage()}", file=sys.stderr)
 
 
-def _notes_to_stderr() -> None:
-    package = logging.getLogger("lidarfeat")
-    if not any(isinstance(h, _NoteLines) for h in package.handlers):
-        package.addHandler(_NoteLines(logging.WARNING))
-
-
 def main(argv=None) -> int:
     """Run the ``lidarfeat`` command line; returns the exit status.
 
@@ -50,7 +44,6 @@ def main(argv=None) -> int:
     lidarfeat ...
     0
     """
-    _notes_to_stderr()
     with handled():
         return _main(argv)
 
@@ -75,6 +68,11 @@ def _main(argv) -> int:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # --help, --version, or a usage error (status 2)
         return int(exc.code or 0)
+    # While a command runs (unless --quiet), the library's notes are its lines on stderr.
+    notes = None if getattr(args, "quiet", False) else _NoteLines(logging.WARNING)
+    package = logging.getLogger("lidarfeat")
+    if notes is not None:
+        package.addHandler(notes)
     try:
         return int(args.run(args) or 0)
     except KeyboardInterrupt:  # raised by code, or where the signals are not ours
@@ -89,4 +87,7 @@ def _main(argv) -> int:
         print(f"lidarfeat: internal error: {type(exc).__name__}: {exc} "
               "(set LIDARFEAT_DEBUG=1 for the traceback)", file=sys.stderr)
         return 1
+    finally:
+        if notes is not None:
+            package.removeHandler(notes)
 

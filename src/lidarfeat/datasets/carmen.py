@@ -585,6 +585,8 @@ class _Reader:
             raise ValueError(f"{word}: bad geometry (start angle {start:g}, "
                              f"resolution {resolution:g})")
         n = self._beam_count(word, tok, 8)
+        if not math.isfinite(start + resolution * n):
+            raise ValueError(f"{word}: bad geometry ({n} beams of {resolution:g} rad)")
         after = _FIELDS_AFTER_RAWLASER if raw else _FIELDS_AFTER_ROBOTLASER
         if len(tok) < 10 + n or not _is_count(tok[9 + n]):
             raise ValueError(self._robotlaser_shape(word, tok, n, after))
