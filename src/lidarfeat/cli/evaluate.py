@@ -52,7 +52,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
                    f"hidden more than {OCCLUSION_TOLERANCE} m behind what it measured")
     p.add_argument("--config", metavar="FILE",
                    help="TOML file of structure-tensor parameters (as for extract)")
-    p.add_argument("-q", "--quiet", action="store_true", help="no progress messages")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress messages or notes")
     p.set_defaults(run=run)
     return p
 

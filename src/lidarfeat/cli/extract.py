@@ -51,7 +51,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
                    help="skip malformed records, report them at the end, keep going")
     p.add_argument("--workers", type=positive_int, default=1, metavar="N",
                    help="processes extracting in parallel (default 1); output is identical")
-    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar or summary")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar, notes or summary")
     p.set_defaults(run=run)
     return p
 

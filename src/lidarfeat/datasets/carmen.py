@@ -427,7 +427,8 @@ class _Reader:
         self.vertex_lines: dict[int, int] = {}  # id -> line, for every vertex seen
         self.since_scan: list[int] = []  # ids of the vertices read since the last scan
         self.n_after_vertex = 0  # scans with a vertex read since the scan before them
-        self.damaged_first: list[tuple[str, ...]] = []  # damaged laser lines before the type is known
+        # laser types resembled by each damaged laser line read before the type is known
+        self.damaged_first: list[tuple[str, ...]] = []
 
     def records(self) -> Iterator[_Record | FormatError]:
         empty = True
