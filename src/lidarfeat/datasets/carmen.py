@@ -325,7 +325,7 @@ class CarmenLog(Dataset):
                                  reader.n_scans > 1 and 2 * reader.n_after_vertex > reader.n_scans)
         if self.max_range is None:
             choice = _no_return(self._surveyed)
-            if choice.note is not None and reader.n_scans:
+            if choice.note is not None and histogram.any():  # nothing to say of no readings
                 logger.warning("%s: %s", self.path, choice.note)
         return self._surveyed
 
@@ -630,12 +630,12 @@ class _Reader:
     def _beam_count(word, tok, at, what="beam count") -> int:
         if len(tok) <= at:
             raise ValueError(f"{word}: missing {what}")
-        if not _is_count(tok[at].lstrip("+-")):
-            raise ValueError(f"{word}: {what} {tok[at]!r} is not an integer")
-        n = int(tok[at])
-        if n < 0:
-            raise ValueError(f"{word}: negative {what} {n}")
-        return n
+        text = tok[at]
+        if text.startswith("-") and _is_count(text[1:]):
+            raise ValueError(f"{word}: negative {what} {text}")
+        if not _is_count(text):
+            raise ValueError(f"{word}: {what} {text!r} is not an integer")
+        return int(text)
 
 
 def _stamp(word: str, value: float, token: str) -> float:
