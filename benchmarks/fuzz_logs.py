@@ -18,6 +18,8 @@ failure:
 - a scan with a NaN, infinite, non-positive or at-or-beyond-``range_max``
   range, angles not strictly increasing, beam indices out of order, or a
   non-finite pose, odometry or stamp;
+- a return at a SICK's no-return codes (81.83 m and up, which every
+  template's laser writes);
 - a scan of an undamaged line that differs from the clean log's (returns,
   pose, ``range_max``): a phantom return, a moved pose, a changed no-return
   value; a scan of a damaged line whose returns differ in more than one beam;
@@ -26,8 +28,8 @@ failure:
   [scans yielded, scans yielded + ``n_bad``].
 
 A damaged ``PARAM`` line may change every pose and the no-return value (the
-log then states something else), and a damaged ``VERTEX2`` line may leave
-scans without a reference pose; neither may produce an inconsistent scan.
+log then states something else) but may add no return, and a damaged
+``VERTEX2`` line may leave scans without a reference pose.
 Not covered, since no reader can tell: a message name damaged into another
 valid laser type, and a laser line cut before the end of its message name.
 
@@ -149,6 +151,9 @@ TEMPLATES = (
     _flaser_template("freiburg-079", FREIBURG, 9),
     _pose_graph_template("intel-lab-flirt", FLIRT, 10),
 )
+
+#: Every template is a SICK's: readings from here up are no-returns, damaged or not.
+SICK_NO_RETURN = 81.83
 
 #: The no-return threshold each clean log must read with (docs/datasets.md).
 EXPECTED_RANGE_MAX = {"intel": 81.83, "freiburg-079": 80.99, "intel-lab-flirt": 50.0}
@@ -311,6 +316,8 @@ def check_log(path: str, template: Template, damage: dict[int, str]) -> collecti
     for scan in got:
         if why := inconsistency(scan):
             failures[f"inconsistent scan: {why}"] += 1
+        if np.any(scan.ranges >= SICK_NO_RETURN):
+            failures["phantom return at a SICK's no-return code"] += 1
         i = by_stamp.get(scan.stamp)
         if i is None or i in matched:
             extra += 1
@@ -323,6 +330,11 @@ def check_log(path: str, template: Template, damage: dict[int, str]) -> collecti
                 failures["damaged line changed more than one beam"] += 1
             continue
         if param:
+            # The log now states another mounting or maximum: poses may move and
+            # returns may go, but no return may appear.
+            kept = np.isin(scan.beam, old.beam)
+            if not (kept.all() and np.array_equal(scan.ranges, _sweep(old)[scan.beam])):
+                failures["undamaged scan gained a return"] += 1
             continue
         if not (np.array_equal(scan.ranges, old.ranges) and np.array_equal(scan.beam, old.beam)):
             failures["undamaged scan changed: returns"] += 1
