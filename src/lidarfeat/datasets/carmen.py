@@ -137,7 +137,7 @@ def _is_count(token: str) -> bool:
 def _resembled(word: str) -> tuple[str, ...]:
     """The laser message types an unknown message word is a damaged form of (best first)."""
     cleaned = "".join(c for c in word.upper() if c.isascii() and (c.isalnum() or c == "_"))
-    if cleaned in OTHER_MESSAGES:
+    if cleaned in OTHER_MESSAGES or not any(c.isalpha() for c in cleaned):
         return ()
     # A cut-off word (three letters at least) resembles every type it begins.
     scored = sorted((-(1.0 if len(cleaned) >= 3 and name.startswith(cleaned) else
