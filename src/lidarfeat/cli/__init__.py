@@ -8,6 +8,7 @@ Ctrl-C at any moment ends the command with one line.
 from __future__ import annotations
 
 import argparse
+import logging
 import os
 import sys
 
@@ -17,6 +18,17 @@ __all__ = ["main"]
 
 #: Sub-command modules, in the order ``--help`` lists them.
 _COMMANDS = ("demo", "extract", "evaluate", "view")
+
+
+class _NoteLines(logging.Handler):
+    """The library's notes (warnings such as what a loader inferred), one line each on stderr.
+
+    It writes to the standard error of the moment, not the one at start-up,
+    so that a caller that redirects it (tests, a notebook) gets the lines.
+    """
+
+    def emit(self, record: logging.LogRecord) -> None:
+        print(f"lidarfeat: {record.getMessage()}", file=sys.stderr)
 
 
 def main(argv=None) -> int:
@@ -56,6 +68,11 @@ def _main(argv) -> int:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # --help, --version, or a usage error (status 2)
         return int(exc.code or 0)
+    # While a command runs (unless --quiet), the library's notes are its lines on stderr.
+    notes = None if getattr(args, "quiet", False) else _NoteLines(logging.WARNING)
+    package = logging.getLogger("lidarfeat")
+    if notes is not None:
+        package.addHandler(notes)
     try:
         return int(args.run(args) or 0)
     except KeyboardInterrupt:  # raised by code, or where the signals are not ours
@@ -70,4 +87,7 @@ def _main(argv) -> int:
         print(f"lidarfeat: internal error: {type(exc).__name__}: {exc} "
               "(set LIDARFEAT_DEBUG=1 for the traceback)", file=sys.stderr)
         return 1
+    finally:
+        if notes is not None:
+            package.removeHandler(notes)
 

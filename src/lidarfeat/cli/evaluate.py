@@ -72,7 +72,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--no-occlusion", action="store_true",
                    help="count features in the other scan's field of view even when "
                    f"hidden more than {OCCLUSION_TOLERANCE} m behind what it measured")
-    p.add_argument("-q", "--quiet", action="store_true", help="no progress bars or messages")
+    p.add_argument("-q", "--quiet", action="store_true",
+                   help="no progress bars, messages or notes")
     add_config_options(p)
     p.set_defaults(run=run)
     return p

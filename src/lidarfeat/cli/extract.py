@@ -139,7 +139,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
                    "at the end (and in the output's metadata), keep going")
     p.add_argument("--workers", type=positive_int, default=1, metavar="N",
                    help="processes extracting in parallel (default 1); output is identical")
-    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar or summary")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar, notes or summary")
     add_config_options(p)
     p.set_defaults(run=run)
     return p
