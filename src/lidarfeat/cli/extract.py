@@ -21,7 +21,7 @@ else:  # the same parser, before it joined the standard library
 
 from .. import datasets, writers
 from ..config import Config
-from ..ros import BAG_FORMATS
+from ..ros import BAG_FORMATS, FeatureBagWriter
 from .arguments import non_negative_float, positive_float, positive_floats, positive_int
 
 __all__ = ["add_parser", "add_config_options", "config_from", "load_config", "progress_bar",
@@ -213,7 +213,9 @@ def run(args) -> int:
             bag_format = "ros1"
         if args.output is not None and args.output != "-":
             check_not_input(args.output, args.input)
-            sidecar = True if bag_format else writers.writer_for(args.output).sidecar
+            cls = FeatureBagWriter if bag_format else writers.writer_for(args.output)
+            cls.check_available()  # a missing extra is said before the log is read
+            sidecar = cls.sidecar
             folder = Path(args.output).resolve().parent
             if not folder.is_dir():
                 raise ValueError(f"{args.output}: output folder {folder} does not exist")
