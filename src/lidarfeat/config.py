@@ -11,6 +11,20 @@ import numpy as np
 
 __all__ = ["Config"]
 
+#: Most smoothing iterations (each is one banded solve; two or three converge).
+MAX_ITERATIONS = 100
+#: Largest point count a field may ask for: the compiled stages count in int64,
+#: and no scan has more returns.
+MAX_POINTS = 2**31 - 1
+
+
+def _as_float(value) -> float:
+    """`value` as a float; NaN for a number too large for one (it is then rejected)."""
+    try:
+        return float(value)
+    except OverflowError:
+        return math.nan
+
 
 @dataclass(frozen=True)
 class Config:
@@ -26,7 +40,13 @@ class Config:
         Standard deviation of the range noise, metres. Sets the contour
         threshold, weighs the data term of the smoothing and floors the
         covariances. ``None`` measures it on every scan
-        (:func:`lidarfeat.noise.estimate_range_noise`).
+        (:func:`lidarfeat.noise.estimate_range_noise`). It also sets the
+        closest spacing the detector works at: returns closer together
+        than ``sigma_r`` (or than a hundredth of the smoothing length, see
+        `beta`), as in dense scans or returns millimetres from the sensor,
+        are merged into one before the contours, weighted by how many they
+        are (:mod:`lidarfeat.spacing`). Nothing needs to be done to a dense
+        scan before :func:`lidarfeat.extract`.
     beta : float, default 0.03
         Weight of the smoothness prior against one return's squared range
         error in units of `sigma_r`: m^4 for the curvature-change prior,
@@ -45,7 +65,8 @@ class Config:
         The Huber penalty turns linear beyond ``huber_threshold * sigma_r``
         (1/m^2 for the curvature-change prior, 1/m for the turning angle).
     smoothing_iterations : int, default 3
-        Re-linearisations of the smoothing (each one banded solve).
+        Re-linearisations of the smoothing (each one banded solve), at most
+        100.
     join_angle : float, default 0.175 (10 degrees)
         Contours: two consecutive returns join when their distance is below
         what a surface seen at this grazing angle (radians) would give,
@@ -127,7 +148,7 @@ class Config:
         def real(name):
             value = getattr(self, name)
             return (isinstance(value, numbers.Real) and not isinstance(value, bool)
-                    and math.isfinite(value))
+                    and math.isfinite(_as_float(value)))
 
         need("sigma_r", self.sigma_r is None or (real("sigma_r") and self.sigma_r > 0),
              "None or a finite number > 0 (metres)")
@@ -135,8 +156,8 @@ class Config:
             need(name, real(name) and getattr(self, name) > 0, "a finite number > 0")
         # inf is meaningful here: keep every feature, however imprecise.
         need("max_position_std", isinstance(self.max_position_std, numbers.Real)
-             and not isinstance(self.max_position_std, bool) and self.max_position_std > 0,
-             "> 0 metres")
+             and not isinstance(self.max_position_std, bool)
+             and _as_float(self.max_position_std) > 0, "> 0 metres (inf keeps all)")
         for name in ("beta", "min_isotropy", "min_arc"):
             need(name, real(name) and getattr(self, name) >= 0, "a finite number >= 0")
         need("join_angle", real("join_angle") and 0 < self.join_angle < math.pi / 2,
@@ -146,11 +167,16 @@ class Config:
              "'curvature-change' or 'turning-angle'")
         for name in ("free_ends", "sparse_objects"):
             need(name, isinstance(getattr(self, name), (bool, np.bool_)), "True or False")
-        for name in ("smoothing_iterations", "min_contour_points", "min_window_points"):
+        for name, most in (("smoothing_iterations", MAX_ITERATIONS),
+                           ("min_contour_points", MAX_POINTS), ("min_window_points", MAX_POINTS)):
             value = getattr(self, name)
             need(name, isinstance(value, numbers.Integral) and not isinstance(value, bool)
-                 and value >= 1, "an integer >= 1")
+                 and 1 <= value <= most, f"an integer from 1 to {most}")
             object.__setattr__(self, name, int(value))
+        for name in ("sigma_r", "beta", "huber_threshold", "join_angle", "join_min",
+                     "min_isotropy", "min_arc", "max_position_std"):
+            if getattr(self, name) is not None:
+                object.__setattr__(self, name, float(getattr(self, name)))
         try:
             scales = tuple(float(s) for s in self.scales)
         except (TypeError, ValueError):

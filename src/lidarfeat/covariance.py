@@ -2,10 +2,13 @@
 
 A feature's position x is a function of the smoothed ranges in its window,
 and the smoothed ranges are a linear function of the raw ones,
-``r_hat = H^-1 r`` with ``H = I + beta sigma_r^2 G^T W G`` the normal
-matrix of the smoothing (weights frozen at the solution). To first order
+``r_hat = H^-1 M r`` with ``H = M + beta sigma_r^2 G^T W G`` the normal
+matrix of the smoothing (weights frozen at the solution) and ``M`` the
+diagonal of the number of raw returns behind each range (1, unless
+:mod:`lidarfeat.spacing` merged some; such a mean has variance
+``sigma_r^2 / m``). To first order
 
-    cov(x) = sigma_r^2 J H^-2 J^T,     J = d x / d r_hat,
+    cov(x) = sigma_r^2 J H^-1 M H^-1 J^T,     J = d x / d r_hat,
 
 so the covariance accounts for what the smoothing does: it averages the
 noise over the smoothing length, and correlates neighbouring normals,
@@ -68,12 +71,12 @@ def covariances(candidates: Candidates, corner: np.ndarray, ranges: np.ndarray,
     config : Config
         The configuration of the smoothing (`sigma_r` set).
     """
-    r_hat, band, inv = smooth_scan(*smoothing_arguments(ranges, angles, bounds, config))
+    arguments = smoothing_arguments(ranges, angles, bounds, config)
+    r_hat, band, inv = smooth_scan(*arguments)
+    _, angles, count, bounds, sigma = arguments[:5]
     return covariance_kernel(candidates.centre, candidates.sums, candidates.segments,
                              candidates.contour, np.asarray(corner, dtype=np.bool_), r_hat,
-                             np.asarray(angles, dtype=np.float64),
-                             np.asarray(bounds, dtype=np.int64).reshape(-1, 2), band, inv,
-                             float(config.sigma_r))
+                             angles, count, bounds, band, inv, sigma)
 
 
 @numba.njit(cache=True)
@@ -156,9 +159,10 @@ def _chamfer(r, ux, uy, first, last, sums):
 
 
 @numba.njit(cache=True)
-def covariance_kernel(centre, sums, segments, contour, corner, ranges, angles, bounds, band, inv,
-                      sigma):
-    """Covariances of the candidates; `band`, `inv` hold each contour's factor of H."""
+def covariance_kernel(centre, sums, segments, contour, corner, ranges, angles, count, bounds,
+                      band, inv, sigma):
+    """Covariances of the candidates; `band`, `inv` hold each contour's factor of H, `count`
+    the raw returns behind each range."""
     k = centre.shape[0]
     cov = np.full((k, 2, 2), np.nan)
     acc = np.zeros(N_SUMS)
@@ -188,14 +192,15 @@ def covariance_kernel(centre, sums, segments, contour, corner, ranges, angles, b
             px, py = _moved(base, r, ux, uy, t, r[t] + _STEP, first, last, ox, oy, corner[i], acc)
             gx[t] = (px - x0) / _STEP
             gy[t] = (py - y0) / _STEP
-        # J H^-2 J^T = (H^-1 J^T)^T (H^-1 J^T), H symmetric.
+        # J H^-1 M H^-1 J^T = (H^-1 J^T)^T M (H^-1 J^T), H symmetric.
         hx = np.empty(n)
         hy = np.empty(n)
         substitute(band[start:stop], inv[start:stop], gx, hx)
         substitute(band[start:stop], inv[start:stop], gy, hy)
-        sxx = sigma * sigma * np.sum(hx * hx)
-        sxy = sigma * sigma * np.sum(hx * hy)
-        syy = sigma * sigma * np.sum(hy * hy)
+        m = count[start:stop]
+        sxx = sigma * sigma * np.sum(m * hx * hx)
+        sxy = sigma * sigma * np.sum(m * hx * hy)
+        syy = sigma * sigma * np.sum(m * hy * hy)
         if corner[i]:
             cx, cy, cz = _chamfer(r, ux, uy, first, last, sums[i])
             sxx += cx

@@ -1,5 +1,5 @@
-"""The whole detector: contours, smoothing, normals, structure tensor, localization,
-suppression, covariance.
+"""The whole detector: spacing, contours, smoothing, normals, structure tensor,
+localization, suppression, covariance.
 
 Each stage lives in its own module with a plain NumPy function for use on
 its own (:func:`lidarfeat.contours.find_contours`, ...) around a compiled
@@ -14,7 +14,7 @@ import numpy as np
 
 from . import _compile_notice  # noqa: F401  (before any kernel is compiled)
 from .config import Config
-from .contours import contour_kernel, free_ends
+from .contours import NOISE_SLACK, contour_kernel, free_ends
 from .covariance import covariance_kernel
 from .features import Features
 from .localization import MAX_OFFSET, isolated_kernel, localize_kernel
@@ -22,6 +22,7 @@ from .noise import noise_kernel
 from .normals import segment_kernel
 from .scan import Scan
 from .smoothing import smooth_scan
+from .spacing import merge_kernel, min_spacing
 from .sparse import sparse_kernel
 from .suppression import suppress_kernel
 from .tensor import window_kernel
@@ -33,7 +34,9 @@ def extract(scan: Scan, config: Config | None = None) -> Features:
     """Features of one scan by structure tensors of surface normals (Li & Olson, 2011).
 
     The stages, in order: estimate the range noise (unless
-    ``config.sigma_r`` is set), group the returns into contours, smooth
+    ``config.sigma_r`` is set), merge returns closer together than the
+    detector resolves (:mod:`lidarfeat.spacing`: dense scans, returns
+    millimetres from the sensor), group the returns into contours, smooth
     them, take the segment normals, slide the windows of every scale and
     keep the strong local maxima, place each as a junction or a circle
     centre, suppress the weaker of neighbouring candidates, propagate the
@@ -85,12 +88,18 @@ def extract(scan: Scan, config: Config | None = None) -> Features:
         float(config.huber_threshold), int(config.smoothing_iterations),
         np.asarray(config.scales, dtype=np.float64), float(config.min_isotropy),
         int(config.min_window_points), float(config.min_arc))
+    if not (np.all(np.isfinite(xy)) and np.all(np.isfinite(cov))):
+        # A comparison below would drop such a feature silently: a defect of
+        # the detector must show.
+        raise FloatingPointError("lidarfeat.extract computed a non-finite feature position "
+                                 "or covariance")
     features = Features(xy=xy, scale=scale, strength=strength, cov=cov,
                         kind=np.where(corner, "corner", "circle"))
-    # The larger eigenvalue of each 2x2 covariance, in closed form.
+    # The larger eigenvalue of each 2x2 covariance, in closed form; compared
+    # as a deviation, as the square of a huge max_position_std overflows.
     half_trace = 0.5 * (cov[:, 0, 0] + cov[:, 1, 1])
     spread = np.hypot(0.5 * (cov[:, 0, 0] - cov[:, 1, 1]), cov[:, 0, 1])
-    return features[half_trace + spread <= config.max_position_std**2]
+    return features[np.sqrt(half_trace + spread) <= config.max_position_std]
 
 
 @numba.njit(cache=True)
@@ -100,8 +109,10 @@ def _detect(ranges, angles, beam, n_beams, allow_free, sparse, sigma, join_angle
             min_window_points, min_arc):
     if sigma < 0:
         sigma = noise_kernel(ranges, angles, beam, join_angle)
+    ranges, angles, beam, n_beams, raw = merge_kernel(
+        ranges, angles, beam, n_beams, min_spacing(sigma, beta, change), NOISE_SLACK * sigma)
     bounds = contour_kernel(ranges, angles, beam, join_angle, sigma, join_min, min_contour_points)
-    r_hat, band, inv = smooth_scan(ranges, angles, bounds, sigma, beta, change, huber,
+    r_hat, band, inv = smooth_scan(ranges, angles, raw, bounds, sigma, beta, change, huber,
                                    huber_threshold, iterations)
     points = np.empty((r_hat.shape[0], 2))
     points[:, 0] = r_hat * np.cos(angles)
@@ -121,7 +132,7 @@ def _detect(ranges, angles, beam, n_beams, allow_free, sparse, sigma, join_angle
     order = order[valid[order]]
     order = order[suppress_kernel(centre_xy[order], xy[order], scale[order])]
     cov = covariance_kernel(centre_xy[order], sums[order], span[order], contour[order],
-                            corner[order], r_hat, angles, bounds, band, inv, sigma)
+                            corner[order], r_hat, angles, raw, bounds, band, inv, sigma)
     if not sparse:
         return xy[order], scale[order], strength[order], cov, corner[order]
     s_xy, s_scale, s_cov = sparse_kernel(ranges, angles, beam, n_beams, sigma, join_angle,

@@ -3,9 +3,12 @@
 Bearings of a scanning LIDAR are precise, so the unknowns are the corrected
 ranges ``r_hat`` along each beam. Per contour the cost is
 
-    J = sum_i (r_hat_i - r_i)^2 / sigma_r^2 + beta * sum_j w_j * s_j^2
+    J = sum_i m_i (r_hat_i - r_i)^2 / sigma_r^2 + beta * sum_j w_j * s_j^2
 
-where ``s_j`` is the prior's measure of roughness at point j:
+where ``m_i`` is the number of raw returns return i stands for (1 unless
+:mod:`lidarfeat.spacing` merged returns closer than the detector resolves:
+the mean of m returns has variance ``sigma_r**2 / m``) and ``s_j`` is the
+prior's measure of roughness at point j:
 
 - ``prior="curvature-change"`` (default): the change of curvature per unit
   length between consecutive points (four returns). Lines *and* circles
@@ -97,53 +100,58 @@ def smooth_ranges(ranges: np.ndarray, angles: np.ndarray, bounds: np.ndarray,
 
 
 def smoothing_arguments(ranges, angles, bounds, config: Config) -> tuple:
-    """The arguments of :func:`smooth_scan` for `config` (whose `sigma_r` is set)."""
+    """The arguments of :func:`smooth_scan` for `config` (whose `sigma_r` is set), one raw
+    return per range."""
     if config.sigma_r is None:
         raise ValueError("config.sigma_r is None: the smoothing needs the range noise; "
                          "estimate it first (lidarfeat.noise.estimate_range_noise)")
-    return (np.asarray(ranges, dtype=np.float64), np.asarray(angles, dtype=np.float64),
+    r = np.asarray(ranges, dtype=np.float64)
+    return (r, np.asarray(angles, dtype=np.float64), np.ones(r.shape[0]),
             np.asarray(bounds, dtype=np.int64).reshape(-1, 2), float(config.sigma_r),
             float(config.beta), config.prior == "curvature-change", config.robust == "huber",
             float(config.huber_threshold), int(config.smoothing_iterations))
 
 
 @numba.njit(cache=True)
-def smooth_scan(ranges, angles, bounds, sigma, beta, change, huber, huber_threshold,
+def smooth_scan(ranges, angles, count, bounds, sigma, beta, change, huber, huber_threshold,
                 iterations):
     """Smoothed ranges of every contour, and the factor of each contour's normal matrix H.
 
+    `count` is the number of raw returns each range stands for (``m_i``).
     Derives the solver's parameters from the configuration's (weight
     ``beta * sigma**2``, smoothing length, Huber threshold
     ``huber_threshold * sigma``) in this one place. Returns ``(r_hat, band,
-    inv)``; with ``beta = 0`` the ranges are unchanged and H = I.
+    inv)``; with ``beta = 0`` the ranges are unchanged and H = diag(m).
     """
     r_hat = ranges.copy()
     band = np.zeros((r_hat.shape[0], 4))
-    band[:, 0] = 1.0
-    inv = np.ones(r_hat.shape[0])
+    band[:, 0] = count
+    inv = 1.0 / np.sqrt(count)
     if beta > 0 and bounds.shape[0] > 0:
-        smooth_kernel(r_hat, angles, bounds, beta * sigma * sigma,
+        smooth_kernel(r_hat, angles, count, bounds, beta * sigma * sigma,
                       prior_length(beta, sigma, change), change, huber,
                       huber_threshold * sigma, iterations, band, inv)
     return r_hat, band, inv
 
 
 @numba.njit(cache=True)
-def smooth_kernel(r_hat, angles, bounds, lam, length, change, huber, threshold, iterations,
-                  band_out, inv_out):
+def smooth_kernel(r_hat, angles, count, bounds, lam, length, change, huber, threshold,
+                  iterations, band_out, inv_out):
     """Smooth every contour of `r_hat` in place (see the module docstring).
 
     The Cholesky factor of each contour's final normal matrix H is left in
     ``band_out[start:stop]`` and ``inv_out[start:stop]`` (see :func:`factor`),
-    for the covariance; contours too short to smooth keep H = I.
+    for the covariance; contours too short to smooth keep H = diag(count).
     """
-    band_out[:, 0] = 1.0
-    inv_out[:] = 1.0
+    band_out[:, 0] = count
+    inv_out[:] = 1.0 / np.sqrt(count)
     for c in range(bounds.shape[0]):
         start, stop = bounds[c, 0], bounds[c, 1]
         if stop - start < (4 if change else 3):
             continue
         r0 = r_hat[start:stop].copy()
+        m = count[start:stop]
+        rhs = m * r0
         ux, uy, half = contour_frame(r0, angles[start:stop], length)
         rows = np.empty((stop - start - (3 if change else 2), 4 if change else 3))
         weight = np.ones(rows.shape[0])
@@ -152,8 +160,8 @@ def smooth_kernel(r_hat, angles, bounds, lam, length, change, huber, threshold, 
             prior_rows(r, ux, uy, half, change, rows)
             if it > 0 and huber:
                 huber_weights(rows, r, threshold, weight)
-            band, inv = factor(rows, lam * weight)
-            substitute(band, inv, r0, r)
+            band, inv = factor(rows, lam * weight, m)
+            substitute(band, inv, rhs, r)
         r_hat[start:stop] = r
         band_out[start:stop, :band.shape[1]] = band
         inv_out[start:stop] = inv
@@ -246,8 +254,8 @@ def _curvature_row(gx, gy, ux, uy, j):
 
 
 @numba.njit(cache=True)
-def factor(rows, weight):
-    """Banded Cholesky factor of H = I + G^T diag(weight) G; row q of G starts at q.
+def factor(rows, weight, count):
+    """Banded Cholesky factor of H = diag(count) + G^T diag(weight) G; row q of G starts at q.
 
     Returns ``(band, inv)`` with ``band[i, d] = L[i, i - d]`` and
     ``inv[i] = 1 / L[i, i]``, for :func:`substitute`.
@@ -256,7 +264,7 @@ def factor(rows, weight):
     n = rows.shape[0] + width - 1
     p = width - 1  # bandwidth
     band = np.zeros((n, width))  # first A[i, i - d], then L in place
-    band[:, 0] = 1.0
+    band[:, 0] = count
     for q in range(rows.shape[0]):
         w = weight[q]
         for a in range(width):

@@ -1,0 +1,151 @@
+"""Spacing: returns closer together than the detector resolves are merged into one.
+
+The smoothing, the segment normals and the windows assume that neighbouring
+returns are not far closer together than the range noise: the normal of a
+segment much shorter than the noise points anywhere, and the smoothing's
+curvature coefficients grow as the inverse cube of the spacing, until its
+normal matrix can no longer be factored in floating point. Dense scanners
+(0.1 degree and finer at a few metres) and returns a few millimetres from
+the sensor (dust on the window, the robot's own body) give such spacings.
+
+So, before the contours, runs of beam-adjacent returns whose bearings
+span less than :func:`min_spacing` metres at their range, and whose ranges
+agree within the contour's noise slack (``NOISE_SLACK * sigma_r``, so a
+depth jump is never averaged away), become one return: the mean range at
+the mean bearing, standing for ``m`` raw returns. The smoothing weighs it by
+``m`` (the mean of ``m`` returns has variance ``sigma_r**2 / m``) and the
+covariances carry that weight, so they stay consistent. The merged returns
+form a sweep of their own: a merged run is one beam of it, and every
+no-return stays one beam, so gaps and the field of view's edges are seen as
+before.
+
+The minimum spacing is the larger of ``MERGE_NOISE * sigma_r`` and
+``smoothing_length / MERGE_LENGTH``: the first is where the 6 m square
+room's corners stop being found reliably at 1 and 3 cm noise (0.37-0.47
+sigma_r fail in one scan of three to six), the second keeps the smoothing's
+normal matrix well conditioned whatever `beta` and `sigma_r` are (its
+largest entries grow as ``(length / spacing) ** 6``). On the CARMEN logs at 1
+degree resolution no two returns are that close, and such scans are
+unchanged.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from .config import Config
+from .contours import NOISE_SLACK
+from .noise import noise_kernel
+from .scan import Scan
+from .smoothing import prior_length
+
+__all__ = ["merge_close_returns", "min_spacing", "MERGE_NOISE", "MERGE_LENGTH"]
+
+#: Returns closer than this many range-noise deviations are merged.
+MERGE_NOISE = 1.0
+#: ... or closer than the smoothing length divided by this.
+MERGE_LENGTH = 100.0
+
+
+def merge_close_returns(scan: Scan, config: Config) -> tuple[Scan, np.ndarray]:
+    """`scan` with runs of returns closer than :func:`min_spacing` merged, as
+    :func:`lidarfeat.extract` does before the contours.
+
+    Parameters
+    ----------
+    scan : Scan
+    config : Config
+        Uses `sigma_r` (estimated from the scan if None, as
+        :func:`lidarfeat.extract` does), `beta`, `prior` and `join_angle`.
+
+    Returns
+    -------
+    merged : Scan
+        The merged returns, in a sweep in which each merged run is one beam.
+    count : ndarray of float, shape (len(merged),)
+        How many raw returns each merged return stands for.
+
+    Examples
+    --------
+    A wall 3 m away seen at 0.01 degree: about 6 returns per 3 mm, merged.
+
+    >>> import numpy as np
+    >>> from lidarfeat import Config, Scan
+    >>> scan = Scan.from_ranges(np.full(600, 3.0), angle_min=-0.05,
+    ...                         angle_increment=np.radians(0.01))
+    >>> merged, count = merge_close_returns(scan, Config(sigma_r=0.01))
+    >>> len(merged), int(count.sum()), int(count.max())
+    (60, 600, 10)
+    """
+    sigma = (noise_kernel(scan.ranges, scan.angles, scan.beam, float(config.join_angle))
+             if config.sigma_r is None else float(config.sigma_r))
+    r, a, beam, n_beams, count = merge_kernel(
+        scan.ranges, scan.angles, scan.beam, scan.n_beams,
+        min_spacing(sigma, float(config.beta), config.prior == "curvature-change"),
+        NOISE_SLACK * sigma)
+    merged = Scan(ranges=r, angles=a, beam=beam, n_beams=n_beams, angle_min=scan.angle_min,
+                  angle_max=scan.angle_max, range_max=scan.range_max, stamp=scan.stamp,
+                  pose=scan.pose, odometry=scan.odometry)
+    return merged, count
+
+
+@numba.njit(cache=True)
+def min_spacing(sigma, beta, change):
+    """Spacing (metres) below which returns are merged, for range noise `sigma` and a prior
+    of weight `beta` (the curvature change if `change`, else the turning angle).
+
+    Examples
+    --------
+    >>> round(min_spacing(0.01, 0.03, True), 4)
+    0.005
+    """
+    return max(MERGE_NOISE * sigma, prior_length(beta, sigma, change) / MERGE_LENGTH)
+
+
+@numba.njit(cache=True)
+def merge_kernel(r, angles, beam, n_beams, spacing, slack):
+    """Merged ``(ranges, angles, beam, n_beams, count)``; the inputs themselves, with counts
+    of one, when no two returns are close."""
+    n = r.shape[0]
+    starts = np.empty(n + 1, dtype=np.int64)
+    g = 0
+    i = 0
+    while i < n:
+        starts[g] = i
+        g += 1
+        j = i + 1
+        while (j < n and beam[j] - beam[j - 1] == 1 and abs(r[j] - r[i]) <= slack
+               and r[i] * (angles[j] - angles[i]) < spacing):
+            j += 1
+        i = j
+    starts[g] = n
+    if g == n:
+        return r, angles, beam, n_beams, np.ones(n)
+    out_r = np.empty(g)
+    out_a = np.empty(g)
+    out_beam = np.empty(g, dtype=np.int64)
+    count = np.empty(g)
+    absorbed = 0
+    for k in range(g):
+        lo, hi = starts[k], starts[k + 1]
+        m = hi - lo
+        # Means as offsets from the run's first return, clipped to the run:
+        # rounding must never carry a bearing past the next run's.
+        a0 = angles[lo]
+        r0 = r[lo]
+        sa = 0.0
+        sr = 0.0
+        rmin = r0
+        rmax = r0
+        for t in range(lo, hi):
+            sa += angles[t] - a0
+            sr += r[t] - r0
+            rmin = min(rmin, r[t])
+            rmax = max(rmax, r[t])
+        out_a[k] = min(max(a0 + sa / m, a0), angles[hi - 1])
+        out_r[k] = min(max(r0 + sr / m, rmin), rmax)
+        out_beam[k] = beam[lo] - absorbed
+        count[k] = m
+        absorbed += m - 1
+    return out_r, out_a, out_beam, n_beams - absorbed, count
