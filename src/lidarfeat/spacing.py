@@ -20,13 +20,16 @@ no-return stays one beam, so gaps and the field of view's edges are seen as
 before.
 
 The minimum spacing is the larger of ``MERGE_NOISE * sigma_r`` and
-``smoothing_length / MERGE_LENGTH``: the first is where the 6 m square
-room's corners stop being found reliably at 1 and 3 cm noise (0.37-0.47
-sigma_r fail in one scan of three to six), the second keeps the smoothing's
-normal matrix well conditioned whatever `beta` and `sigma_r` are (its
-largest entries grow as ``(length / spacing) ** 6``). On the CARMEN logs at 1
-degree resolution no two returns are that close, and such scans are
-unchanged.
+``smoothing_length / MERGE_LENGTH``. The first: without merging, the 6 m
+square room at 1 cm noise gives a false corner in one scan of two to six
+from a spacing of 0.5 sigma_r down, and in every scan below 0.3; merging
+below 0.5 sigma_r still left false corners at 3,600-5,000 beams, below 1
+sigma_r none up to 40,000. The second keeps the smoothing's normal matrix
+well conditioned whatever `beta` and `sigma_r` are (its largest entries
+grow as ``(length / spacing) ** 6``). On Intel (1 degree) 23 scans of 910
+have returns that close (within about 35 cm of the sensor), and the
+features of 3 change; scans whose returns are further apart are unchanged,
+bit for bit.
 """
 
 from __future__ import annotations
