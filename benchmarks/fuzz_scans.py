@@ -58,7 +58,7 @@ def _ranges(rng: np.random.Generator, n: int) -> np.ndarray:
 
 
 def random_scan(rng: np.random.Generator):
-    """A hostile scan as `from_ranges` arguments: (ranges, angles or None, kwargs)."""
+    """A hostile scan as `from_ranges` arguments: (ranges, angles or None, keywords)."""
     n = int(rng.choice([0, 1, 2, 3, 5, 10, 50, 181, 361, 1081, 3600],
                        p=[.02, .02, .02, .02, .05, .07, .15, .25, .2, .15, .05]))
     if rng.random() < 0.002:
@@ -109,26 +109,43 @@ def _where(exc: BaseException) -> str:
     return f"{type(exc).__name__} at {frame.filename.rsplit('/', 1)[-1]}:{frame.lineno}"
 
 
-def fuzz_scans(n: int, seed: int) -> collections.Counter:
-    """Failures by kind over `n` random hostile scans; empty when all is well."""
-    rng = np.random.default_rng(seed)
+def case(seed: int, index: int):
+    """Scan `index` of run `seed`, as (ranges, angles, from_ranges keywords, config)."""
+    rng = np.random.default_rng((seed, index))
+    r, angles, kwargs = random_scan(rng)
+    config = CONFIGS[rng.integers(len(CONFIGS))] if rng.random() < 0.2 else CONFIGS[0]
+    return r, angles, kwargs, config
+
+
+def run_case(seed: int, index: int) -> str | None:
+    """The kind of failure of one scan, or None."""
+    r, angles, kwargs, config = case(seed, index)
+    try:
+        scan = Scan.from_ranges(r, angles, **kwargs)
+    except (ValueError, TypeError):
+        return None  # a documented refusal of a bad argument
+    except Exception as exc:  # noqa: BLE001 - counting is the point
+        return _where(exc)
+    try:
+        return check(lidarfeat.extract(scan, config))
+    except Exception as exc:  # noqa: BLE001
+        return _where(exc)
+
+
+def fuzz_scans(n: int, seed: int, examples: dict | None = None) -> collections.Counter:
+    """Failures by kind over `n` random hostile scans; empty when all is well.
+
+    Scan i of a run is drawn from ``default_rng((seed, i))`` (:func:`case`),
+    so any one replays alone; `examples`, if given, gets the first index of
+    each kind of failure.
+    """
     failures: collections.Counter = collections.Counter()
-    for _ in range(n):
-        r, angles, kwargs = random_scan(rng)
-        config = CONFIGS[rng.integers(len(CONFIGS))] if rng.random() < 0.2 else CONFIGS[0]
-        try:
-            scan = Scan.from_ranges(r, angles, **kwargs)
-        except (ValueError, TypeError):
-            continue  # a documented refusal of a bad argument
-        except Exception as exc:  # noqa: BLE001 - counting is the point
-            failures[_where(exc)] += 1
-            continue
-        try:
-            kind = check(lidarfeat.extract(scan, config))
-        except Exception as exc:  # noqa: BLE001
-            kind = _where(exc)
+    for index in range(n):
+        kind = run_case(seed, index)
         if kind:
             failures[kind] += 1
+            if examples is not None:
+                examples.setdefault(kind, index)
     return failures
 
 
@@ -139,12 +156,13 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     lidarfeat.extract(simulate.square_room_scan())  # compile outside the timing
     t = time.perf_counter()
-    failures = fuzz_scans(args.scans, args.seed)
+    examples: dict = {}
+    failures = fuzz_scans(args.scans, args.seed, examples)
     elapsed = time.perf_counter() - t
     print(f"{args.scans} scans (seed {args.seed}) in {elapsed:.0f} s: "
           f"{sum(failures.values())} failures")
     for kind, count in failures.most_common():
-        print(f"  {count:6d}  {kind}")
+        print(f"  {count:6d}  {kind} (first: case({args.seed}, {examples[kind]}))")
     return 1 if failures else 0
 
 

@@ -39,8 +39,9 @@ def raw_scans(draw):
         levels = np.array(draw(st.lists(st.floats(1e-3, 50), min_size=1, max_size=5)))
         r = np.repeat(levels, -(-max(n, 1) // levels.size))[:n]
     else:
-        r = np.full(n, draw(st.floats(1e-3, 50))) + np.random.default_rng(seed).normal(
-            0, draw(st.sampled_from([0.0, 0.01])), n)
+        r = np.full(n, draw(st.floats(1e-3, 50)))
+    if scene != "room" and draw(st.booleans()):
+        r = r + np.random.default_rng(seed).normal(0, 0.01, n)
     for _ in range(draw(st.integers(0, 3))):
         if n:
             a = draw(st.integers(0, n - 1))
@@ -94,13 +95,7 @@ def _rotated(scan, turn):
     return Scan.from_ranges(scan.ranges, scan.angles + turn)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "a concave round wall centred on the sensor (constant ranges all around) gives false "
-    "corners from its large windows (docs/tuning.md, step 23), and their windows tie "
-    "exactly, so a rotation's rounding picks others: 12 features against 11"))
-@settings(SETTINGS, max_examples=150)
-@given(raw_scans(), st.floats(-np.pi, np.pi))
-def test_rotating_a_scan_rotates_its_features(raw, turn):
+def check_rotation(raw, turn, skip=assume):
     try:
         scan = build(raw)
         turned = _rotated(scan, turn)
@@ -110,7 +105,7 @@ def test_rotating_a_scan_rotates_its_features(raw, turn):
     # A sweep of several revolutions lays the same surface down again and
     # again: windows on it tie exactly, and a rotation's rounding picks
     # other, equally good, ones. No sensor sweeps more than once.
-    assume(len(scan) < 2 or scan.angles[-1] - scan.angles[0] <= 2 * np.pi)
+    skip(len(scan) < 2 or scan.angles[-1] - scan.angles[0] <= 2 * np.pi)
     before = lidarfeat.extract(plain)
     after = lidarfeat.extract(turned)
     assert len(before) == len(after)
@@ -119,6 +114,32 @@ def test_rotating_a_scan_rotates_its_features(raw, turn):
     if len(before):
         d = np.linalg.norm(after.xy[:, None] - expected[None], axis=2).min(axis=0)
         assert d.max() < 1e-3
+
+
+@settings(SETTINGS, max_examples=150)
+@given(raw_scans(), st.floats(-np.pi, np.pi))
+def test_rotating_a_scan_rotates_its_features(raw, turn):
+    check_rotation(raw, turn)
+
+
+def _round_room():
+    return np.ones(1081), None, dict(angle_min=0.0, angle_increment=2 * np.pi / 1081)
+
+
+def _repeating_ranges():
+    # A 2 m square room's ranges laid at 1 mrad: a shape that repeats every 0.9 rad.
+    room = simulate.square_room_scan(side=2.0, resolution=2 * np.pi / 3600)
+    return room.ranges, 0.001 * np.arange(1, 3601), {}
+
+
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
+    "a shape with a rotational symmetry (a noise-free wall centred on the sensor, ranges "
+    "repeating in bearing): windows on equivalent parts tie exactly and a rotation's "
+    "rounding picks other ones (12 features against 11; up to 0.46 m apart)"))
+@pytest.mark.parametrize("raw", [_round_room(), _repeating_ranges()],
+                         ids=["round-room", "repeating-ranges"])
+def test_rotating_a_symmetric_scan_rotates_its_features(raw):
+    check_rotation(raw, 1.0, skip=lambda ok: None)
 
 
 _CHILD = """

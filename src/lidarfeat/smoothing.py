@@ -42,7 +42,15 @@ import numpy as np
 
 from .config import Config
 
-__all__ = ["smooth_ranges", "smoothing_length", "prior_length", "smooth_scan", "smooth_kernel"]
+__all__ = ["smooth_ranges", "smoothing_length", "prior_length", "smooth_scan", "smooth_kernel",
+           "SHORTEST_STEP"]
+
+#: Shortest distance between points (of the averaged geometry) that the prior
+#: resolves, as a fraction of its length: its coefficients grow as the
+#: inverse cube of that distance, and below it the normal matrix, whose
+#: entries grow as (length / distance) ** 6, cannot be factored in double
+#: precision. :mod:`lidarfeat.spacing` merges returns closer than this.
+SHORTEST_STEP = 0.01
 
 
 def smoothing_length(config: Config, sigma_r: float) -> float:
@@ -153,11 +161,12 @@ def smooth_kernel(r_hat, angles, count, bounds, lam, length, change, huber, thre
         m = count[start:stop]
         rhs = m * r0
         ux, uy, half = contour_frame(r0, angles[start:stop], length)
+        shortest = SHORTEST_STEP * length
         rows = np.empty((stop - start - (3 if change else 2), 4 if change else 3))
         weight = np.ones(rows.shape[0])
         r = r0.copy()
         for it in range(iterations):
-            prior_rows(r, ux, uy, half, change, rows)
+            prior_rows(r, ux, uy, half, change, shortest, rows)
             if it > 0 and huber:
                 huber_weights(rows, r, threshold, weight)
             band, inv = factor(rows, lam * weight, m)
@@ -186,26 +195,27 @@ def contour_frame(r0, angles, length):
 
 
 @numba.njit(cache=True)
-def prior_rows(r, ux, uy, half, change, rows):
-    """Fill `rows`: row q holds the prior's coefficients on r[q], r[q+1], ..."""
+def prior_rows(r, ux, uy, half, change, shortest, rows):
+    """Fill `rows`: row q holds the prior's coefficients on r[q], r[q+1], ...; distances
+    between points count as at least `shortest` metres."""
     n = r.shape[0]
     gx = np.empty(n)
     gy = np.empty(n)
     _box_mean(r, ux, uy, half, gx, gy)
     if change:
-        d0, d1, d2 = _curvature_row(gx, gy, ux, uy, 1)
+        d0, d1, d2 = _curvature_row(gx, gy, ux, uy, 1, shortest)
         for q in range(rows.shape[0]):
             j = q + 1
             c0, c1, c2 = d0, d1, d2  # the curvature at j, from the previous row
-            d0, d1, d2 = _curvature_row(gx, gy, ux, uy, j + 1)
-            step = max(np.hypot(gx[j + 1] - gx[j], gy[j + 1] - gy[j]), 1e-6)
+            d0, d1, d2 = _curvature_row(gx, gy, ux, uy, j + 1, shortest)
+            step = max(np.hypot(gx[j + 1] - gx[j], gy[j + 1] - gy[j]), shortest)
             rows[q, 0] = -c0 / step
             rows[q, 1] = (d0 - c1) / step
             rows[q, 2] = (d1 - c2) / step
             rows[q, 3] = d2 / step
     else:
         for q in range(rows.shape[0]):
-            rows[q, 0], rows[q, 1], rows[q, 2] = _curvature_row(gx, gy, ux, uy, q + 1)
+            rows[q, 0], rows[q, 1], rows[q, 2] = _curvature_row(gx, gy, ux, uy, q + 1, shortest)
 
 
 @numba.njit(cache=True)
@@ -234,15 +244,15 @@ def _box_mean(r, ux, uy, half, gx, gy):
 
 
 @numba.njit(cache=True)
-def _curvature_row(gx, gy, ux, uy, j):
+def _curvature_row(gx, gy, ux, uy, j, shortest):
     """Coefficients of the curvature at j on r[j-1], r[j], r[j+1].
 
     The curvature is the normal component of the three-point second
     derivative for uneven spacing; normal and spacings come from the
     averaged geometry (gx, gy).
     """
-    a = max(np.hypot(gx[j] - gx[j - 1], gy[j] - gy[j - 1]), 1e-6)
-    b = max(np.hypot(gx[j + 1] - gx[j], gy[j + 1] - gy[j]), 1e-6)
+    a = max(np.hypot(gx[j] - gx[j - 1], gy[j] - gy[j - 1]), shortest)
+    b = max(np.hypot(gx[j + 1] - gx[j], gy[j + 1] - gy[j]), shortest)
     nx = -(gy[j + 1] - gy[j - 1])
     ny = gx[j + 1] - gx[j - 1]
     norm = max(np.hypot(nx, ny), 1e-12)

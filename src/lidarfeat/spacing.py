@@ -10,8 +10,9 @@ the sensor (dust on the window, the robot's own body) give such spacings.
 
 So, before the contours, runs of beam-adjacent returns whose bearings
 span less than :func:`min_spacing` metres at their range, and whose ranges
-agree within the contour's noise slack (``NOISE_SLACK * sigma_r``, so a
-depth jump is never averaged away), become one return: the mean range at
+agree with the run's mean within the contour's noise slack
+(``NOISE_SLACK * sigma_r``, so a depth jump is never averaged away), become
+one return: the mean range at
 the mean bearing, standing for ``m`` raw returns. The smoothing weighs it by
 ``m`` (the mean of ``m`` returns has variance ``sigma_r**2 / m``) and the
 covariances carry that weight, so they stay consistent. The merged returns
@@ -20,13 +21,15 @@ no-return stays one beam, so gaps and the field of view's edges are seen as
 before.
 
 The minimum spacing is the larger of ``MERGE_NOISE * sigma_r`` and
-``smoothing_length / MERGE_LENGTH``. The first: without merging, the 6 m
+``SHORTEST_STEP * smoothing_length``. The first: without merging, the 6 m
 square room at 1 cm noise gives a false corner in one scan of two to six
 from a spacing of 0.5 sigma_r down, and in every scan below 0.3; merging
 below 0.5 sigma_r still left false corners at 3,600-5,000 beams, below 1
 sigma_r none up to 40,000. The second keeps the smoothing's normal matrix
 well conditioned whatever `beta` and `sigma_r` are (its largest entries
-grow as ``(length / spacing) ** 6``). On Intel (1 degree) 23 scans of 910
+grow as ``(length / spacing) ** 6``); the smoothing also counts distances
+of its averaged geometry as at least that long, for returns at one bearing
+whose ranges differ by far more than a `sigma_r` set too small. On Intel (1 degree) 23 scans of 910
 have returns that close (within about 35 cm of the sensor), and the
 features of 3 change; scans whose returns are further apart are unchanged,
 bit for bit.
@@ -41,14 +44,13 @@ from .config import Config
 from .contours import NOISE_SLACK
 from .noise import noise_kernel
 from .scan import Scan
-from .smoothing import prior_length
+from .smoothing import SHORTEST_STEP, prior_length
 
-__all__ = ["merge_close_returns", "min_spacing", "MERGE_NOISE", "MERGE_LENGTH"]
+__all__ = ["merge_close_returns", "min_spacing", "MERGE_NOISE"]
 
-#: Returns closer than this many range-noise deviations are merged.
+#: Returns closer than this many range-noise deviations are merged (or closer
+#: than ``smoothing.SHORTEST_STEP`` smoothing lengths).
 MERGE_NOISE = 1.0
-#: ... or closer than the smoothing length divided by this.
-MERGE_LENGTH = 100.0
 
 
 def merge_close_returns(scan: Scan, config: Config) -> tuple[Scan, np.ndarray]:
@@ -71,7 +73,8 @@ def merge_close_returns(scan: Scan, config: Config) -> tuple[Scan, np.ndarray]:
 
     Examples
     --------
-    A wall 3 m away seen at 0.01 degree: about 6 returns per 3 mm, merged.
+    A wall 3 m away seen at 0.01 degree, 0.5 mm between returns at 1 cm
+    noise: runs of 20 returns (1 cm) become one.
 
     >>> import numpy as np
     >>> from lidarfeat import Config, Scan
@@ -79,7 +82,7 @@ def merge_close_returns(scan: Scan, config: Config) -> tuple[Scan, np.ndarray]:
     ...                         angle_increment=np.radians(0.01))
     >>> merged, count = merge_close_returns(scan, Config(sigma_r=0.01))
     >>> len(merged), int(count.sum()), int(count.max())
-    (60, 600, 10)
+    (30, 600, 20)
     """
     sigma = (noise_kernel(scan.ranges, scan.angles, scan.beam, float(config.join_angle))
              if config.sigma_r is None else float(config.sigma_r))
@@ -101,9 +104,9 @@ def min_spacing(sigma, beta, change):
     Examples
     --------
     >>> round(min_spacing(0.01, 0.03, True), 4)
-    0.005
+    0.01
     """
-    return max(MERGE_NOISE * sigma, prior_length(beta, sigma, change) / MERGE_LENGTH)
+    return max(MERGE_NOISE * sigma, SHORTEST_STEP * prior_length(beta, sigma, change))
 
 
 @numba.njit(cache=True)
@@ -118,8 +121,15 @@ def merge_kernel(r, angles, beam, n_beams, spacing, slack):
         starts[g] = i
         g += 1
         j = i + 1
-        while (j < n and beam[j] - beam[j - 1] == 1 and abs(r[j] - r[i]) <= slack
+        # Against the run's mean so far, not its first return: a noisy first
+        # return would otherwise end its run early and stand alone, a spike
+        # that weighs less than its merged neighbours and that the Huber prior
+        # keeps as a corner.
+        offset = 0.0
+        while (j < n and beam[j] - beam[j - 1] == 1
+               and abs(r[j] - r[i] - offset / (j - i)) <= slack
                and r[i] * (angles[j] - angles[i]) < spacing):
+            offset += r[j] - r[i]
             j += 1
         i = j
     starts[g] = n
