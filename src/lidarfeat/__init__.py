@@ -2,6 +2,7 @@
 
 The detector of Li & Olson, "Structure Tensors for General Purpose LIDAR
 Feature Extraction" (ICRA 2011). One module per stage, in the order they run:
+:mod:`~lidarfeat.noise`, :mod:`~lidarfeat.spacing`,
 :mod:`~lidarfeat.contours`, :mod:`~lidarfeat.smoothing`,
 :mod:`~lidarfeat.normals`, :mod:`~lidarfeat.tensor`,
 :mod:`~lidarfeat.suppression`, :mod:`~lidarfeat.localization`;
