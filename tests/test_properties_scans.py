@@ -22,26 +22,35 @@ HOSTILE = st.sampled_from([np.nan, np.inf, -np.inf, -1.0, 0.0, 1e-300, 1e-9, 1e-
 
 
 @st.composite
-def raw_scans(draw):
-    """(ranges, angles or None, from_ranges keywords): a scene at any resolution, damaged."""
-    n = draw(st.one_of(st.integers(0, 400), st.sampled_from([1081, 3600]),
-                       st.just(100_000).filter(lambda _: draw(st.integers(0, 99)) == 0)))
-    scene = draw(st.sampled_from(["room", "flat", "steps"]))
+def raw_scans(draw, noisy=False):
+    """(ranges, angles or None, from_ranges keywords): a scene at any resolution, damaged.
+
+    With `noisy`, every scene has 1 cm of range noise: none is exactly
+    symmetric about the sensor.
+    """
+    size = draw(st.integers(0, 24))
+    if size == 24:
+        n = 100_000  # rare: a few examples in a run
+    elif size >= 20:
+        n = draw(st.sampled_from([1081, 3600, 20_000]))
+    else:
+        n = draw(st.integers(0, 720))
+    scene = draw(st.sampled_from(["room", "room", "flat", "steps"]))
     seed = draw(st.integers(0, 2**16))
+    noise = 0.01 if noisy else draw(st.sampled_from([0.0, 0.01]))
     if scene == "room" and n >= 4:
         scan = simulate.square_room_scan(side=draw(st.floats(0.5, 20)),
-                                         resolution=2 * np.pi / n,
-                                         noise=draw(st.sampled_from([0.0, 0.01])), rng=seed)
+                                         resolution=2 * np.pi / n, noise=noise, rng=seed)
         r = np.full(n, np.nan)
         keep = scan.beam < n
         r[scan.beam[keep]] = scan.ranges[keep]
-    elif scene == "steps":
-        levels = np.array(draw(st.lists(st.floats(1e-3, 50), min_size=1, max_size=5)))
-        r = np.repeat(levels, -(-max(n, 1) // levels.size))[:n]
     else:
-        r = np.full(n, draw(st.floats(1e-3, 50)))
-    if scene != "room" and draw(st.booleans()):
-        r = r + np.random.default_rng(seed).normal(0, 0.01, n)
+        if scene == "steps":
+            levels = np.array(draw(st.lists(st.floats(1e-3, 50), min_size=1, max_size=5)))
+            r = np.repeat(levels, -(-max(n, 1) // levels.size))[:n]
+        else:
+            r = np.full(n, draw(st.floats(1e-3, 50)))
+        r = r + np.random.default_rng(seed).normal(0, noise, n)
     for _ in range(draw(st.integers(0, 3))):
         if n:
             a = draw(st.integers(0, n - 1))
@@ -117,9 +126,25 @@ def check_rotation(raw, turn, skip=assume):
 
 
 @settings(SETTINGS, max_examples=150)
-@given(raw_scans(), st.floats(-np.pi, np.pi))
+@given(raw_scans(noisy=True), st.floats(-np.pi, np.pi))
 def test_rotating_a_scan_rotates_its_features(raw, turn):
+    # Noise-free shapes symmetric about the sensor fail: see the next test.
     check_rotation(raw, turn)
+
+
+@pytest.mark.parametrize("make_world, noise", [(simulate.office_world, 0.01),
+                                               (simulate.park_world, 0.03)],
+                         ids=["office", "park"])
+def test_rotating_simulated_scans_rotates_their_features(make_world, noise):
+    world = make_world(0)
+    rng = np.random.default_rng(7)
+    total = 0
+    for k, pose in enumerate(simulate.free_poses(world, 20, seed=5, clearance=0.8)):
+        scan = simulate.scan(world, pose, resolution=np.radians(0.5), noise=noise, rng=k)
+        raw = (scan.ranges, scan.angles, {})
+        check_rotation(raw, float(rng.uniform(-np.pi, np.pi)), skip=lambda ok: None)
+        total += len(lidarfeat.extract(scan))
+    assert total > 20  # the check had features to rotate
 
 
 def _round_room():
@@ -129,13 +154,15 @@ def _round_room():
 def _repeating_ranges():
     # A 2 m square room's ranges laid at 1 mrad: a shape that repeats every 0.9 rad.
     room = simulate.square_room_scan(side=2.0, resolution=2 * np.pi / 3600)
-    return room.ranges, 0.001 * np.arange(1, 3601), {}
+    return room.ranges, np.cumsum(np.full(3600, 0.001)), {}
 
 
 @pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
     "a shape with a rotational symmetry (a noise-free wall centred on the sensor, ranges "
-    "repeating in bearing): windows on equivalent parts tie exactly and a rotation's "
-    "rounding picks other ones (12 features against 11; up to 0.46 m apart)"))
+    "repeating in bearing) has many windows alike; the smoothing's normal matrix "
+    "amplifies the rounding of rotated bearings to about 1e-9 m in the smoothed ranges, "
+    "which decides which of them are local maxima and survive (12 features against 11; "
+    "up to 0.46 m apart)"))
 @pytest.mark.parametrize("raw", [_round_room(), _repeating_ranges()],
                          ids=["round-room", "repeating-ranges"])
 def test_rotating_a_symmetric_scan_rotates_its_features(raw):

@@ -60,6 +60,16 @@ def extract(scan: Scan, config: Config | None = None) -> Features:
         covariances, most isotropic window first (the order suppression ranks by),
         then the sparse objects if ``config.sparse_objects`` is set.
 
+    Raises
+    ------
+    TypeError
+        If `scan` is not a :class:`Scan` or `config` not a :class:`Config`
+        (both check their own fields when built).
+    FloatingPointError
+        Never on any scan a :class:`Scan` accepts; it would mean a defect of
+        the detector (a non-finite position or covariance), which is raised
+        rather than filtered out (``benchmarks/fuzz_scans.py`` looks for it).
+
     Examples
     --------
     The corners of a room seen from its middle:
