@@ -31,6 +31,7 @@ from speed_ab import REPO, base_package
 import lidarfeat
 import lidarfeat.datasets
 from lidarfeat import simulate
+from lidarfeat.spacing import merge_close_returns
 
 
 def identical(a, b) -> bool:
@@ -39,8 +40,9 @@ def identical(a, b) -> bool:
 
 
 def compare(pairs, base, config_new, config_base):
-    """(scans, identical scans, list of (index, count change, largest shift in metres))."""
-    n = same = 0
+    """(scans, identical scans, list of (index, count change, largest shift in metres),
+    differing scans whose returns this checkout merges)."""
+    n = same = merged = 0
     differ = []
     for index, (scan_new, scan_base) in enumerate(pairs):
         a = base.extract(scan_base, config_base)
@@ -49,12 +51,13 @@ def compare(pairs, base, config_new, config_base):
         if identical(a, b):
             same += 1
             continue
+        merged += len(merge_close_returns(scan_new, config_new)[0]) < len(scan_new)
         shift = 0.0
         if len(a) and len(b):
             d = np.linalg.norm(a.xy[:, None] - b.xy[None], axis=2).min(axis=1)
             shift = float(d[d < 0.01].max()) if np.any(d < 0.01) else 0.0
         differ.append((index, len(b) - len(a), shift))
-    return n, same, differ
+    return n, same, differ, merged
 
 
 def as_base(base, scan):
@@ -99,12 +102,13 @@ def main(argv=None) -> int:
         for sparse in (False, True):
             for name, scans in sources:
                 pairs = ((scan, as_base(base, scan)) for scan in scans)
-                n, same, differ = compare(pairs, base, lidarfeat.Config(sparse_objects=sparse),
+                n, same, differ, merged = compare(pairs, base, lidarfeat.Config(sparse_objects=sparse),
                                           base.Config(sparse_objects=sparse))
                 print(f"{name}, sparse_objects={sparse}: identical on {same} of {n} scans")
                 if differ:
                     counts = np.array([d[1] for d in differ])
-                    print(f"  the other {len(differ)}: {np.sum(counts > 0)} gain and "
+                    print(f"  the other {len(differ)} ({merged} with returns merged by "
+                          f"lidarfeat.spacing): {np.sum(counts > 0)} gain and "
                           f"{np.sum(counts < 0)} lose features (net {counts.sum():+d}); "
                           f"shared features moved up to "
                           f"{100 * max(d[2] for d in differ):.2f} cm; scans "
