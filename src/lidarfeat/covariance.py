@@ -197,10 +197,15 @@ def covariance_kernel(centre, sums, segments, contour, corner, ranges, angles, c
         hy = np.empty(n)
         substitute(band[start:stop], inv[start:stop], gx, hx)
         substitute(band[start:stop], inv[start:stop], gy, hy)
-        m = count[start:stop]
-        sxx = sigma * sigma * np.sum(m * hx * hx)
-        sxy = sigma * sigma * np.sum(m * hx * hy)
-        syy = sigma * sigma * np.sum(m * hy * hy)
+        sxx = sxy = syy = 0.0
+        for t in range(n):
+            m = count[start + t]
+            sxx += m * hx[t] * hx[t]
+            sxy += m * hx[t] * hy[t]
+            syy += m * hy[t] * hy[t]
+        sxx *= sigma * sigma
+        sxy *= sigma * sigma
+        syy *= sigma * sigma
         if corner[i]:
             cx, cy, cz = _chamfer(r, ux, uy, first, last, sums[i])
             sxx += cx
