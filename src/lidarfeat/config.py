@@ -173,6 +173,8 @@ class Config:
             need(name, isinstance(value, numbers.Integral) and not isinstance(value, bool)
                  and 1 <= value <= most, f"an integer from 1 to {most}")
             object.__setattr__(self, name, int(value))
+        # Stored as the documented floats (an int or a NumPy scalar given for
+        # one converts), as the integer fields are stored as ints above.
         for name in ("sigma_r", "beta", "huber_threshold", "join_angle", "join_min",
                      "min_isotropy", "min_arc", "max_position_std"):
             if getattr(self, name) is not None:

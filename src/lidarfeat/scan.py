@@ -100,7 +100,7 @@ class Scan:
             raise TypeError(f"Scan.n_beams must be an integer, got {n_beams!r}")
         if not r.shape[0] <= n_beams < 2**62:
             raise ValueError(f"Scan.n_beams ({n_beams}) must be at least the number of "
-                             f"returns ({r.shape[0]})")
+                             f"returns ({r.shape[0]}) and below 2**62")
         angle_min = _real_scalar(self.angle_min, "Scan.angle_min")
         angle_max = _real_scalar(self.angle_max, "Scan.angle_max")
         range_max = _real_scalar(self.range_max, "Scan.range_max")

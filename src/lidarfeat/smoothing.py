@@ -48,8 +48,8 @@ __all__ = ["smooth_ranges", "smoothing_length", "prior_length", "smooth_scan", "
 #: Shortest distance between points (of the averaged geometry) that the prior
 #: resolves, as a fraction of its length: its coefficients grow as the
 #: inverse cube of that distance, and below it the normal matrix, whose
-#: entries grow as (length / distance) ** 6, cannot be factored in double
-#: precision. :mod:`lidarfeat.spacing` merges returns closer than this.
+#: entries grow as (length / distance) ** 6 (** 4 for the turning angle),
+#: cannot be factored in double precision. :mod:`lidarfeat.spacing` merges returns closer than this.
 SHORTEST_STEP = 0.01
 
 

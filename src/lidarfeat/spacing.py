@@ -12,27 +12,27 @@ So, before the contours, runs of beam-adjacent returns whose bearings
 span less than :func:`min_spacing` metres at their range, and whose ranges
 agree with the run's mean within the contour's noise slack
 (``NOISE_SLACK * sigma_r``, so a depth jump is never averaged away), become
-one return: the mean range at
-the mean bearing, standing for ``m`` raw returns. The smoothing weighs it by
-``m`` (the mean of ``m`` returns has variance ``sigma_r**2 / m``) and the
-covariances carry that weight, so they stay consistent. The merged returns
-form a sweep of their own: a merged run is one beam of it, and every
-no-return stays one beam, so gaps and the field of view's edges are seen as
-before.
+one return: the mean range at the mean bearing, standing for ``m`` raw
+returns. The smoothing weighs it by ``m`` (the mean of ``m`` returns has
+variance ``sigma_r**2 / m``) and the covariances carry that weight, so they
+stay consistent. The merged returns form a sweep of their own: a merged run
+is one beam of it, and every no-return stays one beam, so gaps and the
+field of view's edges are seen as before.
 
 The minimum spacing is the larger of ``MERGE_NOISE * sigma_r`` and
 ``SHORTEST_STEP * smoothing_length``. The first: without merging, the 6 m
 square room at 1 cm noise gives a false corner in one scan of two to six
 from a spacing of 0.5 sigma_r down, and in every scan below 0.3; merging
-below 0.5 sigma_r still left false corners at 3,600-5,000 beams, below 1
-sigma_r none up to 40,000. The second keeps the smoothing's normal matrix
-well conditioned whatever `beta` and `sigma_r` are (its largest entries
-grow as ``(length / spacing) ** 6``); the smoothing also counts distances
-of its averaged geometry as at least that long, for returns at one bearing
-whose ranges differ by far more than a `sigma_r` set too small. On Intel (1 degree) 23 scans of 910
-have returns that close (within about 35 cm of the sensor), and the
-features of 3 change; scans whose returns are further apart are unchanged,
-bit for bit.
+below 0.5 sigma_r still left false corners at 3,600-5,000 beams, merging
+below 1 sigma_r none from 360 to 150,000 beams (docs/tuning.md, step 25).
+The second keeps the smoothing's normal matrix well conditioned whatever
+`beta` and `sigma_r` are (its largest entries grow as
+``(length / spacing) ** 6``); the smoothing also counts distances of its
+averaged geometry as at least that long, for returns at one bearing whose
+ranges differ by far more than a `sigma_r` set too small. On Intel (1
+degree) 23 scans of 910 have returns that close (within about 35 cm of the
+sensor), and the features of 3 change; scans without such returns are
+unchanged, bit for bit.
 """
 
 from __future__ import annotations
