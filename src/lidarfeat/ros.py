@@ -127,7 +127,7 @@ def scan_from_laserscan(msg, *, odometry=None) -> Scan:
     >>> msg = M(header=M(stamp=M(sec=7, nanosec=0), frame_id="laser"), angle_min=-0.5,
     ...         angle_max=0.5, angle_increment=0.5, range_min=0.05, range_max=10.0,
     ...         scan_time=0.1, ranges=[1.0, 0.01, float("nan")])
-    >>> scan = scan_from_laserscan(msg)
+    >>> scan = scan_from_laserscan(msg)  # the same as lidarfeat.Scan.from_laserscan(msg)
     >>> scan.ranges.tolist(), scan.n_beams, scan.stamp
     ([1.0], 3, 7.0)
     """

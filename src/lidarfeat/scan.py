@@ -249,6 +249,36 @@ class Scan:
             odometry=odometry,
         )
 
+    @classmethod
+    def from_laserscan(cls, msg, *, odometry=None) -> "Scan":
+        """A scan from a ROS ``sensor_msgs/LaserScan`` message, stamped by its header.
+
+        Any message object with the LaserScan fields will do: rclpy's,
+        rospy's or the ``rosbags`` library's (no ROS installation needed).
+        No-returns (NaN, +-inf, readings outside ``[range_min, range_max]``)
+        are dropped, and a negative ``angle_increment`` is reversed; see
+        :func:`lidarfeat.ros.laserscan_arrays`.
+
+        Raises
+        ------
+        ValueError
+            For a message that contradicts itself (no ranges, a negative
+            range, a beam count that does not match its angles).
+
+        Examples
+        --------
+        >>> from types import SimpleNamespace as M
+        >>> msg = M(header=M(stamp=M(sec=7, nanosec=0), frame_id="laser"), angle_min=-0.5,
+        ...         angle_max=0.5, angle_increment=0.5, range_min=0.05, range_max=10.0,
+        ...         ranges=[1.0, 0.01, float("nan")])
+        >>> scan = Scan.from_laserscan(msg)
+        >>> scan.ranges.tolist(), scan.n_beams, scan.stamp
+        ([1.0], 3, 7.0)
+        """
+        from .ros import scan_from_laserscan
+
+        return scan_from_laserscan(msg, odometry=odometry)
+
     def __len__(self) -> int:
         return int(self.ranges.shape[0])
 
