@@ -211,3 +211,22 @@ def test_a_hand_built_scan_gets_contiguous_float64_arrays():
     assert built.ranges.dtype == np.float64 and built.ranges.flags.c_contiguous
     assert built.ranges.flags.writeable
     assert len(lidarfeat.extract(built)) == 4
+
+
+def test_no_feature_in_front_of_an_object_against_the_window():
+    # A box corner 6-9 cm from a 0.1 degree scanner (something held against
+    # it): its corner is found, and no feature lies nearer than its returns.
+    rng = np.random.default_rng(1)
+    found = 0
+    for _ in range(30):
+        c, ang, turn = rng.uniform(0.06, 0.09), rng.uniform(-1, 1), rng.uniform(-0.4, 0.4)
+        p = c * np.array([np.cos(ang), np.sin(ang)])
+        arms = [np.array([np.cos(ang + s * 0.75 * np.pi + turn),
+                          np.sin(ang + s * 0.75 * np.pi + turn)]) for s in (1, -1)]
+        box = simulate.World([[p + 0.3 * arms[0], p], [p, p + 0.3 * arms[1]]], np.empty((0, 3)))
+        scan = simulate.scan(box, (0.0, 0.0, 0.0), resolution=np.radians(0.1),
+                             fov=np.radians(275.0), noise=0.003, rng=rng)
+        feats = lidarfeat.extract(scan)
+        assert np.all(np.hypot(*feats.xy.T) >= scan.ranges.min() - 0.005), feats.xy
+        found += np.any(np.hypot(*(feats.xy - p).T) < 0.01)
+    assert found >= 27
