@@ -141,3 +141,16 @@ def test_while_evaluating(tmp_path, long_log, sig):
     time.sleep(0.3)
     status, err = cmd.interrupt(sig)
     _check(status, err, tmp_path, [])
+
+
+def test_while_a_local_dask_cluster_extracts(tmp_path):
+    pytest.importorskip("distributed")
+    logs = [room_log(tmp_path / f"run{i}.log", n_scans=1500) for i in range(3)]
+    out = tmp_path / "out"
+    out.mkdir()
+    cmd = Command(["-m", "lidarfeat", "extract", *map(str, logs), "-o", str(out), "--dask",
+                   "local:2"], cwd=tmp_path)
+    cmd.wait_for(lambda: any(p.suffix == ".part" for p in out.iterdir()), "output")
+    time.sleep(0.3)
+    status, err = cmd.interrupt(signal.SIGINT)
+    _check(status, err, out, [])

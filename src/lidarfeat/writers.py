@@ -487,6 +487,16 @@ def writer_for(path) -> type[FeatureWriter]:
 #: has completed: what an interrupt must remove, and what it may report.
 PARTIAL: set[str] = set()
 WRITTEN: list[str] = []
+#: Outputs that other processes (Dask workers) may be writing: an interrupt
+#: that ends them removes their temporary files too (see :func:`partial_files`).
+PLANNED: set[str] = set()
+
+
+def partial_files(path) -> list[Path]:
+    """The temporary files and folders that :func:`atomic_file` or :func:`atomic_path` of any
+    process may have left for the output `path` (``.NAME.*.part`` beside it)."""
+    path = Path(path)
+    return sorted(path.parent.glob(f".{path.name}.*.part"))
 
 
 @contextmanager

@@ -7,6 +7,7 @@ import collections
 import contextlib
 import dataclasses
 import itertools
+import logging
 import multiprocessing
 import os
 import signal
@@ -22,6 +23,7 @@ else:  # the same parser, before it joined the standard library
 from .. import datasets, writers
 from ..config import Config
 from ..ros import BAG_FORMATS, FeatureBagWriter
+from . import fleet
 from .arguments import non_negative_float, positive_float, positive_floats, positive_int
 
 __all__ = ["add_parser", "add_config_options", "config_from", "load_config", "progress_bar",
@@ -113,12 +115,20 @@ def add_parser(sub) -> argparse.ArgumentParser:
         "provenance (version, input, config) and a table of the scans written, so a scan\n"
         "with no features is told from one that is missing. Exit status 2 on bad input,\n"
         "1 when the detector fails on a scan (see --skip-bad).")
-    p.add_argument("input", help="log file, or rosbag2 folder")
+    p.add_argument("input", nargs="+", help="log file, or rosbag2 folder; several logs "
+                   "write one output each into the folder -o names")
     p.add_argument("-o", "--output", help="output file (.csv, .jsonl, .parquet, .npz, .bag) "
                    "or ROS 2 bag folder; default: CSV on standard output")
     p.add_argument("--output-format", choices=BAG_FORMATS, metavar="{ros1,ros2,ros2-mcap}",
                    help="write a ROS bag of the input bag's scans and their features: ros1 "
                    "(the default for -o X.bag), ros2 (a bag folder, sqlite3) or ros2-mcap")
+    p.add_argument("--output-ext", choices=("csv", "jsonl", "parquet", "npz", "bag"),
+                   default="csv", help="with several logs: the format of each output "
+                   "(default csv; bag: a ROS 1 bag)")
+    p.add_argument("--dask", metavar="ADDRESS",
+                   help="run the logs as tasks on a Dask cluster: the address of a running "
+                   "scheduler (tcp://host:8786), or local[:N] for N worker processes here "
+                   "(needs lidarfeat[dask])")
     p.add_argument("--ros-distro", metavar="NAME",
                    help="message definitions for a bag that stores none (default: humble "
                    "for ROS 2, noetic for ROS 1)")
@@ -208,67 +218,115 @@ def run(args) -> int:
         config = config_from(args)
         if args.start < 0:
             raise ValueError(f"--start must be >= 0, got {args.start}")
-        bag_format = args.output_format
-        if bag_format is None and args.output and Path(args.output).suffix.lower() == ".bag":
-            bag_format = "ros1"
-        if args.output is not None and args.output != "-":
-            check_not_input(args.output, args.input)
-            cls = FeatureBagWriter if bag_format else writers.writer_for(args.output)
-            cls.check_available()  # a missing extra is said before the log is read
-            sidecar = cls.sidecar
-            folder = Path(args.output).resolve().parent
-            if not folder.is_dir():
-                raise ValueError(f"{args.output}: output folder {folder} does not exist")
-            if sidecar:
-                check_not_input(writers.sidecar_path(args.output), args.input)
-        elif bag_format is not None:
-            raise ValueError("--output-format needs -o: the bag's file or folder")
-        options = {"skip_bad": args.skip_bad}
-        for name in ("topic", "ros_distro"):
-            if getattr(args, name) is not None:
-                options[name] = getattr(args, name)
-        fmt = args.format or datasets.guess_format(args.input)
-        if fmt != "rosbag" and (len(options) > 1 or bag_format):
-            raise ValueError("--topic, --ros-distro and ROS bag output apply to ROS bag "
-                             "inputs only")
-        log = datasets.open(args.input, format=fmt, **options)
-        picked = _picked(log, args)
+        dask = fleet.parse_dask(args.dask)
+        jobs = _jobs(args)
     except (ValueError, ImportError, OSError) as exc:
         return _fail(exc)
-    provenance = {"input": str(Path(args.input).resolve()), "input_format": fmt,
-                  "config": dataclasses.asdict(config),
-                  "options": {"start": args.start, "max_scans": args.max_scans,
-                              "every": args.every, "topic": args.topic,
-                              "skip_bad": args.skip_bad}}
-    world = args.frame == "world"
-    failed = []
+    if len(jobs) == 1 and dask is None:
+        return _run_one(args, config, *jobs[0])
+    # Many logs (or Dask): one task per log, each writing its own output.
+    tasks = [(args, config, log, out, dask is not None) for log, out in jobs]
+    writers.PLANNED.update(out for _, out in jobs)
     start = time.perf_counter()
-    bar = progress_bar(len(picked) if picked is not None else None, desc="extract",
-                       quiet=args.quiet, unit="scan")
-    stop = None if args.max_scans is None else args.start + args.max_scans * args.every
-    scans = itertools.islice(enumerate(log), args.start, stop, args.every)
-    results = _extract_all(scans, config, args.workers)
+    with progress_bar(len(tasks), desc="logs", quiet=args.quiet, unit="log") as bar:
+        try:
+            results, failures = fleet.run_tasks(_log_task, tasks, dask=dask, bar=bar)
+        except (ValueError, ImportError, OSError) as exc:
+            return _fail(exc)
+    for _, (_, _, notes) in results if not args.quiet else ():
+        for line in notes:
+            print(f"lidarfeat: {line}", file=sys.stderr)
+    for (_, _, log, _, _), message in failures:
+        print(f"lidarfeat: error: {log}: {message}", file=sys.stderr)
+    if not args.quiet:
+        n_scans = sum(r[0] for _, r in results)
+        n_features = sum(r[1] for _, r in results)
+        print(f"lidarfeat: {len(results)} of {len(tasks)} logs, {n_scans} scans, {n_features} "
+              f"features -> {args.output} ({time.perf_counter() - start:.1f} s)",
+              file=sys.stderr)
+    return 1 if failures else 0
+
+
+def _bag_format(args, output) -> str | None:
+    if args.output_format is not None:
+        return args.output_format
+    return "ros1" if output and Path(output).suffix.lower() == ".bag" else None
+
+
+def _jobs(args) -> list:
+    """(input, output) per log; every output checked before anything runs."""
+    inputs = list(args.input)
+    if len(inputs) == 1 and not (args.output and Path(args.output).is_dir()
+                                 and _bag_format(args, args.output) not in ("ros2", "ros2-mcap")):
+        outputs = [args.output]
+    else:
+        if args.output is None or args.output == "-":
+            raise ValueError("several logs need -o FOLDER: each log's output is written "
+                             "there, named after the log")
+        folder = Path(args.output)
+        if not folder.is_dir():
+            raise ValueError(f"{args.output}: output folder does not exist")
+        suffix = "" if args.output_format in ("ros2", "ros2-mcap") else f".{args.output_ext}"
+        outputs = [str(folder / (fleet.output_name(log) + suffix)) for log in inputs]
+        repeated = {o for o in outputs if outputs.count(o) > 1}
+        if repeated:
+            raise ValueError(f"two logs would write {sorted(repeated)[0]}: give logs of "
+                             "different names")
+    for log, out in zip(inputs, outputs):
+        _check_output(args, log, out)
+    return list(zip(inputs, outputs))
+
+
+def _check_output(args, log, output) -> None:
+    bag_format = _bag_format(args, output)
+    if output is not None and output != "-":
+        check_not_input(output, log)
+        cls = FeatureBagWriter if bag_format else writers.writer_for(output)
+        cls.check_available()  # a missing extra is said before the log is read
+        folder = Path(output).resolve().parent
+        if not folder.is_dir():
+            raise ValueError(f"{output}: output folder {folder} does not exist")
+        if cls.sidecar:
+            check_not_input(writers.sidecar_path(output), log)
+    elif bag_format is not None:
+        raise ValueError("--output-format needs -o: the bag's file or folder")
+
+
+def _log_task(task) -> tuple[int, int, list]:
+    """One log of many, as a task (maybe on a Dask worker): scans and features written, and
+    the library's notes (what a loader inferred), for the caller to print."""
+    args, config, log, output, remote = task
+    notes = _Notes()
+    package = logging.getLogger("lidarfeat")
+    # The notes are the task's alone while it runs (a Dask worker logs its own way).
+    saved = package.handlers, package.propagate
+    package.handlers, package.propagate = [notes], False
     try:
-        # closing(): an error raised in the loop must stop the worker pool at
-        # once, not whenever the suspended generator happens to be collected.
-        with contextlib.closing(results), bar, writers.feature_output(
-                args.output, world=world, provenance=provenance, source=log,
-                bag_format=bag_format) as out:
-            for index, stamp, pose, feats, error in results:
-                bar.update()
-                if error is not None:
-                    if not args.skip_bad:
-                        raise ExtractError(f"scan {index}: extract failed: {error} (--skip-bad "
-                                           "skips the scans the detector fails on)")
-                    failed.append(f"scan {index}: extract failed: {error}")
-                    out.skip(index, f"extract failed: {error}")
-                    continue
-                if world and pose is None:
-                    raise ValueError(f"{args.input}: scan {index} has no reference pose; "
-                                     "--frame world needs a log with poses")
-                out.write(index, stamp, feats, pose)
-            out.provenance["skipped_records"] = {"count": log.n_bad,
-                                                 "first": [str(e) for e in log.bad]}
+        # On a Dask worker, the cluster runs the logs in parallel: one process each.
+        workers = 1 if remote else args.workers
+        out, _, _ = _extract_log(args, config, log, output, workers=workers, quiet=True)
+    finally:
+        package.handlers, package.propagate = saved
+    return out.n_scans, out.n_features, notes.lines
+
+
+class _Notes(logging.Handler):
+    """Keeps the library's warnings of one task as text."""
+
+    def __init__(self):
+        super().__init__(logging.WARNING)
+        self.lines: list[str] = []
+
+    def emit(self, record: logging.LogRecord) -> None:
+        self.lines.append(record.getMessage())
+
+
+def _run_one(args, config, log, output) -> int:
+    """One log, with its progress bar and report; the exit status."""
+    start = time.perf_counter()
+    try:
+        out, source, failed = _extract_log(args, config, log, output, workers=args.workers,
+                                           quiet=args.quiet)
     except BrokenPipeError:
         # The reader of standard output went away (e.g. ``| head``): stop quietly,
         # and keep Python from failing again when it flushes stdout at exit.
@@ -279,12 +337,64 @@ def run(args) -> int:
     except ExtractError as exc:
         print(f"lidarfeat: error: {exc}", file=sys.stderr)
         return 1
-    _report_skipped(log, failed)
+    _report_skipped(source, failed)
     if not args.quiet:
-        where = args.output if args.output not in (None, "-") else "standard output"
+        where = output if output not in (None, "-") else "standard output"
         print(f"lidarfeat: {out.n_scans} scans, {out.n_features} features -> {where} "
               f"({time.perf_counter() - start:.1f} s)", file=sys.stderr)
     return 0
+
+
+def _extract_log(args, config, path, output, *, workers: int, quiet: bool):
+    """Extract one log into `output`; the writer, the log and the scans that failed.
+
+    Raises ValueError (FormatError) for bad input, ExtractError for a scan
+    the detector fails on without ``--skip-bad``.
+    """
+    bag_format = _bag_format(args, output)
+    options = {"skip_bad": args.skip_bad}
+    for name in ("topic", "ros_distro"):
+        if getattr(args, name) is not None:
+            options[name] = getattr(args, name)
+    fmt = args.format or datasets.guess_format(path)
+    if fmt != "rosbag" and (len(options) > 1 or bag_format):
+        raise ValueError("--topic, --ros-distro and ROS bag output apply to ROS bag "
+                         "inputs only")
+    log = datasets.open(path, format=fmt, **options)
+    picked = _picked(log, args, path)
+    provenance = {"input": str(Path(path).resolve()), "input_format": fmt,
+                  "config": dataclasses.asdict(config),
+                  "options": {"start": args.start, "max_scans": args.max_scans,
+                              "every": args.every, "topic": args.topic,
+                              "skip_bad": args.skip_bad}}
+    world = args.frame == "world"
+    failed = []
+    bar = progress_bar(len(picked) if picked is not None else None, desc="extract",
+                       quiet=quiet, unit="scan")
+    stop = None if args.max_scans is None else args.start + args.max_scans * args.every
+    scans = itertools.islice(enumerate(log), args.start, stop, args.every)
+    results = _extract_all(scans, config, workers)
+    # closing(): an error raised in the loop must stop the worker pool at
+    # once, not whenever the suspended generator happens to be collected.
+    with contextlib.closing(results), bar, writers.feature_output(
+            output, world=world, provenance=provenance, source=log,
+            bag_format=bag_format) as out:
+        for index, stamp, pose, feats, error in results:
+            bar.update()
+            if error is not None:
+                if not args.skip_bad:
+                    raise ExtractError(f"scan {index}: extract failed: {error} (--skip-bad "
+                                       "skips the scans the detector fails on)")
+                failed.append(f"scan {index}: extract failed: {error}")
+                out.skip(index, f"extract failed: {error}")
+                continue
+            if world and pose is None:
+                raise ValueError(f"{path}: scan {index} has no reference pose; "
+                                 "--frame world needs a log with poses")
+            out.write(index, stamp, feats, pose)
+        out.provenance["skipped_records"] = {"count": log.n_bad,
+                                             "first": [str(e) for e in log.bad]}
+    return out, log, failed
 
 
 def _fail(exc) -> int:
@@ -292,14 +402,14 @@ def _fail(exc) -> int:
     return 2
 
 
-def _picked(log, args) -> range | None:
+def _picked(log, args, path) -> range | None:
     """The indices of the scans to use, where the log's length is known."""
     try:
         n = len(log)
     except TypeError:
         return None
     if args.start and args.start >= n:
-        raise ValueError(f"--start {args.start}: {args.input} has scans 0..{n - 1}")
+        raise ValueError(f"--start {args.start}: {path} has scans 0..{n - 1}")
     picked = range(args.start, n, args.every)
     return picked if args.max_scans is None else picked[:args.max_scans]
 

@@ -4,13 +4,16 @@ A signal can land anywhere: inside the import of numba, inside the
 compiler, inside a compiled kernel's call (where an exception raised by
 the handler comes out of numba as a ``SystemError``), or inside the worker
 pool's bookkeeping. Raising an exception there can leave that machinery
-half-done, so the handler raises nothing: it removes the temporary files
-of the outputs being written (:data:`lidarfeat.writers.PARTIAL`), stops
-the worker processes, prints one line and ends the process.
+half-done, so the handler raises nothing: it stops the worker processes
+(a pool's, a local Dask cluster's), removes the temporary files of the
+outputs being written (:data:`lidarfeat.writers.PARTIAL`, and those of
+:data:`lidarfeat.writers.PLANNED` that workers were writing), prints one
+line and ends the process.
 """
 
 from __future__ import annotations
 
+import logging
 import os
 import shutil
 import signal
@@ -28,8 +31,20 @@ _written_before = 0
 
 
 def _handler(signum, frame) -> None:
+    # Other threads (a Dask client's) would log the workers' end: say nothing more.
+    logging.disable(logging.CRITICAL)
+    # The workers first, so that none of them writes a file after the sweep.
+    multiprocessing = sys.modules.get("multiprocessing")
+    if multiprocessing is not None:
+        for child in multiprocessing.active_children():
+            child.kill()
+            child.join(timeout=5)
     writers = sys.modules.get("lidarfeat.writers")
-    for path in list(writers.PARTIAL) if writers else ():
+    partial = set(writers.PARTIAL) if writers else set()
+    for planned in list(writers.PLANNED) if writers else ():
+        for output in (planned, writers.sidecar_path(planned)):
+            partial.update(str(p) for p in writers.partial_files(output))
+    for path in partial:
         if os.path.isdir(path):
             shutil.rmtree(path, ignore_errors=True)
             continue
@@ -37,10 +52,6 @@ def _handler(signum, frame) -> None:
             os.unlink(path)
         except OSError:
             pass
-    multiprocessing = sys.modules.get("multiprocessing")
-    if multiprocessing is not None:
-        for child in multiprocessing.active_children():
-            child.kill()
     written = writers.WRITTEN[_written_before:] if writers else []
     message = (f"interrupted; wrote only {', '.join(written)}" if written
                else "interrupted; no output written")

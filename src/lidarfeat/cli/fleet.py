@@ -1,0 +1,149 @@
+"""Many logs, one task each: here, one after the other, or as tasks on a Dask cluster.
+
+A fleet of robots records thousands of logs; extracting or evaluating
+them is embarrassingly parallel over logs. :func:`run_tasks` runs a task
+function over a list of jobs, in this process, or on Dask
+(``dask.distributed``, the optional extra ``lidarfeat[dask]``): on a
+running scheduler (``--dask tcp://host:8786``, such as one started by
+dask-jobqueue on a SLURM cluster) or on a :class:`~distributed.LocalCluster`
+of this machine (``--dask local`` or ``local:N`` for N worker processes).
+Every task writes its own output atomically, so a failed task costs only
+its own log: the others' outputs are kept, and the failures are listed,
+each naming its log. Workers on other machines need lidarfeat installed
+and the logs and output folder at the same paths (a shared file system).
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from .._extras import require
+
+__all__ = ["output_name", "parse_dask", "run_tasks"]
+
+#: File name endings that name a log's format, not the log, in output names.
+_LOG_SUFFIXES = (".log.gz", ".clf.gz", ".carmen.gz", ".csv.gz", ".log", ".clf", ".carmen",
+                 ".bag", ".db3", ".mcap", ".npz", ".csv", ".mat")
+
+
+def output_name(log) -> str:
+    """The name a log's outputs take in an output folder: its file name without format endings.
+
+    Examples
+    --------
+    >>> output_name("/data/intel-corrected.log.gz"), output_name("run_2024/"), output_name("a.bag")
+    ('intel-corrected', 'run_2024', 'a')
+    """
+    name = Path(log).name
+    for suffix in _LOG_SUFFIXES:
+        if name.lower().endswith(suffix) and len(name) > len(suffix):
+            return name[:-len(suffix)]
+    return name
+
+
+def parse_dask(text: str | None):
+    """``--dask`` as ``(kind, value)``: ``("local", workers or None)`` or ``("address", text)``.
+
+    Examples
+    --------
+    >>> parse_dask("local"), parse_dask("local:3"), parse_dask("tcp://10.0.0.5:8786")
+    (('local', None), ('local', 3), ('address', 'tcp://10.0.0.5:8786'))
+    >>> parse_dask("local:zero")
+    Traceback (most recent call last):
+    ...
+    ValueError: --dask local:N needs a whole number of workers N >= 1, got 'zero'
+    """
+    if text is None:
+        return None
+    if text == "local":
+        return ("local", None)
+    if text.startswith("local:"):
+        n = text.split(":", 1)[1]
+        if not n.isdigit() or int(n) < 1:
+            raise ValueError(f"--dask local:N needs a whole number of workers N >= 1, got {n!r}")
+        return ("local", int(n))
+    return ("address", text)
+
+
+def run_tasks(task, jobs: list, *, dask=None, bar=None) -> tuple[list, list]:
+    """Run ``task(job)`` for every job; the results and the failures, in the jobs' order.
+
+    Parameters
+    ----------
+    task : callable
+        A module-level function (Dask sends it to its workers by reference).
+        It returns a result, or raises an exception whose message names
+        what failed.
+    jobs : list
+        One item per log, passed to `task` as it is.
+    dask : tuple, optional
+        :func:`parse_dask`'s value; None runs here, one job after the other.
+    bar : tqdm bar, optional
+        Advanced by one as each task ends.
+
+    Returns
+    -------
+    results : list of (job, result)
+    failures : list of (job, str)
+        The message of each failed task's exception.
+    """
+    done = {}
+    if dask is None:
+        for i, job in enumerate(jobs):
+            done[i] = _outcome(task, job)
+            if bar is not None:
+                bar.update()
+    else:
+        distributed = require("distributed", "dask", "running on a Dask cluster")
+        with _client(distributed, dask) as client:
+            futures = {client.submit(_outcome, task, job, pure=False): i
+                       for i, job in enumerate(jobs)}
+            for future in distributed.as_completed(futures):
+                done[futures[future]] = future.result()
+                if bar is not None:
+                    bar.update()
+    results = [(jobs[i], value) for i, (ok, value) in sorted(done.items()) if ok]
+    failures = [(jobs[i], value) for i, (ok, value) in sorted(done.items()) if not ok]
+    return results, failures
+
+
+def _outcome(task, job):
+    """(True, result) or (False, message): a task's failure travels back as text."""
+    try:
+        return True, task(job)
+    except Exception as exc:  # noqa: BLE001: each log's failure is reported, the rest go on
+        return False, str(exc) or type(exc).__name__
+
+
+class _client:
+    """A Dask client on the scheduler at an address, or on a LocalCluster made for the run."""
+
+    def __init__(self, distributed, dask):
+        self.distributed, (self.kind, self.value) = distributed, dask
+        self.cluster = None
+
+    def __enter__(self):
+        d = self.distributed
+        try:
+            if self.kind == "local":
+                # The worker processes' resource tracker cleans up after an
+                # interrupt and warns that it had to: its job, not news for
+                # the user. It takes this process's warning options.
+                sys.warnoptions.append("ignore::UserWarning:multiprocessing.resource_tracker")
+                # One thread per worker process: the detector's kernels are
+                # single-threaded, and a log is one task.
+                self.cluster = d.LocalCluster(n_workers=self.value, threads_per_worker=1,
+                                              processes=True, dashboard_address=None)
+                self.client = d.Client(self.cluster)
+            else:
+                self.client = d.Client(self.value, timeout="30s")
+        except (OSError, TimeoutError) as exc:
+            raise OSError(f"--dask {self.value or 'local'}: cannot reach the scheduler "
+                          f"({exc})") from None
+        return self.client
+
+    def __exit__(self, *exc):
+        self.client.close()
+        if self.cluster is not None:
+            self.cluster.close()

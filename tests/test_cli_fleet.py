@@ -1,0 +1,74 @@
+"""Many logs in one command: one output each, here or as tasks on a Dask cluster."""
+
+from __future__ import annotations
+
+import pytest
+
+from lidarfeat.cli import main
+from test_cli_extract import room_log
+
+
+@pytest.fixture
+def logs(tmp_path):
+    folder = tmp_path / "logs"
+    folder.mkdir()
+    return [room_log(folder / f"run{i}.log", n_scans=6 + i) for i in range(3)]
+
+
+def _outputs(folder):
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir())}
+
+
+def test_several_logs_write_one_output_each(tmp_path, logs, capsys):
+    out = tmp_path / "out"
+    out.mkdir()
+    assert main(["extract", *map(str, logs), "-o", str(out), "--output-ext", "jsonl"]) == 0
+    assert sorted(_outputs(out)) == sorted([f"run{i}.jsonl{m}" for i in range(3)
+                                            for m in ("", ".meta.json")])
+    assert "3 of 3 logs, 21 scans" in capsys.readouterr().err
+    # Each is the output of that log alone.
+    alone = tmp_path / "alone.jsonl"
+    assert main(["extract", str(logs[1]), "-o", str(alone), "-q"]) == 0
+    assert (out / "run1.jsonl").read_bytes() == alone.read_bytes()
+
+
+def test_several_logs_need_an_output_folder(tmp_path, logs, capsys):
+    assert main(["extract", *map(str, logs)]) == 2
+    assert "several logs need -o FOLDER" in capsys.readouterr().err
+    assert main(["extract", *map(str, logs), "-o", str(tmp_path / "nowhere")]) == 2
+    assert "output folder does not exist" in capsys.readouterr().err
+    twin = tmp_path / "other"
+    twin.mkdir()
+    (twin / "run0.log").write_text(logs[0].read_text())
+    assert main(["extract", str(logs[0]), str(twin / "run0.log"), "-o", str(tmp_path)]) == 2
+    assert "two logs would write" in capsys.readouterr().err
+
+
+def test_dask_local_cluster_gives_the_same_outputs(tmp_path, logs, capsys):
+    pytest.importorskip("distributed")
+    bad = logs[0].parent / "broken.log"
+    bad.write_text("FLASER 3 1.0 2.0\n")
+    here, there = tmp_path / "here", tmp_path / "there"
+    here.mkdir()
+    there.mkdir()
+    assert main(["extract", *map(str, logs), "-o", str(here), "-q"]) == 0
+    status = main(["extract", *map(str, logs), str(bad), "-o", str(there), "-q",
+                   "--dask", "local:2"])
+    err = capsys.readouterr().err
+    assert status == 1 and f"{bad}:" in err and err.count("error") == 1, err
+    assert _outputs(there) == _outputs(here)  # the others' results are kept, byte for byte
+
+
+def test_bad_dask_options(tmp_path, logs, capsys):
+    assert main(["extract", str(logs[0]), "-o", str(tmp_path / "f.csv"), "--dask",
+                 "local:0"]) == 2
+    assert "--dask local:N needs" in capsys.readouterr().err
+
+
+def test_each_log_note_is_said_once(tmp_path, logs, capsys):
+    out = tmp_path / "out"
+    out.mkdir()
+    assert main(["extract", *map(str, logs), "-o", str(out)]) == 0
+    err = capsys.readouterr().err
+    for log in logs:
+        assert err.count(f"lidarfeat: {log}: no maximum range stated") == 1, err
