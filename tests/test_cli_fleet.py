@@ -72,3 +72,25 @@ def test_each_log_note_is_said_once(tmp_path, logs, capsys):
     err = capsys.readouterr().err
     for log in logs:
         assert err.count(f"lidarfeat: {log}: no maximum range stated") == 1, err
+
+
+def test_evaluate_several_logs_on_a_local_cluster(tmp_path, logs, capsys):
+    pytest.importorskip("distributed")
+    import json
+
+    folder = tmp_path / "reports"
+    folder.mkdir()
+    args = ["evaluate", *map(str, logs), "--detectors", "line-corner", "--gaps", "1",
+            "--json", str(folder), "-q"]
+    assert main(args + ["--dask", "local:2"]) == 0
+    out = capsys.readouterr().out
+    assert all(f"{log}:\n" in out for log in logs)
+    reports = {p.name: json.loads(p.read_text()) for p in folder.iterdir()}
+    assert sorted(reports) == ["run0.json", "run1.json", "run2.json"]
+    assert reports["run2.json"]["scans"] == 8
+    alone = tmp_path / "alone.json"
+    assert main(["evaluate", str(logs[2]), "--detectors", "line-corner", "--gaps", "1",
+                 "--json", str(alone), "-q"]) == 0
+    want = json.loads(alone.read_text())
+    assert reports["run2.json"]["detectors"]["line-corner"]["repeatability"] == \
+        want["detectors"]["line-corner"]["repeatability"]

@@ -13,6 +13,7 @@ from ..evaluate import report
 from ..evaluate.repeatability import OCCLUSION_TOLERANCE
 from ..evaluate.run import EPSILONS, GAPS, POSE_SOURCES, evaluate_log, reference_poses
 from ..evaluate.stability import stability
+from . import fleet
 from .arguments import positive_floats, positive_int
 from .extract import add_config_options, check_not_input, config_from, progress_bar
 
@@ -43,7 +44,12 @@ def add_parser(sub) -> argparse.ArgumentParser:
         "time per scan. Prints a table (epsilon 0.3 m) that fits 100 columns; --json writes "
         "every figure. The log needs poses (reference poses or odometry). Exit status 2 on "
         "bad input, checked before the detectors run.")
-    p.add_argument("log", help="log file (CARMEN, Victoria Park, ROS bag, .npz, .csv)")
+    p.add_argument("log", nargs="+", help="log file (CARMEN, Victoria Park, ROS bag, .npz, "
+                   ".csv); with several, --json and --plot name folders, each log's files "
+                   "named after it")
+    p.add_argument("--dask", metavar="ADDRESS",
+                   help="evaluate the logs as tasks on a Dask cluster: a scheduler address "
+                   "(tcp://host:8786) or local[:N] (needs lidarfeat[dask])")
     p.add_argument("--detectors", default=",".join(BUILT_IN), metavar="LIST",
                    help="comma-separated: any of " + ", ".join(BUILT_IN) + ", or files of "
                    "external detections (default: all built in)")
@@ -83,10 +89,10 @@ def add_parser(sub) -> argparse.ArgumentParser:
 STABILITY_RADIUS = 0.05
 
 
-def _report_stability(result: dict, features: dict) -> None:
+def _stability_lines(result: dict, features: dict) -> str:
     """Per detector, how often its features recur under a static sensor (into `result` too)."""
-    print(f"\nstability (static sensor; a feature found again within "
-          f"{100 * STABILITY_RADIUS:.0f} cm):")
+    lines = [f"stability (static sensor; a feature found again within "
+             f"{100 * STABILITY_RADIUS:.0f} cm):"]
     for name, feats in features.items():
         sites = stability(feats, STABILITY_RADIUS)
         top = [{"x": float(x), "y": float(y), "kind": str(k), "stability": float(st),
@@ -99,8 +105,10 @@ def _report_stability(result: dict, features: dict) -> None:
             "sites_50": int(sum(sites.stability >= 0.5)), "most_stable": top}
         best = ", ".join(f"{100 * t['stability']:.0f} % ({100 * t['spread_m']:.1f} cm)"
                          for t in top[:3]) or "none"
-        print(f"  {name}: {len(sites)} sites, {sum(sites.stability >= 0.9)} found in 90 % of "
-              f"the scans or more, {sum(sites.stability >= 0.5)} in half; best: {best}")
+        lines.append(f"  {name}: {len(sites)} sites, {sum(sites.stability >= 0.9)} found in "
+                     f"90 % of the scans or more, {sum(sites.stability >= 0.5)} in half; "
+                     f"best: {best}")
+    return "\n".join(lines)
 
 
 def _int_list(text: str) -> tuple:
@@ -112,68 +120,120 @@ def _int_list(text: str) -> tuple:
 
 def run(args) -> int:
     """Run ``lidarfeat evaluate``; returns the exit status (2 on bad input)."""
-    say = (lambda *a: None) if args.quiet else (lambda *a: print(*a, file=sys.stderr))
     try:
         config = config_from(args)
         names = [n.strip() for n in args.detectors.split(",") if n.strip()]
         if not names:
             raise ValueError("--detectors is empty")
-        detectors = [make_detector(n, config) for n in names]
-        # Fail on a bad output path or format before the long run, not after it.
-        if args.json is not None:
-            if not Path(args.json).resolve().parent.is_dir():
-                raise ValueError(f"{args.json}: output folder does not exist")
-            check_not_input(args.json, args.log, *names)
-        if args.plot is not None:
-            check_not_input(args.plot, args.log, *names)
-            report.figure_format(args.plot)
-        if args.json is not None and args.plot is not None:
-            check_not_input(args.json, args.plot)
-        options = {k: getattr(args, k) for k in ("topic", "ros_distro")
-                   if getattr(args, k) is not None}
-        fmt = args.format or datasets.guess_format(args.log)
-        if options and fmt != "rosbag":
-            raise ValueError("--topic and --ros-distro apply to ROS bags only")
-        log = datasets.open(args.log, format=fmt, **options)
-        say(f"reading {args.log}")
-        scans = list(log)
-        log_scans = len(scans)
-        scans = scans[:args.max_scans]
-        if len(scans) < 2:
-            raise ValueError(f"{args.log}: needs at least 2 scans, has {len(scans)}")
-        if args.plot and args.map_scan is not None and not 0 <= args.map_scan < len(scans):
-            raise ValueError(f"--map-scan {args.map_scan}: the log has scans "
-                             f"0..{len(scans) - 1}")
-        try:  # before the detectors run, naming the log
-            reference_poses(scans, args.poses)
-        except ValueError as exc:
-            hint = ("; for a sensor that stood still, use --poses static"
-                    if fmt == "rosbag" and args.poses == "auto" else "")
-            raise ValueError(f"{args.log}: {exc}{hint}") from None
-        with _DetectorBars(len(detectors), args.quiet, say) as bars:
-            result, features = evaluate_log(
-                scans, detectors, log=_log_name(args.log), log_scans=log_scans,
-                pose_source=args.poses,
-                gaps=args.gaps, epsilons=args.epsilons, occlusion=not args.no_occlusion,
-                progress=bars)
-        print(report.format_table(result, compact=True))
-        if args.poses == "static":
-            _report_stability(result, features)
-        if args.json:
-            provenance = {"lidarfeat": __version__, "input": str(Path(args.log).resolve()),
-                          "config": dataclasses.asdict(config)}
-            report.write_json(args.json, {**provenance, **result})
-            say(f"wrote {args.json}")
-        if args.plot:
-            shown = (report.busiest_scan(features) if args.map_scan is None
-                     else args.map_scan)
-            report.plot_report(result, scans[shown], {n: f[shown] for n, f in features.items()},
-                               args.plot, title=f"scan {shown} (sensor frame)")
-            say(f"wrote {args.plot}")
-    except (ValueError, ImportError, OSError) as exc:  # FormatError is a ValueError
-        print(f"lidarfeat evaluate: error: {exc}", file=sys.stderr)
-        return 2
-    return 0
+        for name in names:  # a bad name or a missing extra, before any log is read
+            make_detector(name, config)
+        dask = fleet.parse_dask(args.dask)
+        jobs = _jobs(args, names)
+    except (ValueError, ImportError, OSError) as exc:
+        return _fail(exc)
+    if len(jobs) == 1 and dask is None:
+        try:
+            print(_evaluate_log(args, config, names, *jobs[0], quiet=args.quiet))
+        except (ValueError, ImportError, OSError) as exc:  # FormatError is a ValueError
+            return _fail(exc)
+        return 0
+    # Many logs (or Dask): one task per log, each writing its own report files.
+    tasks = [(args, config, names, *job) for job in jobs]
+    with progress_bar(len(tasks), desc="logs", quiet=args.quiet, unit="log") as bar:
+        try:
+            results, failures = fleet.run_tasks(_evaluate_task, tasks, dask=dask, bar=bar)
+        except (ValueError, ImportError, OSError) as exc:
+            return _fail(exc)
+    for task, text in results:
+        print(f"{task[3]}:\n{text}\n")
+    for task, message in failures:
+        print(f"lidarfeat evaluate: error: {task[3]}: {message}", file=sys.stderr)
+    return 1 if failures else 0
+
+
+def _fail(exc) -> int:
+    print(f"lidarfeat evaluate: error: {exc}", file=sys.stderr)
+    return 2
+
+
+def _jobs(args, names) -> list:
+    """(log, json, plot) per log; the output paths checked before anything runs."""
+    logs = list(args.log)
+    if len(logs) == 1:
+        jobs = [(logs[0], args.json, args.plot)]
+    else:
+        for option, path in (("--json", args.json), ("--plot", args.plot)):
+            if path is not None and not Path(path).is_dir():
+                raise ValueError(f"{option} {path}: with several logs, a folder that exists "
+                                 "(each log's file is named after it)")
+        jobs = [(log, None if args.json is None else
+                 str(Path(args.json) / f"{fleet.output_name(log)}.json"),
+                 None if args.plot is None else
+                 str(Path(args.plot) / f"{fleet.output_name(log)}.png")) for log in logs]
+    for log, json_path, plot in jobs:
+        if json_path is not None:
+            if not Path(json_path).resolve().parent.is_dir():
+                raise ValueError(f"{json_path}: output folder does not exist")
+            check_not_input(json_path, log, *names)
+        if plot is not None:
+            check_not_input(plot, log, *names)
+            report.figure_format(plot)
+        if json_path is not None and plot is not None:
+            check_not_input(json_path, plot)
+    return jobs
+
+
+def _evaluate_task(task) -> str:
+    """One log of many, as a task (maybe on a Dask worker): its table, as text."""
+    args, config, names, log, json_path, plot = task
+    return _evaluate_log(args, config, names, log, json_path, plot, quiet=True)
+
+
+def _evaluate_log(args, config, names, path, json_path, plot, *, quiet: bool) -> str:
+    """Evaluate the detectors on one log, write its JSON and figure; the table to print."""
+    say = (lambda *a: None) if quiet else (lambda *a: print(*a, file=sys.stderr))
+    detectors = [make_detector(n, config) for n in names]
+    options = {k: getattr(args, k) for k in ("topic", "ros_distro")
+               if getattr(args, k) is not None}
+    fmt = args.format or datasets.guess_format(path)
+    if options and fmt != "rosbag":
+        raise ValueError("--topic and --ros-distro apply to ROS bags only")
+    log = datasets.open(path, format=fmt, **options)
+    say(f"reading {path}")
+    scans = list(log)
+    log_scans = len(scans)
+    scans = scans[:args.max_scans]
+    if len(scans) < 2:
+        raise ValueError(f"{path}: needs at least 2 scans, has {len(scans)}")
+    if plot and args.map_scan is not None and not 0 <= args.map_scan < len(scans):
+        raise ValueError(f"--map-scan {args.map_scan}: the log has scans "
+                         f"0..{len(scans) - 1}")
+    try:  # before the detectors run, naming the log
+        reference_poses(scans, args.poses)
+    except ValueError as exc:
+        hint = ("; for a sensor that stood still, use --poses static"
+                if fmt == "rosbag" and args.poses == "auto" else "")
+        raise ValueError(f"{path}: {exc}{hint}") from None
+    with _DetectorBars(len(detectors), quiet, say) as bars:
+        result, features = evaluate_log(
+            scans, detectors, log=_log_name(path), log_scans=log_scans,
+            pose_source=args.poses,
+            gaps=args.gaps, epsilons=args.epsilons, occlusion=not args.no_occlusion,
+            progress=bars)
+    text = report.format_table(result, compact=True)
+    if args.poses == "static":
+        text += "\n" + _stability_lines(result, features)
+    if json_path:
+        provenance = {"lidarfeat": __version__, "input": str(Path(path).resolve()),
+                      "config": dataclasses.asdict(config)}
+        report.write_json(json_path, {**provenance, **result})
+        say(f"wrote {json_path}")
+    if plot:
+        shown = report.busiest_scan(features) if args.map_scan is None else args.map_scan
+        report.plot_report(result, scans[shown], {n: f[shown] for n, f in features.items()},
+                           plot, title=f"scan {shown} (sensor frame)")
+        say(f"wrote {plot}")
+    return text
 
 
 class _DetectorBars:
