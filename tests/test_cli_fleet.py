@@ -94,3 +94,10 @@ def test_evaluate_several_logs_on_a_local_cluster(tmp_path, logs, capsys):
     want = json.loads(alone.read_text())
     assert reports["run2.json"]["detectors"]["line-corner"]["repeatability"] == \
         want["detectors"]["line-corner"]["repeatability"]
+
+
+def test_quiet_means_quiet(tmp_path, logs, capsys):
+    assert main(["extract", str(logs[0]), "-o", str(tmp_path / "f.csv"), "-q"]) == 0
+    assert main(["view", str(logs[0]), "--scan", "1", "-o", str(tmp_path / "v.png"),
+                 "-q"]) == 0
+    assert capsys.readouterr().err == ""

@@ -68,11 +68,12 @@ def _main(argv) -> int:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # --help, --version, or a usage error (status 2)
         return int(exc.code or 0)
-    # While a command runs (unless --quiet), the library's notes are its lines on stderr.
-    notes = None if getattr(args, "quiet", False) else _NoteLines(logging.WARNING)
+    # While a command runs, the library's notes are its lines on stderr; with --quiet
+    # they go nowhere (not to logging's last-resort handler either).
+    quiet = getattr(args, "quiet", False)
+    notes = logging.NullHandler() if quiet else _NoteLines(logging.WARNING)
     package = logging.getLogger("lidarfeat")
-    if notes is not None:
-        package.addHandler(notes)
+    package.addHandler(notes)
     try:
         return int(args.run(args) or 0)
     except KeyboardInterrupt:  # raised by code, or where the signals are not ours
@@ -88,6 +89,5 @@ def _main(argv) -> int:
               "(set LIDARFEAT_DEBUG=1 for the traceback)", file=sys.stderr)
         return 1
     finally:
-        if notes is not None:
-            package.removeHandler(notes)
+        package.removeHandler(notes)
 
