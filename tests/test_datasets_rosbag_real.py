@@ -289,3 +289,10 @@ def test_evaluate_a_static_bag(data_dir, tmp_path, capsys):
     # The URG's walls wobble by about 3 cm: 4 sites recur in half of the first 60 scans,
     # and 0.77 of the features repeat in the next scan.
     assert figures["stability"]["sites_50"] >= 3 and figures["repeatability"]["1"]["0.3"] > 0.7
+
+
+def test_merge_fragments_off_on_the_command_line(tmp_path):
+    path = _fragmented_bag(tmp_path / "psen", n_sweeps=2)
+    assert main(["extract", str(path), "-q", "-o", str(tmp_path / "f.jsonl"),
+                 "--merge-fragments", "off"]) == 0
+    assert len((tmp_path / "f.jsonl").read_text().splitlines()) == 12

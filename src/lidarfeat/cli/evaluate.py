@@ -66,6 +66,9 @@ def add_parser(sub) -> argparse.ArgumentParser:
                    "odometry; static: a sensor that stands still (also reports how often "
                    "each feature recurs)")
     p.add_argument("--topic", help="LaserScan topic of a ROS bag (default: the only one)")
+    p.add_argument("--merge-fragments", choices=("auto", "off"),
+                   help="ROS bags: merge messages that split one sweep into one scan "
+                   "(default auto) or keep every message a scan (off)")
     p.add_argument("--ros-distro", metavar="NAME",
                    help="message definitions for a bag that stores none (default: humble "
                    "for ROS 2, noetic for ROS 1)")
@@ -193,11 +196,11 @@ def _evaluate_log(args, config, names, path, json_path, plot, *, quiet: bool) ->
     """Evaluate the detectors on one log, write its JSON and figure; the table to print."""
     say = (lambda *a: None) if quiet else (lambda *a: print(*a, file=sys.stderr))
     detectors = [make_detector(n, config) for n in names]
-    options = {k: getattr(args, k) for k in ("topic", "ros_distro")
+    options = {k: getattr(args, k) for k in ("topic", "ros_distro", "merge_fragments")
                if getattr(args, k) is not None}
     fmt = args.format or datasets.guess_format(path)
     if options and fmt != "rosbag":
-        raise ValueError("--topic and --ros-distro apply to ROS bags only")
+        raise ValueError("--topic, --ros-distro and --merge-fragments apply to ROS bags only")
     log = datasets.open(path, format=fmt, **options)
     say(f"reading {path}")
     scans = list(log)

@@ -129,6 +129,9 @@ def add_parser(sub) -> argparse.ArgumentParser:
                    help="run the logs as tasks on a Dask cluster: the address of a running "
                    "scheduler (tcp://host:8786), or local[:N] for N worker processes here "
                    "(needs lidarfeat[dask])")
+    p.add_argument("--merge-fragments", choices=("auto", "off"),
+                   help="ROS bags: merge messages that split one sweep into one scan "
+                   "(default auto) or keep every message a scan (off)")
     p.add_argument("--ros-distro", metavar="NAME",
                    help="message definitions for a bag that stores none (default: humble "
                    "for ROS 2, noetic for ROS 1)")
@@ -353,13 +356,13 @@ def _extract_log(args, config, path, output, *, workers: int, quiet: bool):
     """
     bag_format = _bag_format(args, output)
     options = {"skip_bad": args.skip_bad}
-    for name in ("topic", "ros_distro"):
+    for name in ("topic", "ros_distro", "merge_fragments"):
         if getattr(args, name) is not None:
             options[name] = getattr(args, name)
     fmt = args.format or datasets.guess_format(path)
     if fmt != "rosbag" and (len(options) > 1 or bag_format):
-        raise ValueError("--topic, --ros-distro and ROS bag output apply to ROS bag "
-                         "inputs only")
+        raise ValueError("--topic, --ros-distro, --merge-fragments and ROS bag output apply to "
+                         "ROS bag inputs only")
     log = datasets.open(path, format=fmt, **options)
     picked = _picked(log, args, path)
     provenance = {"input": str(Path(path).resolve()), "input_format": fmt,
