@@ -653,30 +653,22 @@ def feature_output(path=None, *, world: bool = False, provenance: dict | None = 
     ('room.log', [1, 0])
     """
     options = {"world": world, "provenance": provenance}
-    if bag_format is not None:
-        from .ros import FeatureBagWriter
-
-        FeatureBagWriter.check_available()
-        with atomic_path(path) as fresh:
-            writer = FeatureBagWriter(fresh, source=source, kind=bag_format, **options)
-            try:
-                yield writer
-            except BaseException:
-                writer.abort()
-                raise
-            writer.close()
-            with atomic_file(sidecar_path(path)) as meta:
-                meta.write((writer.metadata_json() + "\n").encode("utf-8"))
-        return
     if path is None or str(path) == "-":
         writer = CsvWriter(sys.stdout.buffer, **options)
         yield writer
         writer.close()
         sys.stdout.buffer.flush()
         return
-    cls = writer_for(path)
+    if bag_format is not None:
+        from .ros import FeatureBagWriter
+
+        # A bag writer makes its file or folder itself, at a fresh path.
+        cls, target = FeatureBagWriter, atomic_path(path)
+        options.update(source=source, kind=bag_format)
+    else:
+        cls, target = writer_for(path), atomic_file(path)
     cls.check_available()
-    with atomic_file(path) as f:
+    with target as f:
         writer = cls(f, **options)
         try:
             yield writer
