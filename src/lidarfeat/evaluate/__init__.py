@@ -6,6 +6,7 @@ One module per family of figures:
   poses, its chance level, and the re-detection error;
 - :mod:`.truth`: precision, recall, position error and NEES against the
   exact truth of simulated scans;
+- :mod:`.trajectory`: ATE, RPE and pose NEES of an estimated trajectory;
 - :mod:`.agreement`: how many of one detector's features another finds;
 - :mod:`.run`: runs and times detectors over a log and gathers the figures;
 - :mod:`.report`: the JSON file, the terminal table and the plots.
@@ -25,9 +26,10 @@ from .repeatability import (Repeatability, chance, predicted_visible, random_poi
                             relative_pose, repeatability)
 from .run import (evaluate_detector, evaluate_features, evaluate_log, reference_poses,
                   run_detector)
+from .trajectory import align, apply_transform, ate, pose_nees, rpe
 from .truth import demo_scenes, evaluate_truth, truth_scores
 
-__all__ = ["Repeatability", "agreement", "chance", "demo_scenes", "evaluate_detector",
-           "evaluate_features", "evaluate_log", "evaluate_truth", "predicted_visible",
-           "random_points", "reference_poses", "relative_pose", "repeatability",
+__all__ = ["Repeatability", "agreement", "align", "apply_transform", "ate", "chance", "demo_scenes", "evaluate_detector",
+           "evaluate_features", "evaluate_log", "evaluate_truth", "pose_nees", "predicted_visible",
+           "random_points", "reference_poses", "relative_pose", "repeatability", "rpe",
            "run_detector", "truth_scores"]
