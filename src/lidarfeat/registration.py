@@ -54,7 +54,7 @@ import numpy as np
 
 from .features import Features
 
-__all__ = ["Registration", "RegistrationConfig", "register"]
+__all__ = ["Registration", "RegistrationConfig", "mahalanobis2", "register"]
 
 #: Chi-square quantiles at 99 % for 2 and 3 degrees of freedom.
 CHI2_2 = 9.21
@@ -227,25 +227,41 @@ def _candidates(src: _Set, tgt: _Set, config, prior, prior_cov):
                 config.descriptor_tolerance
         ok &= close.any(axis=(2, 3))
     else:
-        ok &= _gate(src, tgt, prior, prior_cov, config.gate_chi2)
+        ok &= mahalanobis2(src.xy, src.cov, tgt.xy, tgt.cov, prior,
+                           prior_cov) < config.gate_chi2
     return np.nonzero(ok)
 
 
-def _gate(src: _Set, tgt: _Set, pose, pose_cov, chi2) -> np.ndarray:
-    """Mahalanobis gate of every (source, target) pair under `pose` with covariance `pose_cov`."""
+def mahalanobis2(source_xy, source_cov, target_xy, target_cov, pose, pose_cov) -> np.ndarray:
+    """Squared Mahalanobis distance of every (source, target) pair, shape (N, M).
+
+    The source points are moved by `pose` into the target frame; the
+    innovation covariance sums the rotated source covariance, the target
+    covariance and the pose covariance through the Jacobian of
+    ``R p + t`` with respect to ``(x, y, theta)``.
+
+    Examples
+    --------
+    >>> d2 = mahalanobis2([[1.0, 0.0]], [np.eye(2) * 0.01], [[1.0, 0.2]], [np.eye(2) * 0.01],
+    ...                   [0.0, 0.0, 0.0], np.zeros((3, 3)))
+    >>> round(float(d2[0, 0]), 6)
+    2.0
+    """
+    sxy = np.asarray(source_xy, dtype=np.float64).reshape(-1, 2)
+    scov = np.asarray(source_cov, dtype=np.float64).reshape(-1, 2, 2)
+    txy = np.asarray(target_xy, dtype=np.float64).reshape(-1, 2)
+    tcov = np.asarray(target_cov, dtype=np.float64).reshape(-1, 2, 2)
+    pose = np.asarray(pose, dtype=np.float64)
     rot = _rot(pose[2])
-    pred = _apply(pose, src.xy)
-    # Jacobian of R p + t with respect to (x, y, theta): [I, R' p], R' p = (-y, x) of R p.
-    rp = src.xy @ rot.T
-    jac = np.zeros((len(src.xy), 2, 3))
+    rp = sxy @ rot.T
+    jac = np.zeros((len(sxy), 2, 3))
     jac[:, 0, 0] = jac[:, 1, 1] = 1.0
     jac[:, 0, 2], jac[:, 1, 2] = -rp[:, 1], rp[:, 0]
-    s_src = rot @ src.cov @ rot.T + jac @ pose_cov @ jac.transpose(0, 2, 1)
-    s = s_src[:, None] + tgt.cov[None]
-    e = tgt.xy[None] - pred[:, None]
-    inv = np.linalg.inv(s)
-    d2 = np.einsum("nmi,nmij,nmj->nm", e, inv, e)
-    return d2 < chi2
+    s_src = rot @ scov @ rot.T + jac @ np.asarray(pose_cov, dtype=np.float64) @ \
+        jac.transpose(0, 2, 1)
+    e = txy[None] - (rp + pose[:2])[:, None]
+    inv = np.linalg.inv(s_src[:, None] + tcov[None])
+    return np.einsum("nmi,nmij,nmj->nm", e, inv, e)
 
 
 def _hypotheses(src: _Set, tgt: _Set, ci, cj, config, rng):
@@ -299,10 +315,7 @@ def _support(src: _Set, tgt: _Set, poses, radius):
 
 def _associate(src: _Set, tgt: _Set, pose, chi2) -> np.ndarray:
     """Mutual Mahalanobis-nearest pairs within the gate at `pose` (no pose uncertainty)."""
-    rot = _rot(pose[2])
-    e = tgt.xy[None] - _apply(pose, src.xy)[:, None]
-    s = (rot @ src.cov @ rot.T)[:, None] + tgt.cov[None]
-    d2 = np.einsum("nmi,nmij,nmj->nm", e, np.linalg.inv(s), e)
+    d2 = mahalanobis2(src.xy, src.cov, tgt.xy, tgt.cov, pose, np.zeros((3, 3)))
     d2 = np.where(src.kind[:, None] == tgt.kind[None, :], d2, np.inf)
     if not d2.size:
         return np.empty((0, 2), dtype=np.int64)

@@ -1,0 +1,235 @@
+"""Data association: which landmark of the map, if any, each feature of a keyframe is.
+
+In order, for the features of one keyframe and the landmarks near its
+predicted pose:
+
+1. *Alignment to the local map.* The features are registered
+   (:func:`lidarfeat.registration.register`) against the landmarks, with the
+   predicted pose and its covariance as the prior: pairs gated by Mahalanobis
+   distance, made jointly compatible by two-point consensus, the pose refined
+   by Gauss-Newton. Its pairs are the associations, and its pose (far more
+   precise than the prediction) gates the rest.
+2. *Constellation match.* If that fails, the drift may exceed the gate (a
+   loop closure after a long excursion): the features are registered against
+   the same landmarks again, the prior's covariance now the pose's whole
+   uncertainty (``drift_cov``, its marginal) widened to three sigma.
+3. *Individual gating.* Features still unpaired pair with a landmark of
+   their kind inside the chi-square gate (landmark marginal + feature
+   covariance + pose covariance) only when the pair is unique both ways: no
+   other landmark in the feature's gate, no other feature in the landmark's.
+4. *New landmarks.* An unpaired feature may start a landmark only when no
+   landmark of its kind lies inside its gate or within
+   :attr:`~AssociationConfig.clearance`: a feature that could be an existing
+   landmark is left out rather than duplicated.
+
+Examples
+--------
+>>> import numpy as np
+>>> lm = np.array([[2.0, 0.0], [3.0, 2.0], [0.5, 3.0], [4.0, -2.0]])
+>>> cov = np.tile(np.eye(2) * 1e-4, (4, 1, 1))
+>>> kinds = np.array(["corner"] * 4)
+>>> pose = np.array([0.2, 0.1, 0.05])
+>>> c, s = np.cos(pose[2]), np.sin(pose[2])
+>>> feats = (np.vstack((lm, [[1.0, 5.0]])) - pose[:2]) @ np.array([[c, -s], [s, c]])
+>>> a = associate(feats, np.tile(np.eye(2) * 1e-4, (5, 1, 1)), np.array(["corner"] * 5),
+...               lm, cov, kinds, pose + [0.1, 0.0, 0.0], np.diag([0.2, 0.2, 0.05]) ** 2)
+>>> a.pairs.tolist(), a.new.tolist(), bool(a.aligned)
+([[0, 0], [1, 1], [2, 2], [3, 3]], [4], True)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from ..features import Features
+from ..registration import CHI2_2, RegistrationConfig, mahalanobis2, register
+from .odometry import compose
+
+__all__ = ["Association", "AssociationConfig", "associate", "close_loop"]
+
+
+@dataclass(frozen=True)
+class AssociationConfig:
+    """Parameters of :func:`associate`.
+
+    Parameters
+    ----------
+    gate_chi2 : float, default 9.21
+        Chi-square gate of a feature-landmark pair (2 degrees of freedom, 99 %).
+    clearance : float, default 0.5
+        No new landmark within this distance (metres) of one of its kind.
+    align : bool, default True
+        Register the keyframe to the local map before association (step 1).
+    align_min_pairs : int, default 2
+        Pairs an alignment needs: two fix a planar pose, and the prior's
+        gate guards them; the constellation match keeps the registration's
+        own minimum.
+    relocalise : bool, default True
+        Try a constellation match when the alignment fails (step 2).
+    registration : RegistrationConfig
+        Parameters of both registrations.
+    """
+
+    gate_chi2: float = CHI2_2
+    clearance: float = 0.5
+    align: bool = True
+    align_min_pairs: int = 2
+    relocalise: bool = True
+    registration: RegistrationConfig = field(default_factory=RegistrationConfig)
+
+
+@dataclass(frozen=True)
+class Association:
+    """The result of :func:`associate`.
+
+    Attributes
+    ----------
+    pairs : ndarray of int, shape (K, 2)
+        ``(feature, landmark)`` indices.
+    new : ndarray of int
+        Features that may start new landmarks.
+    pose, pose_cov : ndarray
+        The pose used for gating (aligned, or the prediction) and its covariance.
+    aligned : bool
+        Step 1 succeeded.
+    relocalised : bool
+        Step 2 succeeded.
+    """
+
+    pairs: np.ndarray
+    new: np.ndarray
+    pose: np.ndarray
+    pose_cov: np.ndarray
+    aligned: bool
+    relocalised: bool
+
+
+def _unique_pairs(d2: np.ndarray, gate: float) -> np.ndarray:
+    """Pairs (i, j) that are each other's only candidate within the gate."""
+    inside = d2 < gate
+    i, j = np.nonzero(inside & (inside.sum(axis=1, keepdims=True) == 1)
+                      & (inside.sum(axis=0, keepdims=True) == 1))
+    return np.column_stack((i, j)).astype(np.int64)
+
+
+def associate(feature_xy, feature_cov, feature_kind, landmark_xy, landmark_cov, landmark_kind,
+              pose, pose_cov, config: AssociationConfig | None = None,
+              drift_cov=None) -> Association:
+    """Associate the features of one keyframe with landmarks.
+
+    Parameters
+    ----------
+    feature_xy : ndarray, shape (N, 2)
+        Features in the robot frame, metres.
+    feature_cov : ndarray, shape (N, 2, 2)
+        Their covariances, robot frame, m^2 (finite).
+    feature_kind, landmark_kind : ndarray of str
+        Kinds; only equal kinds pair.
+    landmark_xy : ndarray, shape (M, 2)
+        Landmarks in the world frame.
+    landmark_cov : ndarray, shape (M, 2, 2)
+        Their marginal covariances.
+    pose, pose_cov : ndarray, shape (3,) and (3, 3)
+        Predicted pose of the robot and its covariance relative to the
+        local map (what the gates use).
+    config : AssociationConfig, optional
+    drift_cov : ndarray, shape (3, 3), optional
+        Covariance of the pose relative to the whole map (its marginal):
+        bounds a constellation match. Default `pose_cov`.
+
+    Returns
+    -------
+    Association
+    """
+    config = config or AssociationConfig()
+    fxy = np.asarray(feature_xy, dtype=np.float64).reshape(-1, 2)
+    fcov = np.asarray(feature_cov, dtype=np.float64).reshape(-1, 2, 2)
+    fkind = np.asarray(feature_kind).astype(str)
+    lxy = np.asarray(landmark_xy, dtype=np.float64).reshape(-1, 2)
+    lcov = np.asarray(landmark_cov, dtype=np.float64).reshape(-1, 2, 2)
+    lkind = np.asarray(landmark_kind).astype(str)
+    pose = np.asarray(pose, dtype=np.float64)
+    pose_cov = np.asarray(pose_cov, dtype=np.float64)
+    n, m = len(fxy), len(lxy)
+    empty = np.empty((0, 2), dtype=np.int64)
+    if not n or not m:
+        return Association(empty, np.arange(n), pose, pose_cov, False, False)
+
+    pairs, aligned, relocalised = empty, False, False
+    if config.align:
+        source = Features.from_xy(fxy, cov=fcov, kind=fkind)
+        target = Features.from_xy(lxy, cov=lcov, kind=lkind)
+        r = register(source, target, prior=pose, prior_cov=pose_cov,
+                     config=replace(config.registration, min_pairs=config.align_min_pairs))
+        if not r.success and config.relocalise:
+            # Three sigma of the whole drift: beyond the local gate, not beyond reason.
+            drift = pose_cov if drift_cov is None else drift_cov
+            g = register(source, target, prior=pose, prior_cov=9.0 * drift,
+                         config=config.registration)
+            if g.success:
+                r, relocalised = g, True
+        if r.success:
+            pairs, aligned = r.pairs, True
+            pose, pose_cov = r.pose, r.cov
+
+    same = fkind[:, None] == lkind[None, :]
+    d2 = np.where(same, mahalanobis2(fxy, fcov, lxy, lcov, pose, pose_cov), np.inf)
+    free_f = np.setdiff1d(np.arange(n), pairs[:, 0])
+    free_l = np.setdiff1d(np.arange(m), pairs[:, 1])
+    extra = _unique_pairs(d2[np.ix_(free_f, free_l)], config.gate_chi2)
+    pairs = np.concatenate((pairs, np.column_stack((free_f[extra[:, 0]],
+                                                    free_l[extra[:, 1]])))).astype(np.int64)
+    unpaired = np.setdiff1d(np.arange(n), pairs[:, 0])
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    world = fxy[unpaired] @ np.array([[c, -s], [s, c]]).T + pose[:2]
+    dist = np.linalg.norm(world[:, None] - lxy[None], axis=2)
+    blocked = ((d2[unpaired] < config.gate_chi2) | (dist < config.clearance)) & same[unpaired]
+    new = unpaired[~blocked.any(axis=1)]
+    return Association(pairs[np.argsort(pairs[:, 0])], new, pose, pose_cov, aligned, relocalised)
+
+
+def close_loop(recent_xy, recent_cov, recent_kind, old_xy, old_cov, old_kind, pose, drift_cov,
+               config: RegistrationConfig | None = None):
+    """The robot pose that lays recently mapped landmarks onto old ones, or None.
+
+    Both sets (world frame; the recent one as drifted) are moved into the
+    frame of the robot at `pose` and registered with the identity as the
+    prior and ``9 drift_cov`` (three sigma of the pose's marginal, its own
+    frame) as its covariance: a search as wide as the drift can be, and
+    no wider, so that repeated structure elsewhere cannot answer.
+
+    Returns
+    -------
+    Registration or None
+        ``pose`` is the corrected robot pose (world frame), ``cov`` the
+        covariance of the correction in the robot frame.
+
+    Examples
+    --------
+    >>> old = np.array([[0.0, 0.0], [4.0, 1.0], [2.0, 5.0], [6.5, 3.0], [1.0, 8.0]])
+    >>> cov = np.tile(np.eye(2) * 1e-4, (5, 1, 1))
+    >>> kind = np.array(["corner"] * 5)
+    >>> fix = close_loop(old + [0.8, -0.5], cov, kind, old, cov, kind, [3.8, 2.5, 0.0],
+    ...                  np.eye(3) * 0.25)
+    >>> (np.round(fix.pose, 6) + 0.0).tolist()
+    [3.0, 3.0, 0.0]
+    """
+    if len(recent_xy) < 3 or len(old_xy) < 3:
+        return None
+    pose = np.asarray(pose, dtype=np.float64)
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    rot = np.array([[c, -s], [s, c]])
+
+    def local(xy, cov, kind):
+        xy = (np.asarray(xy, dtype=np.float64) - pose[:2]) @ rot
+        return Features.from_xy(xy, cov=rot.T @ np.asarray(cov, dtype=np.float64) @ rot,
+                                kind=kind)
+
+    r = register(local(recent_xy, recent_cov, recent_kind), local(old_xy, old_cov, old_kind),
+                 prior=np.zeros(3), prior_cov=9.0 * np.asarray(drift_cov, dtype=np.float64),
+                 config=config)
+    if not r.success:
+        return None
+    return replace(r, pose=compose(pose, r.pose))

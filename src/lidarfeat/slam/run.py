@@ -1,0 +1,489 @@
+"""Landmark SLAM over a log: keyframes, odometry, association, iSAM2, in that order.
+
+A scan becomes a *keyframe* when the robot has moved at least
+:attr:`SlamConfig.keyframe_distance` or turned at least
+:attr:`SlamConfig.keyframe_angle` since the last one (by the odometry).
+Each keyframe adds a ``Pose2`` with an odometry factor, its features are
+associated with the map (:mod:`.association`), and iSAM2 takes one update.
+
+Gating uses uncertainties *relative to the local map*, not the marginals,
+which hold the drift of the whole run and, without their correlations,
+would open the gates metres wide after a few dozen keyframes: the pose's
+covariance is the odometry accumulated since the last keyframe aligned to
+the map (reset to that alignment's covariance), and a landmark's is that of
+the mean of its observations (each feature covariance in the world frame).
+The marginal of the pose only bounds a constellation match.
+
+A new feature starts a *tentative* landmark, kept outside the graph; when
+it has been seen :attr:`SlamConfig.confirm_observations` times (counting
+the first) it is confirmed: a ``Point2`` enters the graph with all its
+observations. A tentative landmark not seen again within
+:attr:`SlamConfig.tentative_keyframes` keyframes is dropped, so that
+clutter and one-off detections never reach the graph.
+
+Landmarks last seen more than :attr:`SlamConfig.loop_keyframes` keyframes
+before are *old*. When the robot comes back among old landmarks, the drift
+of the map made since may exceed every gate, and the recent landmarks
+(a constellation of a few keyframes, far more distinctive than one scan)
+are registered against the old ones within three sigma of the drift
+(:func:`.association.close_loop`); a match puts the keyframe back on the
+old map and associates it with the old landmarks only.
+An association with an old landmark is a *loop closure* (a keyframe counts
+once). After each update, two confirmed landmarks of one kind whose
+estimates lie within :attr:`SlamConfig.merge_distance` and were never seen
+in the same keyframe are merged (:meth:`.graph.Graph.merge`).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..evaluate.repeatability import relative_pose
+from ..features import Features
+from ..registration import RegistrationConfig, register
+from .association import AssociationConfig, associate, close_loop
+from .graph import PRIOR_SIGMAS, Graph
+from .odometry import OdometryModel, compose, log_odometry, noisy_reference, parse_source
+
+__all__ = ["SlamConfig", "SlamResult", "run"]
+
+
+@dataclass(frozen=True)
+class SlamConfig:
+    """Parameters of :func:`run`, metres and radians.
+
+    Parameters
+    ----------
+    keyframe_distance : float, default 0.3
+        A scan is a keyframe after the robot moved this far since the last one...
+    keyframe_angle : float, default 0.26 (15 degrees)
+        ... or turned this much.
+    confirm_observations : int, default 2
+        Observations that confirm a landmark (the first one included).
+    tentative_keyframes : int, default 5
+        A tentative landmark not seen again within this many keyframes is dropped.
+    loop_keyframes : int, default 30
+        Landmarks unseen for more keyframes are old (loop closures).
+    recent_keyframes : int, default 10
+        Landmarks seen within this many keyframes form the constellation
+        matched against the old ones.
+    merge_distance : float, default 0.15
+        Confirmed landmarks of one kind closer than this (metres) merge.
+    factor : {"point", "bearing-range"}, default "point"
+        Observation factor (:mod:`.graph`).
+    robust : {"huber", "cauchy", "none"}, default "huber"
+        Robust kernel of the observation factors.
+    robust_k : float, default 2.5
+        Its threshold in standard deviations.
+    isotropic_sigma : float or None, default None
+        Replace every feature covariance by ``sigma^2 I`` (metres): the test
+        of whether the detector's covariances matter.
+    default_sigma : float, default 0.05
+        Position sigma (metres) of features without a covariance (external keypoints).
+    min_sigma : float, default 0.01
+        Floor on a feature's position sigma, metres.
+    max_range : float, default 20.0
+        Features farther from the sensor (metres) are not used.
+    odometry_model : OdometryModel
+        Noise of the odometry: the covariance of every odometry factor, and
+        the corruption of the ``noisy-reference`` source.
+    association : AssociationConfig
+    features_odometry_sigma : tuple, default (0.3, 0.3, 0.2)
+        Sigmas (m, m, rad) of a ``features`` odometry step whose registration
+        failed (the previous step is repeated).
+
+    Examples
+    --------
+    >>> SlamConfig(isotropic_sigma=0.03).isotropic_sigma
+    0.03
+    """
+
+    keyframe_distance: float = 0.3
+    keyframe_angle: float = math.radians(15.0)
+    confirm_observations: int = 2
+    tentative_keyframes: int = 5
+    loop_keyframes: int = 30
+    recent_keyframes: int = 10
+    merge_distance: float = 0.15
+    factor: str = "point"
+    robust: str = "huber"
+    robust_k: float = 2.5
+    isotropic_sigma: float | None = None
+    default_sigma: float = 0.05
+    min_sigma: float = 0.01
+    max_range: float = 20.0
+    odometry_model: OdometryModel = field(default_factory=OdometryModel)
+    association: AssociationConfig = field(default_factory=AssociationConfig)
+    features_odometry_sigma: tuple = (0.3, 0.3, 0.2)
+
+
+@dataclass
+class SlamResult:
+    """What :func:`run` estimated.
+
+    Attributes
+    ----------
+    stamps : ndarray, shape (K,)
+        Time of each keyframe (seconds; the scan index where the log has no stamps).
+    keyframes : ndarray of int, shape (K,)
+        Index in the log of each keyframe's scan.
+    poses : ndarray, shape (K, 3)
+        Estimated keyframe poses ``(x, y, theta)``.
+    pose_cov : ndarray, shape (K, 3, 3)
+        Their marginal covariances (each pose's own frame, GTSAM's convention).
+    reference : ndarray, shape (K, 3), or None
+        The log's reference poses of the keyframes, where it has them.
+    odometry : ndarray, shape (K, 3)
+        The keyframe poses by odometry alone (dead reckoning from the start pose).
+    landmarks : ndarray, shape (M, 2)
+        Confirmed landmarks, world frame.
+    landmark_cov : ndarray, shape (M, 2, 2)
+    landmark_kind : ndarray of str, shape (M,)
+    observations : ndarray of int, shape (O, 3)
+        ``(scan, feature, landmark)``: feature index within its scan's features.
+    observation_xy : ndarray, shape (O, 2)
+        The observed feature positions, robot frame.
+    loop_closures : int
+        Keyframes that re-associated with landmarks unseen for a long time.
+    relocalisations : int
+        Keyframes placed by a constellation match beyond the odometry gate.
+    seconds : float
+        Wall time of the run.
+    odometry_source : str
+    """
+
+    stamps: np.ndarray
+    keyframes: np.ndarray
+    poses: np.ndarray
+    pose_cov: np.ndarray
+    reference: np.ndarray | None
+    odometry: np.ndarray
+    landmarks: np.ndarray
+    landmark_cov: np.ndarray
+    landmark_kind: np.ndarray
+    observations: np.ndarray
+    observation_xy: np.ndarray
+    loop_closures: int
+    relocalisations: int
+    seconds: float
+    odometry_source: str
+
+    def to_tum(self, path) -> None:
+        """Write the keyframe trajectory as a TUM file (:mod:`lidarfeat.tum`)."""
+        from ..tum import write_tum
+
+        write_tum(path, self.stamps, self.poses)
+
+    def landmarks_to_csv(self, path) -> None:
+        """Write the landmarks as CSV: ``landmark,x,y,kind,cov_xx,cov_xy,cov_yy,observations``."""
+        from ..writers import atomic_file
+
+        counts = np.bincount(self.observations[:, 2], minlength=len(self.landmarks))
+        lines = ["landmark,x,y,kind,cov_xx,cov_xy,cov_yy,observations"]
+        for j, (xy, c, k) in enumerate(zip(self.landmarks, self.landmark_cov,
+                                           self.landmark_kind)):
+            lines.append(f"{j},{xy[0]!r},{xy[1]!r},{k},{c[0, 0]!r},{c[0, 1]!r},{c[1, 1]!r},"
+                         f"{counts[j]}")
+        with atomic_file(path) as f:
+            f.write(("\n".join(lines) + "\n").encode("utf-8"))
+
+
+@dataclass
+class _Landmark:
+    xy: np.ndarray                 # world position (estimate, or first sighting while tentative)
+    info: np.ndarray               # summed information of the observations, world frame
+    kind: str
+    seen: list                     # (keyframe, scan, feature, xy, cov) of every observation
+    last: int                      # keyframe of the last observation
+    id: int = -1                   # graph index once confirmed
+
+    @property
+    def cov(self) -> np.ndarray:
+        return np.linalg.inv(self.info)
+
+
+def _clean(features: Features, config: SlamConfig) -> Features:
+    """Covariances usable by the back-end: isotropic if asked, default where missing, floored."""
+    cov = features.cov.copy()
+    if config.isotropic_sigma is not None:
+        cov[:] = config.isotropic_sigma ** 2 * np.eye(2)
+    bad = ~np.all(np.isfinite(cov.reshape(-1, 4)), axis=1)
+    cov[bad] = config.default_sigma ** 2 * np.eye(2)
+    cov = cov + config.min_sigma ** 2 * np.eye(2)
+    keep = np.hypot(features.xy[:, 0], features.xy[:, 1]) <= config.max_range
+    f = Features(features.xy, features.scale, features.strength, cov, features.kind)
+    return f[keep], np.flatnonzero(keep)
+
+
+def _rotation(theta: float) -> np.ndarray:
+    c, s = math.cos(theta), math.sin(theta)
+    return np.array([[c, -s], [s, c]])
+
+
+def _propagate(pose_cov, step, step_cov):
+    """Covariance of ``pose (+) step`` in the new pose's frame (GTSAM's convention)."""
+    # The adjoint of the inverse step carries a perturbation of the old pose into the new frame.
+    rt = _rotation(step[2]).T
+    adj = np.zeros((3, 3))
+    adj[:2, :2] = rt
+    adj[:2, 2] = rt @ np.array([step[1], -step[0]])
+    adj[2, 2] = 1.0
+    return adj @ pose_cov @ adj.T + step_cov
+
+
+def _world_cov(pose, pose_cov, xy, cov):
+    """World covariance of a robot-frame point seen from an uncertain pose."""
+    rot = _rotation(pose[2])
+    jac = np.hstack((rot, rot @ np.array([[-xy[1]], [xy[0]]])))
+    return rot @ cov @ rot.T + jac @ pose_cov @ jac.T
+
+
+def _arrays(landmarks):
+    """Positions, covariances and kinds of `landmarks` as arrays."""
+    return (np.array([lm.xy for lm in landmarks]).reshape(-1, 2),
+            np.array([lm.cov for lm in landmarks]).reshape(-1, 2, 2),
+            np.array([lm.kind for lm in landmarks], dtype=str))
+
+
+def _duplicates(landmarks, distance):
+    """Pairs (older, younger) of confirmed landmarks of one kind that are one landmark twice."""
+    conf = [lm for lm in landmarks if lm.id >= 0]
+    if len(conf) < 2:
+        return []
+    xy = np.array([lm.xy for lm in conf])
+    kind = np.array([lm.kind for lm in conf])
+    close = np.linalg.norm(xy[:, None] - xy[None], axis=2) < distance
+    close &= kind[:, None] == kind[None]
+    out, gone = [], set()
+    for a_i, b_i in zip(*np.nonzero(np.triu(close, 1))):
+        a, b = conf[a_i], conf[b_i]
+        # Seen together in one keyframe: two landmarks, however close.
+        if id(a) in gone or id(b) in gone or {o[0] for o in a.seen} & {o[0] for o in b.seen}:
+            continue
+        keep, lose = (a, b) if a.id < b.id else (b, a)
+        out.append((keep, lose))
+        gone.add(id(lose))
+    return out
+
+
+def _to_world(pose, xy):
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    return np.asarray(xy) @ np.array([[c, s], [-s, c]]) + pose[:2]
+
+
+def run(scans, *, odometry: str = "auto", detector=None, config: SlamConfig | None = None,
+        progress: bool = False) -> SlamResult:
+    """Landmark SLAM over `scans` with GTSAM's iSAM2.
+
+    Parameters
+    ----------
+    scans : iterable of Scan
+        The log (read into memory).
+    odometry : str, default "auto"
+        ``"log"``, ``"features"``, ``"noisy-reference[:SEED]"`` or ``"auto"``
+        (:func:`lidarfeat.slam.odometry.parse_source`).
+    detector : Detector, optional
+        Default :class:`lidarfeat.StructureTensorDetector`. An
+        :class:`~lidarfeat.baselines.ExternalDetections` is read by scan index.
+    config : SlamConfig, optional
+    progress : bool, default False
+        Show a progress bar on standard error.
+
+    Returns
+    -------
+    SlamResult
+
+    Raises
+    ------
+    ValueError
+        Fewer than 2 scans, or an odometry source the log cannot give.
+
+    Examples
+    --------
+    >>> from lidarfeat.slam import simulated_drive
+    >>> scans, world = simulated_drive("office", n_scans=40)
+    >>> r = run(scans)
+    >>> r.poses.shape[1], len(r.landmarks) > 10
+    (3, True)
+    """
+    config = config or SlamConfig()
+    scans = list(scans)
+    if len(scans) < 2:
+        raise ValueError(f"SLAM needs at least 2 scans, got {len(scans)}")
+    source = parse_source(odometry, scans)
+    has_reference = all(s.pose is not None for s in scans)
+    reference = np.array([s.pose for s in scans]) if has_reference else None
+    if source.kind == "noisy-reference":
+        if reference is None:
+            raise ValueError("noisy-reference odometry needs reference poses in every scan")
+        odo = noisy_reference(reference, source.seed, config.odometry_model)
+    elif source.kind == "log":
+        odo = log_odometry(scans)
+    else:
+        odo = None
+    if detector is None:
+        from ..pipeline import StructureTensorDetector
+
+        detector = StructureTensorDetector()
+    features_of = _feature_reader(detector)
+    start_pose = reference[0] if reference is not None else (
+        odo[0] if odo is not None else np.zeros(3))
+
+    t0 = time.perf_counter()
+    graph = Graph(config.factor, config.robust, config.robust_k)
+    model = config.odometry_model
+    landmarks: list[_Landmark] = []
+    confirmed: list[_Landmark] = []
+    merged: dict[int, int] = {}             # graph id of a merged landmark -> the one kept
+    keyframes, stamps, dead_reckoning = [], [], []
+    loop_closures = relocalisations = 0
+    pose = np.asarray(start_pose, dtype=np.float64)
+    pose_cov = np.diag(PRIOR_SIGMAS ** 2)   # marginal of the last pose
+    local_cov = pose_cov.copy()             # relative to the local map
+    last_odo = None
+    last_feats = None
+    last_step = np.zeros(3)
+    dr_pose = pose.copy()
+
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(scans), unit="scan", desc="slam", leave=False)
+    for i, scan in enumerate(scans):
+        if bar is not None:
+            bar.update(1)
+        k = len(keyframes)
+        if k and odo is not None:
+            step = relative_pose(odo[i], last_odo)
+            if not _is_keyframe(step, config):
+                continue
+        feats, index = _clean(features_of(i, scan), config)
+        if k == 0:
+            step, step_cov = None, None
+        elif odo is not None:
+            step_cov = model.covariance(step)
+        else:
+            r = register(feats, last_feats, config=config.association.registration)
+            if r.success:
+                step, step_cov = r.pose, r.cov
+            else:
+                step, step_cov = last_step, np.diag(np.square(config.features_odometry_sigma))
+            if not _is_keyframe(step, config):
+                continue
+        if k:
+            pose_cov = _propagate(pose_cov, step, step_cov)
+            local_cov = _propagate(local_cov, step, step_cov)
+            pose = compose(pose, step)
+            dr_pose = compose(dr_pose, step)
+        keyframes.append(i)
+        stamps.append(float(scan.stamp) if scan.stamp is not None else float(i))
+        dead_reckoning.append(dr_pose.copy())
+        graph.add_pose(k, pose, step, step_cov)
+
+        near = [lm for lm in landmarks
+                if np.hypot(*(lm.xy - pose[:2])) < config.max_range + 3.0]
+        old = [lm for lm in near if lm.id >= 0 and k - lm.last > config.loop_keyframes]
+        looped = False
+        if len(old) >= 3:
+            recent = [lm for lm in landmarks if lm.id >= 0 and lm.last < k
+                      and k - lm.last <= config.recent_keyframes]
+            fix = close_loop(*_arrays(recent), *_arrays(old), pose, pose_cov,
+                             config.association.registration)
+            if fix is not None:
+                pose, looped, near = fix.pose, True, old
+                local_cov = local_cov + fix.cov
+        a = associate(feats.xy, feats.cov, feats.kind, *_arrays(near), pose, local_cov,
+                      config.association, drift_cov=pose_cov)
+        relocalisations += a.relocalised
+        pose, local_cov = a.pose, a.pose_cov
+        rot = _rotation(pose[2])
+        closed = False
+        for f, j in a.pairs:
+            lm = near[j]
+            closed |= lm.id >= 0 and k - lm.last > config.loop_keyframes
+            lm.seen.append((k, i, int(index[f]), feats.xy[f], feats.cov[f]))
+            lm.info = lm.info + np.linalg.inv(rot @ feats.cov[f] @ rot.T)
+            lm.last = k
+            if lm.id >= 0:
+                graph.observe(k, lm.id, feats.xy[f], feats.cov[f])
+            elif len(lm.seen) >= config.confirm_observations:
+                lm.id = len(confirmed)
+                confirmed.append(lm)
+                graph.add_landmark(lm.id, lm.xy)
+                for kk, _, _, xy, cov in lm.seen:
+                    graph.observe(kk, lm.id, xy, cov)
+        loop_closures += closed
+        for f in a.new if not looped else ():
+            landmarks.append(_Landmark(
+                _to_world(pose, feats.xy[f]),
+                np.linalg.inv(_world_cov(pose, local_cov, feats.xy[f], feats.cov[f])),
+                str(feats.kind[f]), [(k, i, int(index[f]), feats.xy[f], feats.cov[f])], k))
+        landmarks = [lm for lm in landmarks
+                     if lm.id >= 0 or k - lm.last <= config.tentative_keyframes]
+
+        graph.update()
+        pose = graph.pose(k)
+        pose_cov = graph.pose_cov(k)
+        for lm in near:
+            if lm.id >= 0:
+                lm.xy = graph.landmark(lm.id)
+        for keep, gone in _duplicates(near, config.merge_distance):
+            graph.merge(keep.id, gone.id)
+            merged[gone.id] = keep.id
+            keep.seen += gone.seen
+            keep.info = keep.info + gone.info
+            keep.last = max(keep.last, gone.last)
+            gone.id = -2
+        landmarks = [lm for lm in landmarks if lm.id != -2]
+        if odo is not None:
+            last_odo = odo[i]
+        else:
+            last_step = step if step is not None else last_step
+            last_feats = feats
+    if bar is not None:
+        bar.close()
+    graph.update(extra_iterations=3)
+    n = len(keyframes)
+    poses, points = graph.estimate(n, len(confirmed))
+    pose_cov = np.array([graph.pose_cov(k) for k in range(n)]).reshape(-1, 3, 3)
+    kept = [lm for lm in confirmed if lm.id >= 0]
+    points = points[[lm.id for lm in kept]].reshape(-1, 2)
+    lm_cov = np.array([graph.landmark_cov(lm.id) for lm in kept]).reshape(-1, 2, 2)
+    obs = [(scan_i, feat_i, out) for out, lm in enumerate(kept)
+           for (_, scan_i, feat_i, _, _) in lm.seen]
+    obs_xy = [xy for lm in kept for (_, _, _, xy, _) in lm.seen]
+    confirmed = kept
+    kf = np.array(keyframes, dtype=np.int64)
+    return SlamResult(
+        stamps=np.array(stamps), keyframes=kf, poses=poses, pose_cov=pose_cov,
+        reference=None if reference is None else reference[kf],
+        odometry=np.array(dead_reckoning).reshape(-1, 3), landmarks=points, landmark_cov=lm_cov,
+        landmark_kind=np.array([lm.kind for lm in confirmed], dtype=str),
+        observations=np.array(obs, dtype=np.int64).reshape(-1, 3),
+        observation_xy=np.array(obs_xy, dtype=np.float64).reshape(-1, 2),
+        loop_closures=int(loop_closures), relocalisations=int(relocalisations),
+        seconds=time.perf_counter() - t0, odometry_source=str(source))
+
+
+def _is_keyframe(step, config: SlamConfig) -> bool:
+    return (math.hypot(step[0], step[1]) >= config.keyframe_distance
+            or abs(step[2]) >= config.keyframe_angle)
+
+
+def _feature_reader(detector):
+    """``features(i, scan)``: by index for file detections, else by detection (bad scan: none)."""
+    if hasattr(detector, "features") and hasattr(detector, "scans"):
+        return lambda i, scan: detector.features(i)
+
+    def detect(i, scan):
+        try:
+            return detector.detect(scan)
+        except ValueError:
+            return Features.empty()
+
+    return detect
