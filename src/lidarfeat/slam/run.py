@@ -84,8 +84,11 @@ class SlamConfig:
         of whether the detector's covariances matter.
     default_sigma : float, default 0.05
         Position sigma (metres) of features without a covariance (external keypoints).
-    min_sigma : float, default 0.01
-        Floor on a feature's position sigma, metres.
+    min_sigma : float, default 0.03
+        Added in quadrature to every feature's position sigma, metres: a
+        feature re-detected from another viewpoint moves by more than its
+        covariance says (the re-detection RMS on real logs is several
+        centimetres), and without this floor the gates reject its return.
     max_range : float, default 20.0
         Features farther from the sensor (metres) are not used.
     odometry_model : OdometryModel
@@ -93,8 +96,10 @@ class SlamConfig:
         the corruption of the ``noisy-reference`` source.
     association : AssociationConfig
     features_odometry_sigma : tuple, default (0.3, 0.3, 0.2)
-        Sigmas (m, m, rad) of a ``features`` odometry step whose registration
-        failed (the previous step is repeated).
+        Sigmas (m, m, rad) of the constant-velocity prediction of a
+        ``features`` odometry step: twice them bound its registration, and
+        when that fails the scan becomes a keyframe on the previous step
+        with these sigmas.
 
     Examples
     --------
@@ -114,7 +119,7 @@ class SlamConfig:
     robust_k: float = 2.5
     isotropic_sigma: float | None = None
     default_sigma: float = 0.05
-    min_sigma: float = 0.01
+    min_sigma: float = 0.03
     max_range: float = 20.0
     odometry_model: OdometryModel = field(default_factory=OdometryModel)
     association: AssociationConfig = field(default_factory=AssociationConfig)
@@ -368,13 +373,16 @@ def run(scans, *, odometry: str = "auto", detector=None, config: SlamConfig | No
         elif odo is not None:
             step_cov = model.covariance(step)
         else:
-            r = register(feats, last_feats, config=config.association.registration)
+            # Constant velocity as a wide prior: it rules out the aliases of a corridor.
+            r = register(feats, last_feats, prior=last_step,
+                         prior_cov=np.diag(np.square(config.features_odometry_sigma)) * 4.0,
+                         config=config.association.registration)
             if r.success:
                 step, step_cov = r.pose, r.cov
-            else:
+                if not _is_keyframe(step, config):
+                    continue
+            else:  # motion unknown: a keyframe, on the previous step with a wide covariance
                 step, step_cov = last_step, np.diag(np.square(config.features_odometry_sigma))
-            if not _is_keyframe(step, config):
-                continue
         if k:
             pose_cov = _propagate(pose_cov, step, step_cov)
             local_cov = _propagate(local_cov, step, step_cov)

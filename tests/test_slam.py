@@ -1,0 +1,177 @@
+"""Landmark SLAM: odometry model, association, graph, and a simulated drive end to end."""
+
+import numpy as np
+import pytest
+
+pytest.importorskip("gtsam", reason="SLAM needs the slam extra (gtsam)")
+
+from lidarfeat import Features, Scan, slam  # noqa: E402
+from lidarfeat.evaluate.trajectory import ate, pose_nees  # noqa: E402
+from lidarfeat.evaluate.truth import match_points  # noqa: E402
+from lidarfeat.slam.association import associate  # noqa: E402
+from lidarfeat.slam.graph import Graph  # noqa: E402
+from lidarfeat.slam.odometry import (OdometryModel, log_odometry, noisy_reference,  # noqa: E402
+                                     parse_source)
+from lidarfeat.tum import read_tum  # noqa: E402
+
+
+def test_noise_model_biases_and_spread():
+    model = OdometryModel()
+    rng = np.random.default_rng(0)
+    step = np.array([0.5, 0.0, 0.2])
+    out = np.array([model.corrupt(step, rng) for _ in range(20000)])
+    np.testing.assert_allclose(out.mean(axis=0), [0.51, 0.0, 0.205], atol=2e-3)
+    np.testing.assert_allclose(out.std(axis=0), model.sigmas(step), rtol=0.03)
+    np.testing.assert_allclose(model.sigmas(step), [0.017, 0.007, 0.018])
+
+
+def test_noisy_reference_drifts_and_is_seeded():
+    ref = np.column_stack((np.linspace(0, 50, 101), np.zeros(101), np.zeros(101)))
+    a, b = noisy_reference(ref, 1), noisy_reference(ref, 1)
+    np.testing.assert_array_equal(a, b)
+    assert not np.allclose(a, noisy_reference(ref, 2))
+    # 2 % scale: about a metre long over 50 m; the heading bias bends it sideways.
+    assert 0.5 < a[-1, 0] - 50.0 < 1.5
+    assert abs(a[-1, 1]) > 1.0
+
+
+def test_odometry_sources():
+    s = Scan.from_ranges([1.0], angle_min=0.0, angle_increment=0.1, pose=(1, 2, 0),
+                         odometry=(1, 2, 0))
+    with pytest.raises(ValueError, match="equals its reference poses"):
+        log_odometry([s, s])
+    bare = Scan.from_ranges([1.0], angle_min=0.0, angle_increment=0.1)
+    with pytest.raises(ValueError, match="scan 0 has no odometry"):
+        log_odometry([bare])
+    assert str(parse_source("auto", [s])) == "noisy-reference:1"
+    assert parse_source("auto", [bare]).kind == "features"
+    with pytest.raises(ValueError, match="seed must be an integer"):
+        parse_source("noisy-reference:x")
+
+
+def _corridor(n=10, spacing=2.0):
+    x = np.arange(n) * spacing
+    return np.concatenate((np.column_stack((x, np.ones(n))), np.column_stack((x, -np.ones(n)))))
+
+
+def _local(pose, xy):
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    return (np.asarray(xy) - pose[:2]) @ np.array([[c, -s], [s, c]])
+
+
+def test_association_pairs_each_feature_with_its_landmark():
+    rng = np.random.default_rng(4)
+    lm = rng.uniform([0, -5], [10, 5], (12, 2))
+    pose = np.array([2.0, 0.5, 0.3])
+    feats = _local(pose, lm) + rng.normal(0, 0.01, lm.shape)
+    cov = np.tile(np.eye(2) * 1e-4, (12, 1, 1))
+    kinds = np.array(["corner"] * 12)
+    a = associate(feats, cov, kinds, lm, cov, kinds, pose + [0.15, -0.1, 0.03],
+                  np.diag([0.2, 0.2, 0.05]) ** 2)
+    assert a.aligned and a.pairs.tolist() == [[i, i] for i in range(12)]
+    assert len(a.new) == 0
+
+
+def test_corridor_aliasing_gives_no_false_pair():
+    """A door-frame corridor seen with the pose one spacing off: no pair, no new landmark."""
+    lm = _corridor()
+    cov = np.tile(np.eye(2) * 1e-4, (len(lm), 1, 1))
+    kinds = np.array(["corner"] * len(lm))
+    true_pose = np.array([6.0, 0.0, 0.0])
+    feats = _local(true_pose, lm[(lm[:, 0] > 3) & (lm[:, 0] < 11)])
+    fcov = np.tile(np.eye(2) * 1e-4, (len(feats), 1, 1))
+    # The prediction is 2 m (one spacing) off with a covariance that admits both places.
+    a = associate(feats, fcov, kinds[:len(feats)], lm, cov, kinds, true_pose + [2.0, 0, 0],
+                  np.diag([1.5, 0.2, 0.02]) ** 2)
+    assert not a.aligned
+    assert len(a.pairs) == 0 and len(a.new) == 0
+
+
+@pytest.mark.parametrize("factor", ["point", "bearing-range"])
+def test_both_observation_factors_solve_a_small_problem(factor):
+    rng = np.random.default_rng(2)
+    lm = rng.uniform([-5, -5], [15, 5], (8, 2))
+    poses = np.array([[0, 0, 0], [2, 0, 0.1], [4, 0.3, 0.2]], float)
+    g = Graph(factor=factor)
+    for k, p in enumerate(poses):
+        noisy = p + [0.2, -0.1, 0.05] if k else p
+        step = None if k == 0 else slam.odometry.increments(poses[k - 1:k + 1])[0]
+        g.add_pose(k, noisy, step, np.diag([0.1, 0.1, 0.05]) ** 2)
+    for j, xy in enumerate(lm):
+        g.add_landmark(j, xy + 0.1)
+        for k, p in enumerate(poses):
+            g.observe(k, j, _local(p, xy[None])[0], np.eye(2) * 1e-4)
+    g.update(extra_iterations=2)
+    est, pts = g.estimate(3, len(lm))
+    np.testing.assert_allclose(est, poses, atol=1e-4)
+    np.testing.assert_allclose(pts, lm, atol=1e-4)
+
+
+def _landmark_rmse(result, world):
+    truth = np.concatenate((world.corners(), world.circles[:, :2]))
+    ia, ib = match_points(result.landmarks, truth, 0.3)
+    assert len(ia) >= 0.9 * len(result.landmarks)
+    return float(np.sqrt(np.mean(np.sum((result.landmarks[ia] - truth[ib]) ** 2, axis=1))))
+
+
+def test_simulated_office_drive(tmp_path):
+    """Down a corridor and back: the return pass closes the loop on every corner."""
+    scans, world = slam.simulated_drive("office", n_scans=100)
+    r = slam.run(scans, odometry="noisy-reference:1")
+    assert len(r.poses) == len(r.reference) == len(r.pose_cov)
+    assert ate(r.poses, r.reference) <= 0.2 * ate(r.odometry, r.reference)
+    assert 1.5 <= pose_nees(r.poses, r.pose_cov, r.reference).mean() <= 6.0
+    assert _landmark_rmse(r, world) <= 0.05
+    assert r.loop_closures > 0
+    r.to_tum(tmp_path / "t.tum")
+    stamps, poses = read_tum(tmp_path / "t.tum")
+    np.testing.assert_allclose(poses[:, :2], r.poses[:, :2], atol=1e-6)
+    r.landmarks_to_csv(tmp_path / "lm.csv")
+    lines = (tmp_path / "lm.csv").read_text().splitlines()
+    assert lines[0].startswith("landmark,x,y,kind") and len(lines) == len(r.landmarks) + 1
+
+
+def test_simulated_park_drive():
+    """Round the building among the trees and back to the start."""
+    scans, world = slam.simulated_drive("park", n_scans=100)
+    r = slam.run(scans, odometry="noisy-reference:1")
+    assert ate(r.poses, r.reference) <= 0.2 * ate(r.odometry, r.reference)
+    assert _landmark_rmse(r, world) <= 0.05
+    # The covariances are conservative here (the detector's trunk covariances and the
+    # 3 cm floor): the NEES is held below the upper bound only.
+    assert pose_nees(r.poses, r.pose_cov, r.reference).mean() <= 6.0
+
+
+class _Failing:
+    name = "failing"
+
+    def __init__(self, inner, bad):
+        self.inner, self.bad, self.calls = inner, bad, 0
+
+    def detect(self, scan):
+        self.calls += 1
+        if self.calls in self.bad:
+            raise ValueError("unreadable scan")
+        return self.inner.detect(scan)
+
+
+def test_a_scan_the_detector_rejects_costs_only_that_scan():
+    from lidarfeat import StructureTensorDetector
+
+    scans, _ = slam.simulated_drive("office", n_scans=30)
+    r = slam.run(scans, detector=_Failing(StructureTensorDetector(), {5, 6}),
+                 odometry="noisy-reference:1")
+    assert len(r.poses) == 30
+
+
+def test_features_odometry_runs_where_registration_mostly_fails():
+    """The simulated corridor shows 0-5 features a scan: most steps repeat the last one."""
+    scans, _ = slam.simulated_drive("office", n_scans=40)
+    r = slam.run(scans, odometry="features", config=slam.SlamConfig(isotropic_sigma=0.05))
+    assert r.odometry_source == "features" and len(r.poses) == 40
+
+
+def test_needs_two_scans():
+    scans, _ = slam.simulated_drive("office", n_scans=2)
+    with pytest.raises(ValueError, match="at least 2 scans"):
+        slam.run(scans[:1])
