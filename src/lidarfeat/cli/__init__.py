@@ -16,7 +16,7 @@ from .interrupts import handled
 __all__ = ["main"]
 
 #: Sub-command modules, in the order ``--help`` lists them.
-_COMMANDS = ("demo", "extract", "evaluate")
+_COMMANDS = ("demo", "extract", "evaluate", "slam")
 
 
 def main(argv=None) -> int:

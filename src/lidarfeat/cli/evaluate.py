@@ -52,6 +52,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
                    f"hidden more than {OCCLUSION_TOLERANCE} m behind what it measured")
     p.add_argument("--config", metavar="FILE",
                    help="TOML file of structure-tensor parameters (as for extract)")
+    p.add_argument("--trajectory", metavar="FILE", help="instead: score this TUM trajectory "
+                   "against the log's reference poses (ATE, RPE), matched by time stamp")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress messages")
     p.set_defaults(run=run)
     return p
@@ -90,6 +92,10 @@ def run(args) -> int:
         log = datasets.open(args.log, format=args.format)
         say(f"reading {args.log}")
         scans = list(log)
+        if args.trajectory:
+            from .trajectory import score
+
+            return score(args.trajectory, scans)
         log_scans = len(scans)
         scans = scans[:args.max_scans]
         if len(scans) < 2:

@@ -1,0 +1,105 @@
+"""The map figure of a SLAM run: trajectories, landmarks with 3-sigma ellipses, the scans."""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["plot_map"]
+
+_CLOUD, _EST, _REF, _ODO = "#b8c2cf", "#1f4e9c", "#2ca02c", "#d98c1a"
+_KINDS = {"corner": "#d62728", "circle": "#2ca02c"}
+
+
+def _ellipse(cov, n_sigma: float = 3.0, n: int = 40) -> np.ndarray:
+    vals, vecs = np.linalg.eigh(cov)
+    t = np.linspace(0, 2 * np.pi, n)
+    circle = np.column_stack((np.cos(t), np.sin(t)))
+    return circle * (n_sigma * np.sqrt(np.maximum(vals, 0))) @ vecs.T
+
+
+def plot_map(result, scans, path, *, title: str = "", max_points: int = 200_000) -> None:
+    """Draw `result` over the scans placed at the estimated poses, and save it to `path`.
+
+    Parameters
+    ----------
+    result : SlamResult
+    scans : sequence of Scan
+        The log the result came from (indexed by ``result.keyframes``).
+    path : str or path-like
+        Figure file; PNG, SVG or PDF by its extension, written atomically.
+    title : str, optional
+    max_points : int, default 200000
+        Scan points drawn at most (evenly thinned).
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> from lidarfeat import slam
+    >>> scans, _ = slam.simulated_drive("park", n_scans=20)
+    >>> r = slam.run(scans)
+    >>> p = os.path.join(tempfile.mkdtemp(), "map.png")
+    >>> plot_map(r, scans, p)
+    >>> os.path.getsize(p) > 10000
+    True
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.collections import LineCollection
+    from matplotlib.figure import Figure
+    from matplotlib.lines import Line2D
+
+    from ..evaluate.report import save_figure
+    from ..evaluate.trajectory import align, apply_transform
+
+    clouds = []
+    for k, pose in zip(result.keyframes, result.poses):
+        xy = scans[int(k)].xy
+        c, s = np.cos(pose[2]), np.sin(pose[2])
+        clouds.append(xy @ np.array([[c, s], [-s, c]]) + pose[:2])
+    cloud = np.concatenate(clouds) if clouds else np.empty((0, 2))
+    if len(cloud) > max_points:
+        cloud = cloud[:: int(np.ceil(len(cloud) / max_points))]
+
+    est = result.poses
+    lo = np.minimum(est[:, :2].min(axis=0), np.percentile(cloud, 0.5, axis=0)) - 1.0 \
+        if len(cloud) else est[:, :2].min(axis=0) - 1.0
+    hi = np.maximum(est[:, :2].max(axis=0), np.percentile(cloud, 99.5, axis=0)) + 1.0 \
+        if len(cloud) else est[:, :2].max(axis=0) + 1.0
+    width, height = np.maximum(hi - lo, 1.0)
+    fig = Figure(figsize=(9.0, min(14.0, 9.0 * height / width) + 1.2), layout="constrained")
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    ax.scatter(cloud[:, 0], cloud[:, 1], s=0.6, c=_CLOUD, linewidths=0, rasterized=True,
+               zorder=1)
+    handles = [Line2D([], [], marker="o", ls="none", color=_CLOUD, ms=4,
+                      label="scans at the estimated poses")]
+    if len(result.odometry):
+        ax.plot(result.odometry[:, 0], result.odometry[:, 1], color=_ODO, lw=0.8, ls="--",
+                zorder=2)
+        handles.append(Line2D([], [], color=_ODO, lw=1.0, ls="--", label="odometry alone"))
+    if result.reference is not None:
+        # The reference laid onto the estimate, so that the two can be compared by eye.
+        ref = apply_transform(align(result.reference, est), result.reference)
+        ax.plot(ref[:, 0], ref[:, 1], color=_REF, lw=1.0, zorder=3)
+        handles.append(Line2D([], [], color=_REF, lw=1.2, label="reference (aligned)"))
+    ax.plot(est[:, 0], est[:, 1], color=_EST, lw=1.0, zorder=4)
+    handles.append(Line2D([], [], color=_EST, lw=1.2, label="estimate"))
+    for kind in np.unique(result.landmark_kind):
+        m = result.landmark_kind == kind
+        colour = _KINDS.get(str(kind), "black")
+        rings = [xy + _ellipse(c) for xy, c in zip(result.landmarks[m], result.landmark_cov[m])]
+        ax.add_collection(LineCollection(rings, colors=colour, linewidths=0.6, zorder=5))
+        ax.scatter(result.landmarks[m, 0], result.landmarks[m, 1], s=4, c=colour,
+                   linewidths=0, zorder=6)
+        handles.append(Line2D([], [], marker="o", ls="none", color=colour, ms=4,
+                              label=f"{kind} landmarks (3-sigma ellipses)"))
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.grid(True, color="#ececec", linewidth=0.6)
+    ax.set_axisbelow(True)
+    if title:
+        ax.set_title(title, fontsize=10)
+    fig.legend(handles=handles, loc="outside lower center", ncols=3, fontsize=8, frameon=False)
+    save_figure(fig, path, dpi=130)

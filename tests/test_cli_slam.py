@@ -1,0 +1,58 @@
+"""``lidarfeat slam``: the simulated drive by default, its outputs, and clear errors."""
+
+import contextlib
+import io
+
+import pytest
+
+pytest.importorskip("gtsam", reason="lidarfeat slam needs the slam extra (gtsam)")
+
+from lidarfeat.cli import main  # noqa: E402
+from lidarfeat.tum import read_tum  # noqa: E402
+
+
+def _run(argv):
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        status = main(argv)
+    return status, out.getvalue(), err.getvalue()
+
+
+def test_default_run_writes_trajectory_landmarks_and_map(tmp_path):
+    tum, lm, png = tmp_path / "t.tum", tmp_path / "lm.csv", tmp_path / "map.png"
+    status, out, _ = _run(["slam", "-q", "-o", str(tum), "--landmarks", str(lm),
+                           "--map", str(png)])
+    assert status == 0
+    assert out.startswith("simulated office drive: 100 keyframes, ")
+    assert "loop closures" in out and "ATE" in out and "odometry alone" in out
+    _, poses = read_tum(tum)
+    assert poses.shape == (100, 3)
+    assert lm.read_text().splitlines()[0] == "landmark,x,y,kind,cov_xx,cov_xy,cov_yy,observations"
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["lm.csv", "map.png", "t.tum"]
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--odometry", "gps"], "unknown odometry 'gps'"),
+    (["--detector", "harris"], "unknown detector 'harris'"),
+    (["--map", "m.xyz"], "unknown figure format"),
+    (["-o", "/no/such/folder/t.tum"], "output folder"),
+    (["/no/such/log.log"], "no such file"),
+])
+def test_bad_input_exits_2_with_one_line(argv, message):
+    status, out, err = _run(["slam", "-q", *argv])
+    assert status == 2 and out == ""
+    assert message in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+
+
+def test_log_odometry_that_is_the_reference_is_refused(data_dir):
+    status, _, err = _run(["slam", "-q", str(data_dir / "aces-corrected.log.gz"),
+                           "--odometry", "log"])
+    assert status == 2 and "equals its reference poses" in err
+
+
+def test_bad_config_key_is_named(tmp_path):
+    cfg = tmp_path / "s.toml"
+    cfg.write_text("keyframe_distanse = 0.5\n")
+    status, _, err = _run(["slam", "-q", "--config", str(cfg)])
+    assert status == 2 and "keyframe_distanse" in err and "s.toml" in err
