@@ -68,8 +68,15 @@ class AssociationConfig:
         own minimum.
     relocalise : bool, default True
         Try a constellation match when the alignment fails (step 2).
+    relocalise_min_pairs : int, default 4
+        Pairs the constellation match of step 2 needs: its search is as
+        wide as the drift, and in a corridor a handful of features fits
+        several places along it.
+    loop_min_pairs : int, default 3
+        Pairs a loop closure (:func:`close_loop`) needs; the keyframe's own
+        alignment to the old landmarks must confirm it as well.
     registration : RegistrationConfig
-        Parameters of both registrations.
+        Parameters of the registrations.
     """
 
     gate_chi2: float = CHI2_2
@@ -77,6 +84,8 @@ class AssociationConfig:
     align: bool = True
     align_min_pairs: int = 2
     relocalise: bool = True
+    relocalise_min_pairs: int = 4
+    loop_min_pairs: int = 3
     registration: RegistrationConfig = field(default_factory=RegistrationConfig)
 
 
@@ -167,7 +176,8 @@ def associate(feature_xy, feature_cov, feature_kind, landmark_xy, landmark_cov, 
             # Three sigma of the whole drift: beyond the local gate, not beyond reason.
             drift = pose_cov if drift_cov is None else drift_cov
             g = register(source, target, prior=pose, prior_cov=9.0 * drift,
-                         config=config.registration)
+                         config=replace(config.registration,
+                                        min_pairs=config.relocalise_min_pairs))
             if g.success:
                 r, relocalised = g, True
         if r.success:
@@ -191,14 +201,15 @@ def associate(feature_xy, feature_cov, feature_kind, landmark_xy, landmark_cov, 
 
 
 def close_loop(recent_xy, recent_cov, recent_kind, old_xy, old_cov, old_kind, pose, drift_cov,
-               config: RegistrationConfig | None = None):
+               config: AssociationConfig | None = None):
     """The robot pose that lays recently mapped landmarks onto old ones, or None.
 
     Both sets (world frame; the recent one as drifted) are moved into the
     frame of the robot at `pose` and registered with the identity as the
     prior and ``9 drift_cov`` (three sigma of the pose's marginal, its own
     frame) as its covariance: a search as wide as the drift can be, and
-    no wider, so that repeated structure elsewhere cannot answer.
+    no wider, so that repeated structure elsewhere cannot answer. It needs
+    :attr:`AssociationConfig.loop_min_pairs` pairs.
 
     Returns
     -------
@@ -216,7 +227,8 @@ def close_loop(recent_xy, recent_cov, recent_kind, old_xy, old_cov, old_kind, po
     >>> (np.round(fix.pose, 6) + 0.0).tolist()
     [3.0, 3.0, 0.0]
     """
-    if len(recent_xy) < 3 or len(old_xy) < 3:
+    config = config or AssociationConfig()
+    if min(len(recent_xy), len(old_xy)) < config.loop_min_pairs:
         return None
     pose = np.asarray(pose, dtype=np.float64)
     c, s = np.cos(pose[2]), np.sin(pose[2])
@@ -229,7 +241,7 @@ def close_loop(recent_xy, recent_cov, recent_kind, old_xy, old_cov, old_kind, po
 
     r = register(local(recent_xy, recent_cov, recent_kind), local(old_xy, old_cov, old_kind),
                  prior=np.zeros(3), prior_cov=9.0 * np.asarray(drift_cov, dtype=np.float64),
-                 config=config)
+                 config=replace(config.registration, min_pairs=config.loop_min_pairs))
     if not r.success:
         return None
     return replace(r, pose=compose(pose, r.pose))

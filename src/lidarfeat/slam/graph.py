@@ -119,7 +119,7 @@ class Graph:
                 self.X(k), self.L(j), gtsam.Rot2(math.atan2(z[1], z[0])), r,
                 self._noise(jac @ cov @ jac.T)))
 
-    def merge(self, keep: int, merged: int, sigma: float = 1e-3) -> None:
+    def merge(self, keep: int, merged: int, sigma: float = 0.01) -> None:
         """Tie ``L(merged)`` to ``L(keep)``: one landmark mapped twice becomes one again.
 
         GTSAM cannot delete a variable, so a stiff ``BetweenFactorPoint2`` of

@@ -26,8 +26,10 @@ before are *old*. When the robot comes back among old landmarks, the drift
 of the map made since may exceed every gate, and the recent landmarks
 (a constellation of a few keyframes, far more distinctive than one scan)
 are registered against the old ones within three sigma of the drift
-(:func:`.association.close_loop`); a match puts the keyframe back on the
-old map and associates it with the old landmarks only.
+(:func:`.association.close_loop`); a match that the keyframe's own
+features confirm (they align with the old landmarks at the corrected pose)
+puts the keyframe back on the old map, associated with the old landmarks
+only.
 An association with an old landmark is a *loop closure* (a keyframe counts
 once). After each update, two confirmed landmarks of one kind whose
 estimates lie within :attr:`SlamConfig.merge_distance` and were never seen
@@ -396,17 +398,21 @@ def run(scans, *, odometry: str = "auto", detector=None, config: SlamConfig | No
         near = [lm for lm in landmarks
                 if np.hypot(*(lm.xy - pose[:2])) < config.max_range + 3.0]
         old = [lm for lm in near if lm.id >= 0 and k - lm.last > config.loop_keyframes]
-        looped = False
-        if len(old) >= 3:
+        a = None
+        if len(old) >= config.association.loop_min_pairs:
             recent = [lm for lm in landmarks if lm.id >= 0 and lm.last < k
                       and k - lm.last <= config.recent_keyframes]
             fix = close_loop(*_arrays(recent), *_arrays(old), pose, pose_cov,
-                             config.association.registration)
+                             config.association)
             if fix is not None:
-                pose, looped, near = fix.pose, True, old
-                local_cov = local_cov + fix.cov
-        a = associate(feats.xy, feats.cov, feats.kind, *_arrays(near), pose, local_cov,
-                      config.association, drift_cov=pose_cov)
+                # Confirmed only if this keyframe's own features align with the old map too.
+                a = associate(feats.xy, feats.cov, feats.kind, *_arrays(old), fix.pose,
+                              local_cov + fix.cov, config.association, drift_cov=pose_cov)
+                a, near = (a, old) if a.aligned else (None, near)
+        looped = a is not None
+        if a is None:
+            a = associate(feats.xy, feats.cov, feats.kind, *_arrays(near), pose, local_cov,
+                          config.association, drift_cov=pose_cov)
         relocalisations += a.relocalised
         pose, local_cov = a.pose, a.pose_cov
         rot = _rotation(pose[2])

@@ -1,0 +1,289 @@
+"""Every front-end through the same SLAM back-end; writes ``docs/slam.md``.
+
+Runs :func:`lidarfeat.slam.run` on the shared CARMEN logs with
+``noisy-reference`` odometry (seeds 1-3) and on simulated office and park
+drives with exact truth, for each front-end: the structure-tensor detector
+with its covariances, the same features with one isotropic covariance (the
+mean sigma of its features), FALKO keypoints (``../shared/peers``, tuned,
+isotropic 5 cm) and odometry alone; on Intel also the bearing-range
+observation factor. Then feature odometry: the share of consecutive keyframe
+pairs that :func:`lidarfeat.registration.register` gets within 5 cm and 1
+degree of the reference, and how often it reports failure when it is wrong
+by more than 0.5 m. Results go to ``docs/slam.json`` as they come
+(a re-run skips the runs already there), the tables and map figures to
+``docs/slam.md`` and ``docs/figures/``.
+
+Usage::
+
+    python benchmarks/slam.py [--data DIR] [--peers DIR] [--logs intel,aces,csail]
+                              [--seeds 1,2,3] [--workers 2] [--render-only]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "src"))
+
+from lidarfeat import datasets, slam  # noqa: E402
+from lidarfeat.baselines import ExternalDetections, make_detector  # noqa: E402
+from lidarfeat.evaluate.trajectory import ate, rpe  # noqa: E402
+from lidarfeat.registration import register  # noqa: E402
+from lidarfeat.evaluate.repeatability import relative_pose  # noqa: E402
+from lidarfeat.slam.quality import association_quality  # noqa: E402
+
+OUT = REPO / "docs" / "slam.json"
+FIGURES = REPO / "docs" / "figures"
+#: Isotropic sigma (metres) given to external keypoints.
+KEYPOINT_SIGMA = 0.05
+
+
+def _scans(log, data):
+    if log in ("office", "park"):
+        return slam.simulated_drive(log, n_scans=150 if log == "park" else 100)[0]
+    return list(datasets.open(Path(data) / f"{log}-corrected.log.gz"))
+
+
+def _mean_sigma(scans):
+    """Mean position sigma of the structure-tensor features of `scans` (metres)."""
+    det = make_detector("structure-tensor")
+    covs = np.concatenate([det.detect(s).cov for s in scans[::5]])
+    return float(np.mean(np.sqrt((covs[:, 0, 0] + covs[:, 1, 1]) / 2)))
+
+
+def _one(job):
+    log, front, seed, data, peers = job
+    scans = _scans(log, data)
+    config = slam.SlamConfig()
+    detector = make_detector("structure-tensor")
+    if front == "isotropic":
+        config = slam.SlamConfig(isotropic_sigma=_mean_sigma(scans))
+    elif front == "bearing-range":
+        config = slam.SlamConfig(factor="bearing-range")
+    elif front == "falko":
+        detector = ExternalDetections(Path(peers) / f"{log}_falko_a0.3_br4.txt.gz")
+        config = slam.SlamConfig(default_sigma=KEYPOINT_SIGMA)
+    start = time.perf_counter()
+    r = slam.run(scans, odometry=f"noisy-reference:{seed}", detector=detector, config=config)
+    seconds = time.perf_counter() - start
+    q = association_quality(r)
+    row = {"log": log, "front": front, "seed": seed, "seconds": seconds,
+           "keyframes": len(r.poses), "landmarks": len(r.landmarks),
+           "loop_closures": r.loop_closures, "ate": ate(r.poses, r.reference),
+           "ate_unaligned": ate(r.poses, r.reference, aligned=False),
+           "rpe1": rpe(r.poses, r.reference, 1.0), "rpe10": rpe(r.poses, r.reference, 10.0),
+           "odometry_ate": ate(r.odometry, r.reference),
+           "odometry_ate_unaligned": ate(r.odometry, r.reference, aligned=False),
+           "odometry_rpe1": rpe(r.odometry, r.reference, 1.0),
+           "odometry_rpe10": rpe(r.odometry, r.reference, 10.0),
+           "false_rate": q["false_rate"], "duplicate_rate": q["duplicate_rate"]}
+    if log in ("office", "park"):
+        from lidarfeat.evaluate.trajectory import pose_nees
+        from lidarfeat.evaluate.truth import match_points
+
+        world = slam.simulated_drive(log, n_scans=2)[1]
+        truth = np.concatenate((world.corners(), world.circles[:, :2]))
+        ia, ib = match_points(r.landmarks, truth, 0.3)
+        row["nees"] = float(pose_nees(r.poses, r.pose_cov, r.reference).mean())
+        row["landmark_rmse"] = float(np.sqrt(np.mean(np.sum(
+            (r.landmarks[ia] - truth[ib]) ** 2, axis=1))))
+    if front == "structure-tensor" and seed == 1:
+        from lidarfeat.slam.figure import plot_map
+
+        FIGURES.mkdir(parents=True, exist_ok=True)
+        plot_map(r, scans, FIGURES / f"slam_{log}.png",
+                 title=f"{log}: structure-tensor features, noisy-reference:1 odometry, "
+                 f"ATE {row['ate']:.2f} m (odometry alone {row['odometry_ate']:.2f} m)")
+    return row
+
+
+def _feature_odometry(job):
+    """Registration of consecutive keyframe pairs (keyframes by the reference motion)."""
+    log, front, data, peers = job
+    scans = _scans(log, data)
+    poses = np.array([s.pose for s in scans])
+    if front == "falko":
+        ext = ExternalDetections(Path(peers) / f"{log}_falko_a0.3_br4.txt.gz")
+        feats = [ext.scans[i] for i in range(len(scans))]
+    else:
+        det = make_detector("structure-tensor")
+        feats = [det.detect(s) for s in scans]
+    cfg = slam.SlamConfig()
+    keys = [0]
+    for i in range(1, len(scans)):
+        step = relative_pose(poses[i], poses[keys[-1]])
+        if np.hypot(*step[:2]) >= cfg.keyframe_distance or abs(step[2]) >= cfg.keyframe_angle:
+            keys.append(i)
+    good = wrong = wrong_failed = 0
+    times = []
+    for a, b in zip(keys[:-1], keys[1:]):
+        truth = relative_pose(poses[b], poses[a])
+        t = time.perf_counter()
+        r = register(feats[b], feats[a])
+        times.append(time.perf_counter() - t)
+        e = r.pose - truth
+        e[2] = (e[2] + np.pi) % (2 * np.pi) - np.pi
+        good += bool(r.success and np.hypot(*e[:2]) < 0.05 and abs(e[2]) < np.radians(1))
+        if np.hypot(*e[:2]) > 0.5:
+            wrong += 1
+            wrong_failed += not r.success
+    n = len(keys) - 1
+    return {"log": log, "front": front, "pairs": n, "within": good / n, "wrong": wrong,
+            "wrong_failed": wrong_failed, "median_ms": 1e3 * float(np.median(times))}
+
+
+def _load():
+    return json.loads(OUT.read_text()) if OUT.is_file() else {"slam": [], "odometry": []}
+
+
+def _save(results):
+    OUT.parent.mkdir(parents=True, exist_ok=True)
+    tmp = OUT.with_suffix(".part")
+    tmp.write_text(json.dumps(results, indent=1))
+    tmp.replace(OUT)
+
+
+def _fmt(v, f=".2f"):
+    return "-" if v is None or (isinstance(v, float) and not np.isfinite(v)) else format(v, f)
+
+
+FRONTS = {"structure-tensor": "this detector, its covariances",
+          "isotropic": "this detector, isotropic (mean sigma)",
+          "bearing-range": "this detector, bearing-range factor",
+          "falko": "FALKO tuned (isotropic 5 cm)"}
+
+
+def render(results, out_md):
+    rows = results["slam"]
+    logs = list(dict.fromkeys(r["log"] for r in rows))
+    lines = ["# Landmark SLAM: every front-end through the same back-end", "",
+             "Written by `python benchmarks/slam.py`. Odometry: `noisy-reference` (the "
+             "reference increments corrupted by the wheeled-robot model of "
+             "`lidarfeat.slam.odometry.OdometryModel`), seeds as listed; the same "
+             "association and iSAM2 back-end for every front-end (default `SlamConfig`). "
+             "ATE in metres (aligned: best SE(2) fit; unaligned: start pose on the "
+             "reference's), RPE over 1 m and 10 m of path (translation m / rotation deg), "
+             "false associations and duplicate landmarks judged by the reference poses "
+             "(`lidarfeat.slam.quality`), time of the whole run on one core of a shared "
+             "machine. Mean over seeds, spread (min-max) of the aligned ATE in brackets.", ""]
+    for log in logs:
+        mine = [r for r in rows if r["log"] == log]
+        lines += [f"## {log}", "",
+                  "| front-end | seeds | ATE aligned | ATE unaligned | RPE 1 m | RPE 10 m | "
+                  "keyframes | landmarks | loop closures | false assoc. | duplicates | "
+                  "time (s) |" + (" pose NEES | landmark RMSE (m) |" if log in
+                                  ("office", "park") else ""),
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|" +
+                  ("---|---|" if log in ("office", "park") else "")]
+        odo = {r["seed"]: r for r in mine}
+        lines.append("| odometry alone | " + ",".join(map(str, sorted(odo))) + " | " +
+                     f"{_fmt(np.mean([r['odometry_ate'] for r in odo.values()]))} "
+                     f"({_fmt(min(r['odometry_ate'] for r in odo.values()))}-"
+                     f"{_fmt(max(r['odometry_ate'] for r in odo.values()))}) | "
+                     f"{_fmt(np.mean([r['odometry_ate_unaligned'] for r in odo.values()]))} | "
+                     f"{_fmt(np.mean([r['odometry_rpe1'][0] for r in odo.values()]), '.3f')} / "
+                     f"{_fmt(np.mean([r['odometry_rpe1'][1] for r in odo.values()]), '.1f')} | "
+                     f"{_fmt(np.mean([r['odometry_rpe10'][0] for r in odo.values()]))} / "
+                     f"{_fmt(np.mean([r['odometry_rpe10'][1] for r in odo.values()]), '.1f')} |"
+                     " - | - | - | - | - | - |" + (" - | - |" if log in ("office", "park")
+                                                   else ""))
+        for front, label in FRONTS.items():
+            g = [r for r in mine if r["front"] == front]
+            if not g:
+                continue
+            a = [r["ate"] for r in g]
+
+            def m(key, i=None, f=".2f"):
+                return _fmt(float(np.mean([r[key] if i is None else r[key][i] for r in g])), f)
+
+            lines.append(
+                f"| {label} | {','.join(str(r['seed']) for r in g)} | {np.mean(a):.2f} "
+                f"({min(a):.2f}-{max(a):.2f}) | {m('ate_unaligned')} | "
+                f"{m('rpe1', 0, '.3f')} / {m('rpe1', 1, '.1f')} | {m('rpe10', 0)} / "
+                f"{m('rpe10', 1, '.1f')} | {m('keyframes', f='.0f')} | "
+                f"{m('landmarks', f='.0f')} | {m('loop_closures', f='.0f')} | "
+                f"{m('false_rate', f='.3f')} | {m('duplicate_rate', f='.3f')} | "
+                f"{m('seconds', f='.1f')} |" +
+                (f" {m('nees')} | {m('landmark_rmse', f='.3f')} |" if log in ("office", "park")
+                 else ""))
+        per_seed = {}
+        for r in mine:
+            per_seed.setdefault(r["seed"], {})[r["front"]] = r["ate"]
+        lines += ["", "Aligned ATE by seed: " + "; ".join(
+            f"seed {s}: " + ", ".join(f"{f} {v:.2f}" for f, v in sorted(d.items()))
+            for s, d in sorted(per_seed.items())), ""]
+        fig = FIGURES / f"slam_{log}.png"
+        if fig.is_file():
+            lines += [f"![{log} map](figures/{fig.name})", ""]
+    if results["odometry"]:
+        lines += ["## Feature odometry: registration of consecutive keyframes", "",
+                  "Keyframes by the reference motion (0.3 m or 15 degrees), each pair "
+                  "registered without a prior. *Within*: share of pairs registered "
+                  "successfully within 5 cm and 1 degree of the reference; *wrong*: pairs "
+                  "whose returned pose is more than 0.5 m off, and how many of those were "
+                  "reported as failures.", "",
+                  "| log | front-end | pairs | within 5 cm / 1 deg | wrong > 0.5 m | "
+                  "of which reported failed | median time (ms) |", "|---|---|---|---|---|---|---|"]
+        for r in results["odometry"]:
+            share = r["wrong_failed"] / r["wrong"] if r["wrong"] else float("nan")
+            lines.append(f"| {r['log']} | {r['front']} | {r['pairs']} | {r['within']:.3f} | "
+                         f"{r['wrong']} | {r['wrong_failed']} ({_fmt(share, '.3f')}) | "
+                         f"{r['median_ms']:.2f} |")
+        lines.append("")
+    out_md.write_text("\n".join(lines))
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--data", default=str(REPO.parent / "shared" / "datasets"))
+    p.add_argument("--peers", default=str(REPO.parent / "shared" / "peers"))
+    p.add_argument("--logs", default="intel,aces,csail")
+    p.add_argument("--seeds", default="1,2,3")
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--render-only", action="store_true")
+    p.add_argument("--out", default=str(REPO / "docs" / "slam.md"))
+    args = p.parse_args(argv)
+    results = _load()
+    if not args.render_only:
+        seeds = [int(s) for s in args.seeds.split(",")]
+        logs = [s for s in args.logs.split(",") if s]
+        jobs = []
+        for log in ["office", "park"] + logs:
+            fronts = ["structure-tensor", "isotropic"]
+            if log not in ("office", "park"):
+                fronts.append("falko")
+            if log == "intel":
+                fronts.append("bearing-range")
+            for seed in seeds:
+                for front in fronts:
+                    if log != "intel" and front != "structure-tensor" and seed != 1:
+                        continue
+                    jobs.append((log, front, seed, args.data, args.peers))
+        done = {(r["log"], r["front"], r["seed"]) for r in results["slam"]}
+        jobs = [j for j in jobs if j[:3] not in done]
+        odo_jobs = [(log, f, args.data, args.peers) for log in logs
+                    for f in ("structure-tensor", "falko")
+                    if (log, f) not in {(r["log"], r["front"]) for r in results["odometry"]}]
+        with multiprocessing.Pool(args.workers) as pool:
+            for row in pool.imap_unordered(_feature_odometry, odo_jobs):
+                results["odometry"].append(row)
+                _save(results)
+                print(row, flush=True)
+            for row in pool.imap_unordered(_one, jobs):
+                results["slam"].append(row)
+                _save(results)
+                print({k: row[k] for k in ("log", "front", "seed", "ate", "odometry_ate",
+                                           "false_rate", "seconds")}, flush=True)
+    render(results, Path(args.out))
+
+
+if __name__ == "__main__":
+    main()
