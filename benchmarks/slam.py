@@ -5,9 +5,9 @@ Runs :func:`lidarfeat.slam.run` on the shared CARMEN logs with
 drives with exact truth, for each front-end: the structure-tensor detector
 with its covariances, the same features with one isotropic covariance (the
 mean sigma of its features), FALKO keypoints (``../shared/peers``, tuned,
-isotropic 5 cm) and odometry alone; on Intel also the bearing-range
-observation factor. Then feature odometry: the share of consecutive keyframe
-pairs that :func:`lidarfeat.registration.register` gets within 5 cm and 1
+isotropic 5 cm) and odometry alone; on Intel also the point observation
+factor (a ``CustomFactor``) in place of the default bearing-range one.
+Then feature odometry: the share of consecutive keyframe pairs that :func:`lidarfeat.registration.register` gets within 5 cm and 1
 degree of the reference, and how often it reports failure when it is wrong
 by more than 0.5 m. Results go to ``docs/slam.json`` as they come
 (a re-run skips the runs already there), the tables and map figures to
@@ -66,8 +66,8 @@ def _one(job):
     detector = make_detector("structure-tensor")
     if front == "isotropic":
         config = slam.SlamConfig(isotropic_sigma=_mean_sigma(scans))
-    elif front == "bearing-range":
-        config = slam.SlamConfig(factor="bearing-range")
+    elif front == "point":
+        config = slam.SlamConfig(factor="point")
     elif front == "falko":
         detector = ExternalDetections(Path(peers) / f"{log}_falko_a0.3_br4.txt.gz")
         config = slam.SlamConfig(default_sigma=KEYPOINT_SIGMA)
@@ -157,8 +157,56 @@ def _fmt(v, f=".2f"):
 
 FRONTS = {"structure-tensor": "this detector, its covariances",
           "isotropic": "this detector, isotropic (mean sigma)",
-          "bearing-range": "this detector, bearing-range factor",
+          "point": "this detector, point factor (CustomFactor)",
           "falko": "FALKO tuned (isotropic 5 cm)"}
+
+
+METHOD = """## How the back-end works
+
+- Keyframes: a scan after the odometry moved 0.3 m or turned 15 degrees
+  since the last keyframe (on Intel nearly every scan: its steps have a
+  median of 0.67 m and 22 degrees).
+- Odometry factors: `BetweenFactorPose2`, covariance from the noise model
+  (forward 3 % + 2 mm, lateral 1 % + 2 mm, heading 0.02 rad/m +
+  3 % of the turn + 0.002 rad; the 2 % scale and 0.01 rad/m heading biases
+  of `noisy-reference` are not in it).
+- Observation factors: each feature with its own 2x2 covariance, plus 3 cm
+  in quadrature (`SlamConfig.min_sigma`), Huber kernel at 2.5 sigma;
+  `bearing-range` (`BearingRangeFactor2D`, the covariance through the
+  Jacobian of bearing and range) by default, `point` (a `CustomFactor` on
+  the point in the robot frame) as an option.
+- Association (`lidarfeat.slam.association`): registration of the keyframe
+  to the landmarks near its prediction (Mahalanobis gate under the
+  uncertainty relative to the local map, two-point consensus, Gauss-Newton),
+  then pairs unique both ways inside the chi-square gate; a wider
+  constellation match (three sigma of the pose marginal, 4 pairs) when the
+  alignment fails; new landmarks only where no landmark of the kind is in
+  the gate or within 0.5 m; tentative until seen twice.
+- Loop closure: the landmarks of the last 10 keyframes registered against
+  landmarks unseen for 30 keyframes, within three sigma of the drift,
+  accepted only if the keyframe's own features then align with the old
+  landmarks; duplicates closer than 0.15 m that were never seen together
+  are merged.
+"""
+
+LIMITS = """## Known limits
+
+- The association is fragile on logs with few features per scan and long
+  corridors: on Intel small changes of the loop-closure and relocalisation
+  thresholds move the aligned ATE between about 0.9 m and 3 m, and the
+  setting that gave Intel its best figure (relocalisation on 3 pairs) made
+  ACES worse than odometry alone (25 m against 7 m). The default trades
+  Intel's best figure for not failing on ACES.
+- Pose NEES in the simulated park is below 1.5 (the covariances are
+  conservative there: the detector's trunk covariances are, and the 3 cm
+  floor adds to them); in the simulated office it ranges from about 1 to
+  above 6 across seeds (transient heading errors in the corridor).
+- Not run here: Victoria Park with its dead reckoning (and GPS), the
+  tree, line-corner and FLIRT front-ends, and the larger shared logs
+  (freiburg, infinite corridor, intel-lab-flirt); `features` odometry is
+  measured as registration of consecutive keyframes, not as a whole SLAM
+  run.
+"""
 
 
 def render(results, out_md):
@@ -175,7 +223,7 @@ def render(results, out_md):
              "(`lidarfeat.slam.quality`), time of the whole run on one core of a shared "
              "machine. Mean over seeds, spread (min-max) of the aligned ATE in brackets.", ""]
     for log in logs:
-        mine = [r for r in rows if r["log"] == log]
+        mine = sorted((r for r in rows if r["log"] == log), key=lambda r: r["seed"])
         lines += [f"## {log}", "",
                   "| front-end | seeds | ATE aligned | ATE unaligned | RPE 1 m | RPE 10 m | "
                   "keyframes | landmarks | loop closures | false assoc. | duplicates | "
@@ -223,6 +271,7 @@ def render(results, out_md):
         fig = FIGURES / f"slam_{log}.png"
         if fig.is_file():
             lines += [f"![{log} map](figures/{fig.name})", ""]
+    lines += [METHOD, ""]
     if results["odometry"]:
         lines += ["## Feature odometry: registration of consecutive keyframes", "",
                   "Keyframes by the reference motion (0.3 m or 15 degrees), each pair "
@@ -238,6 +287,7 @@ def render(results, out_md):
                          f"{r['wrong']} | {r['wrong_failed']} ({_fmt(share, '.3f')}) | "
                          f"{r['median_ms']:.2f} |")
         lines.append("")
+    lines += [LIMITS]
     out_md.write_text("\n".join(lines))
 
 
@@ -261,7 +311,7 @@ def main(argv=None):
             if log not in ("office", "park"):
                 fronts.append("falko")
             if log == "intel":
-                fronts.append("bearing-range")
+                fronts.append("point")
             for seed in seeds:
                 for front in fronts:
                     if log != "intel" and front != "structure-tensor" and seed != 1:

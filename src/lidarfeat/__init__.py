@@ -8,7 +8,9 @@ Feature Extraction" (ICRA 2011). One module per stage, in the order they run:
 :func:`lidarfeat.extract` runs them all. The parts around the detector are
 subpackages: :mod:`~lidarfeat.datasets` (log readers),
 :mod:`~lidarfeat.baselines`, :mod:`~lidarfeat.evaluate` and
-:mod:`~lidarfeat.cli`.
+:mod:`~lidarfeat.cli`; above the detector, :mod:`~lidarfeat.registration`
+(the pose between two feature sets) and :mod:`~lidarfeat.slam` (landmark
+SLAM on GTSAM, the ``slam`` extra).
 
 Names are imported on first use, so that ``import lidarfeat`` is quick and
 the compiled detector (numba) loads only when it is needed.
@@ -38,12 +40,14 @@ _NAMES = {
     "StructureTensorDetector": "pipeline",
     "extract": "pipeline",
 }
-_SUBPACKAGES = ("baselines", "cli", "datasets", "evaluate", "simulate", "writers")
+_SUBPACKAGES = ("baselines", "cli", "datasets", "evaluate", "registration", "simulate", "slam",
+                "tum", "writers")
 
 __all__ = sorted([*_NAMES, *_SUBPACKAGES, "__version__"])
 
 if TYPE_CHECKING:
-    from . import baselines, cli, datasets, evaluate, simulate, writers
+    from . import (baselines, cli, datasets, evaluate, registration, simulate, slam, tum,
+                   writers)
     from .config import Config
     from .detector import Detector
     from .features import Features

@@ -60,10 +60,12 @@ def plot_map(result, scans, path, *, title: str = "", max_points: int = 200_000)
         cloud = cloud[:: int(np.ceil(len(cloud) / max_points))]
 
     est = result.poses
-    lo = np.minimum(est[:, :2].min(axis=0), np.percentile(cloud, 0.5, axis=0)) - 1.0 \
-        if len(cloud) else est[:, :2].min(axis=0) - 1.0
-    hi = np.maximum(est[:, :2].max(axis=0), np.percentile(cloud, 99.5, axis=0)) + 1.0 \
-        if len(cloud) else est[:, :2].max(axis=0) + 1.0
+    # Frame the trajectories (odometry included) and what was seen, not the odd far return.
+    paths = np.concatenate((est[:, :2], result.odometry[:, :2].reshape(-1, 2)))
+    lo, hi = paths.min(axis=0) - 1.0, paths.max(axis=0) + 1.0
+    if len(cloud):
+        lo = np.minimum(lo, np.percentile(cloud, 0.5, axis=0) - 1.0)
+        hi = np.maximum(hi, np.percentile(cloud, 99.5, axis=0) + 1.0)
     width, height = np.maximum(hi - lo, 1.0)
     fig = Figure(figsize=(9.0, min(14.0, 9.0 * height / width) + 1.2), layout="constrained")
     FigureCanvasAgg(fig)

@@ -43,7 +43,7 @@ class Graph:
 
     Parameters
     ----------
-    factor : {"point", "bearing-range"}
+    factor : {"point", "bearing-range"}, default "point"
         Observation factor type.
     robust : {"huber", "cauchy", "none"}
         Kernel of the observation factors, on the whitened error.

@@ -75,8 +75,11 @@ class SlamConfig:
         matched against the old ones.
     merge_distance : float, default 0.15
         Confirmed landmarks of one kind closer than this (metres) merge.
-    factor : {"point", "bearing-range"}, default "point"
-        Observation factor (:mod:`.graph`).
+    factor : {"point", "bearing-range"}, default "bearing-range"
+        Observation factor (:mod:`.graph`). Over Intel seeds 1-3 the
+        bearing-range factor gave the lower mean ATE (docs/slam.md) at a
+        quarter of the time: the point factor's error is Python code that
+        iSAM2 calls at every relinearisation.
     robust : {"huber", "cauchy", "none"}, default "huber"
         Robust kernel of the observation factors.
     robust_k : float, default 2.5
@@ -116,7 +119,7 @@ class SlamConfig:
     loop_keyframes: int = 30
     recent_keyframes: int = 10
     merge_distance: float = 0.15
-    factor: str = "point"
+    factor: str = "bearing-range"
     robust: str = "huber"
     robust_k: float = 2.5
     isotropic_sigma: float | None = None
