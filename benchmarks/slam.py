@@ -7,9 +7,10 @@ with its covariances, the same features with one isotropic covariance (the
 mean sigma of its features), FALKO keypoints (``../shared/peers``, tuned,
 isotropic 5 cm) and odometry alone; on Intel also the point observation
 factor (a ``CustomFactor``) in place of the default bearing-range one.
-Then feature odometry: the share of consecutive keyframe pairs that :func:`lidarfeat.registration.register` gets within 5 cm and 1
-degree of the reference, and how often it reports failure when it is wrong
-by more than 0.5 m. Results go to ``docs/slam.json`` as they come
+Then feature odometry: the share of consecutive keyframe pairs that
+:func:`lidarfeat.registration.register` gets within 5 cm and 1 degree of
+the reference, and how often it reports failure when it is wrong by more
+than 0.5 m. Results go to ``docs/slam.json`` as they come
 (a re-run skips the runs already there), the tables and map figures to
 ``docs/slam.md`` and ``docs/figures/``.
 
@@ -191,21 +192,31 @@ METHOD = """## How the back-end works
 
 LIMITS = """## Known limits
 
-- The association is fragile on logs with few features per scan and long
-  corridors: on Intel small changes of the loop-closure and relocalisation
-  thresholds move the aligned ATE between about 0.9 m and 3 m, and the
-  setting that gave Intel its best figure (relocalisation on 3 pairs) made
-  ACES worse than odometry alone (25 m against 7 m). The default trades
-  Intel's best figure for not failing on ACES.
+- Association is the weak part on the real logs, which show few features
+  per scan (Intel: 0-2 in runs of scans) and long corridors: false
+  associations are 3-7 % and 30-50 % of the landmarks are duplicates of
+  another (mostly the same place mapped again after a loop that was not
+  closed). The ATE moves by a factor of several between seeds and with
+  small changes of the loop-closure and relocalisation thresholds: with the
+  point factor, relocalisation on 3 pairs instead of 4 gave Intel seed 1
+  0.96 m instead of 2.0 m but ACES seed 1 25 m instead of 2.3 m.
+- SLAM is worse than odometry alone on ACES seeds 1 and 2 (long corridors:
+  loop closures along the corridor that are wrong by a door spacing pass
+  every check).
+- With one isotropic covariance the same features do as well on Intel and
+  better on ACES and CSAIL (seed 1): through this back-end the detector's
+  covariances do not yet show their worth on real logs. In simulation both
+  reach the centimetre.
 - Pose NEES in the simulated park is below 1.5 (the covariances are
   conservative there: the detector's trunk covariances are, and the 3 cm
-  floor adds to them); in the simulated office it ranges from about 1 to
-  above 6 across seeds (transient heading errors in the corridor).
+  floor adds to them); in the simulated office seed 3 has a transient
+  heading error in the corridor that puts its NEES near 20 and its
+  landmark RMSE at 0.14 m.
 - Not run here: Victoria Park with its dead reckoning (and GPS), the
   tree, line-corner and FLIRT front-ends, and the larger shared logs
-  (freiburg, infinite corridor, intel-lab-flirt); `features` odometry is
-  measured as registration of consecutive keyframes, not as a whole SLAM
-  run.
+  (freiburg, infinite corridor, intel-lab-flirt, seattle); `features`
+  odometry is measured as registration of consecutive keyframes, not as a
+  whole SLAM run.
 """
 
 

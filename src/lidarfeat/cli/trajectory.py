@@ -1,4 +1,4 @@
-"""``lidarfeat evaluate LOG --trajectory FILE``: a TUM trajectory scored against a log's reference."""
+"""``lidarfeat evaluate LOG --trajectory FILE``: a TUM trajectory scored against the reference."""
 
 from __future__ import annotations
 
