@@ -5,7 +5,7 @@ import pytest
 
 pytest.importorskip("gtsam", reason="SLAM needs the slam extra (gtsam)")
 
-from lidarfeat import Features, Scan, slam  # noqa: E402
+from lidarfeat import Scan, slam  # noqa: E402
 from lidarfeat.evaluate.trajectory import ate, pose_nees  # noqa: E402
 from lidarfeat.evaluate.truth import match_points  # noqa: E402
 from lidarfeat.slam.association import associate  # noqa: E402

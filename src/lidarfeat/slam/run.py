@@ -46,7 +46,7 @@ import numpy as np
 
 from ..evaluate.repeatability import relative_pose
 from ..features import Features
-from ..registration import RegistrationConfig, register
+from ..registration import register
 from .association import AssociationConfig, associate, close_loop
 from .graph import PRIOR_SIGMAS, Graph
 from .odometry import OdometryModel, compose, log_odometry, noisy_reference, parse_source
@@ -216,8 +216,12 @@ class _Landmark:
         return np.linalg.inv(self.info)
 
 
-def _clean(features: Features, config: SlamConfig) -> Features:
-    """Covariances usable by the back-end: isotropic if asked, default where missing, floored."""
+def _clean(features: Features, config: SlamConfig):
+    """The features the back-end uses, and their indices in the detector's output.
+
+    Covariances isotropic if asked, the default where missing, floored;
+    features beyond :attr:`SlamConfig.max_range` left out.
+    """
     cov = features.cov.copy()
     if config.isotropic_sigma is not None:
         cov[:] = config.isotropic_sigma ** 2 * np.eye(2)
@@ -348,7 +352,6 @@ def run(scans, *, odometry: str = "auto", detector=None, config: SlamConfig | No
     model = config.odometry_model
     landmarks: list[_Landmark] = []
     confirmed: list[_Landmark] = []
-    merged: dict[int, int] = {}             # graph id of a merged landmark -> the one kept
     keyframes, stamps, dead_reckoning = [], [], []
     loop_closures = relocalisations = 0
     pose = np.asarray(start_pose, dtype=np.float64)
@@ -451,7 +454,6 @@ def run(scans, *, odometry: str = "auto", detector=None, config: SlamConfig | No
                 lm.xy = graph.landmark(lm.id)
         for keep, gone in _duplicates(near, config.merge_distance):
             graph.merge(keep.id, gone.id)
-            merged[gone.id] = keep.id
             keep.seen += gone.seen
             keep.info = keep.info + gone.info
             keep.last = max(keep.last, gone.last)
