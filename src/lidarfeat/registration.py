@@ -88,9 +88,13 @@ class RegistrationConfig:
         Two-point hypotheses scored at most (sampled when there are more).
     min_pairs : int, default 3
         Pairs the final estimate needs.
-    ambiguity_ratio : float, default 0.8
+    ambiguity_ratio : float, default 0.6
         No match when a distinct hypothesis has at least this share of the
-        best one's support (and at least `min_pairs`).
+        best one's support (and at least `min_pairs`). At 0.8, a corridor
+        seen over a few door spacings let through shifts of one spacing
+        (loop closures that are wrong by a door): over odometry seeds 1-3
+        the SLAM ATE on ACES was 10.1 m at 0.8, 4.3 m at 0.6 and 5.5 m at
+        0.5 (Intel 1.19 / 1.07 / 1.12 m).
     gate_chi2 : float, default 9.21
         Chi-square gate of a pair (2 degrees of freedom, 99 %).
     max_rmse : float, default 0.2
@@ -118,7 +122,7 @@ class RegistrationConfig:
     inlier_radius: float = 0.3
     hypotheses: int = 300
     min_pairs: int = 3
-    ambiguity_ratio: float = 0.8
+    ambiguity_ratio: float = 0.6
     gate_chi2: float = CHI2_2
     max_rmse: float = 0.2
     iterations: int = 8
