@@ -194,19 +194,19 @@ LIMITS = """## Known limits
 
 - Association is the weak part on the real logs, which show few features
   per scan (Intel: 0-2 in runs of scans) and long corridors: false
-  associations are 3-7 % and 30-50 % of the landmarks are duplicates of
+  associations are 3-7 % and 35-50 % of the landmarks are duplicates of
   another (mostly the same place mapped again after a loop that was not
-  closed). The ATE moves by a factor of several between seeds and with
-  small changes of the loop-closure and relocalisation thresholds: with the
-  point factor, relocalisation on 3 pairs instead of 4 gave Intel seed 1
-  0.96 m instead of 2.0 m but ACES seed 1 25 m instead of 2.3 m.
-- SLAM is worse than odometry alone on ACES seeds 1 and 2 (long corridors:
-  loop closures along the corridor that are wrong by a door spacing pass
-  every check).
-- With one isotropic covariance the same features do as well on Intel and
-  better on ACES and CSAIL (seed 1): through this back-end the detector's
-  covariances do not yet show their worth on real logs. In simulation both
-  reach the centimetre.
+  closed). The ATE moves by a factor of two or more between seeds and with
+  small changes of the thresholds: loop-closure constellations of 20
+  keyframes instead of 10 took Intel from 1.19 to 0.97 m but ACES from 10
+  to 16 m (both with an ambiguity ratio of 0.8); relocalisation on 3 pairs
+  instead of 4 gave Intel seed 1 0.96 m instead of 2.0 m but ACES seed 1
+  25 m instead of 2.3 m (point factor).
+- With one isotropic covariance (the features' mean sigma) the same
+  features do as well on Intel and better on ACES seed 1, and far worse on
+  CSAIL seed 1: through this back-end the detector's covariances do not
+  yet show a consistent gain on real logs. In simulation both reach the
+  centimetre.
 - Pose NEES in the simulated park is below 1.5 (the covariances are
   conservative there: the detector's trunk covariances are, and the 3 cm
   floor adds to them); in the simulated office seed 3 has a transient
