@@ -17,7 +17,7 @@ from .interrupts import handled
 __all__ = ["main"]
 
 #: Sub-command modules, in the order ``--help`` lists them.
-_COMMANDS = ("demo", "extract", "evaluate", "view")
+_COMMANDS = ("demo", "extract", "evaluate", "view", "slam")
 
 
 class _NoteLines(logging.Handler):

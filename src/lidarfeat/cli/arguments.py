@@ -1,12 +1,13 @@
-"""Argument types shared by the sub-commands: clear errors for bad numbers."""
+"""Argument types shared by the sub-commands (clear errors for bad numbers), and config files."""
 
 from __future__ import annotations
 
 import argparse
 import math
+import sys
 
 __all__ = ["positive_int", "finite_float", "positive_float", "non_negative_float",
-           "positive_floats"]
+           "positive_floats", "read_toml"]
 
 
 def positive_int(text: str) -> int:
@@ -100,3 +101,28 @@ def positive_floats(text: str) -> tuple:
     if not values or any(not (v > 0 and math.isfinite(v)) for v in values):
         raise argparse.ArgumentTypeError(f"need positive numbers, got {text!r}")
     return values
+
+
+def read_toml(path) -> dict:
+    """The table of a TOML file, or a ValueError naming the file and what is wrong.
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> p = os.path.join(tempfile.mkdtemp(), "c.toml")
+    >>> with open(p, "w") as f:
+    ...     _ = f.write("scales = [0.3, 0.6]\n")
+    >>> read_toml(p)
+    {'scales': [0.3, 0.6]}
+    """
+    if sys.version_info >= (3, 11):
+        import tomllib
+    else:  # the same parser, before it joined the standard library
+        import tomli as tomllib
+    try:
+        with open(path, "rb") as f:
+            return tomllib.load(f)
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{path}: invalid TOML: {exc}") from None
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read config: {exc.strerror}") from None

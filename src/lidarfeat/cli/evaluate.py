@@ -81,6 +81,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--no-occlusion", action="store_true",
                    help="count features in the other scan's field of view even when "
                    f"hidden more than {OCCLUSION_TOLERANCE} m behind what it measured")
+    p.add_argument("--trajectory", metavar="FILE", help="instead: score this TUM trajectory "
+                   "against the log's reference poses (ATE, RPE), matched by time stamp")
     p.add_argument("-q", "--quiet", action="store_true",
                    help="no progress bars, messages or notes")
     add_config_options(p)
@@ -128,6 +130,12 @@ def run(args) -> int:
         names = [n.strip() for n in args.detectors.split(",") if n.strip()]
         if not names:
             raise ValueError("--detectors is empty")
+        if args.trajectory is not None:
+            if len(args.log) != 1:
+                raise ValueError("--trajectory scores one trajectory against one log")
+            from .trajectory import score
+
+            return score(args.trajectory, list(_open(args, args.log[0])[1]))
         for name in names:  # a bad name or a missing extra, before any log is read
             make_detector(name, config)
         dask = fleet.parse_dask(args.dask)
@@ -186,6 +194,16 @@ def _jobs(args, names) -> list:
     return jobs
 
 
+def _open(args, path):
+    """The log's format and the log, with the ROS bag options given."""
+    options = {k: getattr(args, k) for k in ("topic", "ros_distro", "merge_fragments")
+               if getattr(args, k) is not None}
+    fmt = args.format or datasets.guess_format(path)
+    if options and fmt != "rosbag":
+        raise ValueError("--topic, --ros-distro and --merge-fragments apply to ROS bags only")
+    return fmt, datasets.open(path, format=fmt, **options)
+
+
 def _evaluate_task(task) -> str:
     """One log of many, as a task (maybe on a Dask worker): its table, as text."""
     args, config, names, log, json_path, plot = task
@@ -196,12 +214,7 @@ def _evaluate_log(args, config, names, path, json_path, plot, *, quiet: bool) ->
     """Evaluate the detectors on one log, write its JSON and figure; the table to print."""
     say = (lambda *a: None) if quiet else (lambda *a: print(*a, file=sys.stderr))
     detectors = [make_detector(n, config) for n in names]
-    options = {k: getattr(args, k) for k in ("topic", "ros_distro", "merge_fragments")
-               if getattr(args, k) is not None}
-    fmt = args.format or datasets.guess_format(path)
-    if options and fmt != "rosbag":
-        raise ValueError("--topic, --ros-distro and --merge-fragments apply to ROS bags only")
-    log = datasets.open(path, format=fmt, **options)
+    fmt, log = _open(args, path)
     say(f"reading {path}")
     scans = list(log)
     log_scans = len(scans)

@@ -15,16 +15,12 @@ import sys
 import time
 from pathlib import Path
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # the same parser, before it joined the standard library
-    import tomli as tomllib
-
 from .. import datasets, writers
 from ..config import Config
 from ..ros import BAG_FORMATS, FeatureBagWriter
 from . import fleet
-from .arguments import non_negative_float, positive_float, positive_floats, positive_int
+from .arguments import (non_negative_float, positive_float, positive_floats, positive_int,
+                        read_toml)
 
 __all__ = ["add_parser", "add_config_options", "config_from", "load_config", "progress_bar",
            "check_not_input", "run"]
@@ -172,14 +168,7 @@ def load_config(path) -> Config:
     """
     if path is None:
         return Config()
-    try:
-        with open(path, "rb") as f:
-            values = tomllib.load(f)
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"{path}: invalid TOML: {exc}") from None
-    except OSError as exc:
-        raise ValueError(f"{path}: cannot read config: {exc.strerror}") from None
-    return Config.from_mapping(values, source=str(path))
+    return Config.from_mapping(read_toml(path), source=str(path))
 
 
 def check_not_input(output, *inputs) -> None:
