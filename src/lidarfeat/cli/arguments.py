@@ -111,7 +111,7 @@ def read_toml(path) -> dict:
     >>> import os, tempfile
     >>> p = os.path.join(tempfile.mkdtemp(), "c.toml")
     >>> with open(p, "w") as f:
-    ...     _ = f.write("scales = [0.3, 0.6]\n")
+    ...     _ = f.write("scales = [0.3, 0.6]\\n")
     >>> read_toml(p)
     {'scales': [0.3, 0.6]}
     """
