@@ -7,7 +7,11 @@ Measures, in one run and under the same conditions:
 2. how the time grows with the beams per scan: simulated scans of the demo
    world, 180 degree field of view, at 180, 360, 720 and 1440 beams;
 3. how it grows with the number of scales: 1 to 6 window radii an octave
-   apart from 0.2 m, on every fifth Intel scan.
+   apart from 0.2 m, on every fifth Intel scan;
+4. the fixed cost of a call: ``extract`` on a scan without returns against
+   the compiled core (``pipeline._detect``) on the same scan, in
+   alternating blocks of calls, the fastest block of each kept (the
+   machine's load only ever adds time).
 
 Beside them it prints the FALKO and FLIRT times from
 ``shared/peers/intel_table.tsv``, measured elsewhere (detection only, their
@@ -81,6 +85,36 @@ def time_scans(scans, config, repeats: int, extract=None) -> np.ndarray:
     return np.median(out, axis=1)
 
 
+def fixed_cost(rounds: int = 30, calls: int = 2000) -> dict:
+    """Microseconds per call of ``extract`` and of its compiled core on an empty scan."""
+    from lidarfeat.params import params_of
+    from lidarfeat.pipeline import _detect
+
+    scan = lidarfeat.Scan.from_ranges(np.full(180, np.nan), angle_min=-np.pi / 2,
+                                      angle_increment=np.pi / 180)
+    fields = tuple(params_of(lidarfeat.Config()))
+
+    def core():
+        _detect(scan.ranges, scan.angles, scan.beam, scan.n_beams, fields)
+
+    def whole():
+        lidarfeat.extract(scan)
+
+    best = {"core_us": np.inf, "extract_us": np.inf}
+    gc.disable()
+    try:
+        for _ in range(rounds):
+            for name, call in (("core_us", core), ("extract_us", whole)):
+                start = time.perf_counter()
+                for _ in range(calls):
+                    call()
+                best[name] = min(best[name], (time.perf_counter() - start) / calls * 1e6)
+    finally:
+        gc.enable()
+    best["fixed_us"] = best["extract_us"] - best["core_us"]
+    return best
+
+
 def stats(seconds: np.ndarray) -> dict:
     """Median, 90th percentile and mean of per-scan times, in microseconds."""
     us = seconds * 1e6
@@ -139,6 +173,7 @@ def main(argv=None) -> int:
     subset = scans[::5]
     scales = {k: stats(time_scans(subset, scale_configs[k], args.repeats)) for k in N_SCALES}
     peers = peer_times(args.peers)
+    fixed = fixed_cost()
 
     print(f"lidarfeat {lidarfeat.__version__} speed, {platform.python_implementation()} "
           f"{platform.python_version()}, {pinning}, numba/BLAS threads 1, "
@@ -165,8 +200,14 @@ def main(argv=None) -> int:
         print(f"  {k:>6}{scale_configs[k].scales[-1]:>11.1f}{s['median_us']:>11.1f}"
               f"{s['p90_us']:>10.1f}{s['median_us'] / scales[1]['median_us']:>6.1f}x")
 
+    print("\nFixed cost per call, a scan of 180 beams without returns "
+          "(fastest of 30 blocks of 2,000 calls)")
+    print(f"  compiled core {fixed['core_us']:.2f} us, extract {fixed['extract_us']:.2f} us: "
+          f"fixed cost {fixed['fixed_us']:.2f} us")
+
     if args.json:
         figures = {
+            "fixed_cost": fixed,
             "pinning": pinning, "repeats": args.repeats,
             "intel": {"log": args.log.name, "scans": len(scans), **intel},
             "beams": {str(n): beams[n] for n in BEAMS},

@@ -38,6 +38,8 @@ _NAMES = {
     "Scan": "scan",
     "StructureTensorDetector": "pipeline",
     "extract": "pipeline",
+    "extract_many": "pipeline",
+    "Batch": "pipeline",
 }
 _SUBPACKAGES = ("baselines", "cli", "datasets", "evaluate", "simulate", "writers")
 
@@ -48,7 +50,7 @@ if TYPE_CHECKING:
     from .config import Config
     from .detector import Detector
     from .features import Features
-    from .pipeline import StructureTensorDetector, extract
+    from .pipeline import Batch, StructureTensorDetector, extract, extract_many
     from .scan import Scan
 
 

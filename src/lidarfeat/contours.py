@@ -30,15 +30,12 @@ import numba
 import numpy as np
 
 from .config import Config
-from .noise import noise_kernel
 from .normals import line_residual
+from .params import NOISE_SLACK, params_of, scan_noise
 from .scan import Scan
 
 __all__ = ["find_contours", "contour_kernel", "NOISE_SLACK"]
 
-#: Range-noise deviations added to the join threshold: a split by noise
-#: alone is then rarer than one in a thousand pairs.
-NOISE_SLACK = 5.0
 #: Grazing angle (radians) down to which consecutive returns always join.
 #: Between it and ``Config.join_angle`` they join only where a neighbouring
 #: step runs the same way (within ``STEP_ALIGNMENT`` radians).
@@ -84,11 +81,10 @@ def find_contours(scan: Scan, config: Config) -> np.ndarray:
     >>> find_contours(scan, Config(sigma_r=0.01)).tolist()
     [[0, 10], [10, 20], [20, 30]]
     """
-    sigma = (noise_kernel(scan.ranges, scan.angles, scan.beam, float(config.join_angle))
-             if config.sigma_r is None else float(config.sigma_r))
-    return contour_kernel(scan.ranges, scan.angles, scan.beam, float(config.join_angle),
-                          sigma, float(config.join_min),
-                          int(config.min_contour_points))
+    params = params_of(config)
+    return contour_kernel(scan.ranges, scan.angles, scan.beam, params,
+                          scan_noise(params, scan.ranges, scan.angles, scan.beam),
+                          params.min_contour_points)
 
 
 @numba.njit(cache=True)
@@ -143,8 +139,8 @@ def _continues(r, angles, beam, i, j):
 
 
 @numba.njit(cache=True)
-def contour_kernel(r, angles, beam, join_angle, sigma, join_min, min_points):
-    slack = NOISE_SLACK * sigma
+def contour_kernel(r, angles, beam, p, noise, min_points):
+    join_angle, join_min, slack = p.join_angle, p.join_min, noise.slack
     n = r.shape[0]
     out = np.empty((n, 2), dtype=np.int64)
     k = 0
@@ -168,7 +164,7 @@ def contour_kernel(r, angles, beam, join_angle, sigma, join_min, min_points):
                 out[k, 1] = i
                 k += 1
             start = i
-    return _join_corner_gaps(r, angles, beam, out[:k].copy(), sigma)
+    return _join_corner_gaps(r, angles, beam, out[:k].copy(), noise.sigma)
 
 
 @numba.njit(cache=True)

@@ -9,25 +9,28 @@ so a scan costs no Python work between the stages.
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+
 import numba
 import numpy as np
 
 from . import _compile_notice  # noqa: F401  (before any kernel is compiled)
 from .config import Config
-from .contours import NOISE_SLACK, contour_kernel, free_ends
+from .contours import contour_kernel, free_ends
 from .covariance import covariance_kernel
 from .features import Features
 from .localization import MAX_OFFSET, isolated_kernel, localize_kernel
-from .noise import noise_kernel
 from .normals import segment_kernel
-from .scan import Scan
+from .params import Params, params_of, scan_noise
+from .scan import MAX_RANGE, Scan
 from .smoothing import smooth_scan
-from .spacing import merge_kernel, min_spacing
+from .spacing import merge_kernel
 from .sparse import sparse_kernel
 from .suppression import suppress_kernel
 from .tensor import window_kernel
 
-__all__ = ["extract", "StructureTensorDetector"]
+__all__ = ["extract", "extract_many", "Batch", "StructureTensorDetector"]
 
 #: A Config is immutable: one default serves every call (checking a new one
 #: takes about 10 us, 5 % of an Intel scan).
@@ -93,69 +96,252 @@ def extract(scan: Scan, config: Config | None = None) -> Features:
         raise TypeError(f"extract() needs a lidarfeat.Scan, got {type(scan).__name__}")
     if not isinstance(config, Config):
         raise TypeError(f"extract() needs a lidarfeat.Config, got {type(config).__name__}")
-    xy, scale, strength, cov, corner = _detect(
-        scan.ranges, scan.angles, scan.beam, scan.n_beams, bool(config.free_ends),
-        bool(config.sparse_objects),
-        -1.0 if config.sigma_r is None else float(config.sigma_r),
-        float(config.join_angle), float(config.join_min), int(config.min_contour_points),
-        float(config.beta), config.prior == "curvature-change", config.robust == "huber",
-        float(config.huber_threshold), int(config.smoothing_iterations),
-        np.asarray(config.scales, dtype=np.float64), float(config.min_isotropy),
-        int(config.min_window_points), float(config.min_arc))
-    # A comparison below would drop a NaN feature silently: a defect of the
-    # detector must show. One sum is NaN or inf if any entry is (it cannot
-    # overflow: ranges are below MAX_RANGE).
-    if not np.isfinite(xy.sum() + cov.sum()):
-        raise FloatingPointError("lidarfeat.extract computed a non-finite feature position "
-                                 "or covariance")
-    features = Features(xy=xy, scale=scale, strength=strength, cov=cov,
-                        kind=np.where(corner, "corner", "circle"))
-    # The larger eigenvalue of each 2x2 covariance, in closed form; compared
-    # as a deviation, as the square of a huge max_position_std overflows.
-    half_trace = 0.5 * (cov[:, 0, 0] + cov[:, 1, 1])
-    spread = np.hypot(0.5 * (cov[:, 0, 0] - cov[:, 1, 1]), cov[:, 0, 1])
-    return features[np.sqrt(half_trace + spread) <= config.max_position_std]
+    # As a plain tuple: numba types one in under a microsecond, a NamedTuple in three.
+    xy, scale, strength, cov, corner = _detect(scan.ranges, scan.angles, scan.beam,
+                                               scan.n_beams, tuple(params_of(config)))
+    return Features(xy, scale, strength, cov, _KIND_NAMES.take(corner.view(np.uint8)))
+
+
+#: Kind of a feature by its corner flag (False, True).
+_KIND_NAMES = np.array(["circle", "corner"])
 
 
 @numba.njit(cache=True)
-def _detect(ranges, angles, beam, n_beams, allow_free, sparse, sigma, join_angle, join_min,
-            min_contour_points, beta,
-            change, huber, huber_threshold, iterations, scales, min_isotropy,
-            min_window_points, min_arc):
-    if sigma < 0:
-        sigma = noise_kernel(ranges, angles, beam, join_angle)
-    ranges, angles, beam, n_beams, raw = merge_kernel(
-        ranges, angles, beam, n_beams, min_spacing(sigma, beta, change), NOISE_SLACK * sigma)
-    bounds = contour_kernel(ranges, angles, beam, join_angle, sigma, join_min, min_contour_points)
-    r_hat, band, inv = smooth_scan(ranges, angles, raw, bounds, sigma, beta, change, huber,
-                                   huber_threshold, iterations)
+def _detect(ranges, angles, beam, n_beams, fields):
+    """The features of one scan under the :class:`~lidarfeat.params.Params` of `fields`,
+    as arrays: positions, scales, strengths, covariances and corner flags."""
+    p = Params(*fields)
+    noise = scan_noise(p, ranges, angles, beam)
+    ranges, angles, beam, n_beams, raw = merge_kernel(ranges, angles, beam, n_beams,
+                                                      noise.spacing, noise.slack)
+    sigma = noise.sigma
+    bounds = contour_kernel(ranges, angles, beam, p, noise, p.min_contour_points)
+    r_hat, band, inv = smooth_scan(ranges, angles, raw, bounds, p, noise)
     points = np.empty((r_hat.shape[0], 2))
     points[:, 0] = r_hat * np.cos(angles)
     points[:, 1] = r_hat * np.sin(angles)
     normal, seg_length, midpoint = segment_kernel(points)
     free = free_ends(ranges, beam, n_beams, bounds)
     centre, scale_index, strength, score, count, sums, span, contour = window_kernel(
-        points, normal, seg_length, midpoint, bounds, free & allow_free, scales, min_isotropy,
-        min_window_points, min_arc)
+        points, normal, seg_length, midpoint, bounds, free & p.allow_free, p)
     centre_xy = points[centre]
-    scale = scales[scale_index]
+    scale = p.scales[scale_index]
     xy, corner, valid = localize_kernel(centre_xy, scale, sums, MAX_OFFSET)
     isolated_kernel(xy, corner, valid, centre_xy, scale, sums, span, contour, bounds, free,
-                    ranges, angles, sigma, MAX_OFFSET, count, min_window_points)
+                    ranges, angles, sigma, MAX_OFFSET, count, p.min_window_points)
     # Most isotropic first; suppression keeps a candidate when no better one is near.
     order = np.argsort(-score, kind="mergesort")
     order = order[valid[order]]
     order = order[suppress_kernel(centre_xy[order], xy[order], scale[order])]
     cov = covariance_kernel(centre_xy[order], sums[order], span[order], contour[order],
                             corner[order], r_hat, angles, raw, bounds, band, inv, sigma)
-    if not sparse:
-        return xy[order], scale[order], strength[order], cov, corner[order]
-    s_xy, s_scale, s_cov = sparse_kernel(ranges, angles, beam, n_beams, sigma, join_angle,
-                                         join_min, min_contour_points)
-    none = np.zeros(s_scale.shape[0], dtype=np.bool_)
-    return (np.concatenate((xy[order], s_xy)), np.concatenate((scale[order], s_scale)),
-            np.concatenate((strength[order], np.zeros_like(s_scale))),
-            np.concatenate((cov, s_cov)), np.concatenate((corner[order], none)))
+    xy, scale, strength, corner = xy[order], scale[order], strength[order], corner[order]
+    if p.sparse:
+        s_xy, s_scale, s_cov = sparse_kernel(ranges, angles, beam, n_beams, p, noise)
+        xy = np.concatenate((xy, s_xy))
+        scale = np.concatenate((scale, s_scale))
+        strength = np.concatenate((strength, np.zeros_like(s_scale)))
+        cov = np.concatenate((cov, s_cov))
+        corner = np.concatenate((corner, np.zeros(s_scale.shape[0], dtype=np.bool_)))
+    return _precise(xy, scale, strength, cov, corner, p.max_position_std)
+
+
+@numba.njit(cache=True)
+def _precise(xy, scale, strength, cov, corner, max_std):
+    """The features whose position deviation (the larger axis of the covariance ellipse)
+    is at most `max_std` metres."""
+    keep = np.empty(xy.shape[0], dtype=np.bool_)
+    for i in range(xy.shape[0]):
+        # A comparison would drop a NaN feature silently: a defect of the
+        # detector must show.
+        if not (np.isfinite(xy[i, 0]) and np.isfinite(xy[i, 1]) and np.isfinite(cov[i, 0, 0])
+                and np.isfinite(cov[i, 0, 1]) and np.isfinite(cov[i, 1, 0])
+                and np.isfinite(cov[i, 1, 1])):
+            raise FloatingPointError("lidarfeat.extract computed a non-finite feature "
+                                     "position or covariance")
+        # The larger eigenvalue in closed form, compared as a deviation: the
+        # square of a huge max_std overflows.
+        half_trace = 0.5 * (cov[i, 0, 0] + cov[i, 1, 1])
+        spread = np.hypot(0.5 * (cov[i, 0, 0] - cov[i, 1, 1]), cov[i, 0, 1])
+        keep[i] = np.sqrt(half_trace + spread) <= max_std
+    return xy[keep], scale[keep], strength[keep], cov[keep], corner[keep]
+
+
+@dataclass(frozen=True)
+class Batch:
+    """Features of many scans, from :func:`extract_many`.
+
+    Attributes
+    ----------
+    features : list of Features
+        The features of each scan, in the order of the scans.
+    table : Features
+        Every feature of every scan in one table, scan after scan.
+    scan : ndarray of int, shape (len(table),)
+        Which scan (index into the input) each row of `table` comes from.
+    """
+
+    features: list
+    table: Features
+    scan: np.ndarray
+
+
+def extract_many(scans, config: Config | None = None, *, workers: int = 1,
+                 angles=None, range_min: float = 0.0, range_max: float = np.inf) -> Batch:
+    """Features of many scans in one compiled call per worker: :func:`extract` of each.
+
+    Parameters
+    ----------
+    scans : sequence of Scan, or array_like of shape (S, B)
+        The scans; or the raw ranges (metres) of S sweeps of the same B
+        beams, one row per sweep, read as :meth:`Scan.from_ranges` reads
+        one (with `angles`, `range_min` and `range_max`).
+    config : Config, optional
+        Detector parameters; the defaults of :class:`Config` if omitted.
+    workers : int, default 1
+        Threads, each running its share of the scans (contiguous, in
+        order) in compiled code without Python's lock; the features do not
+        depend on it.
+    angles : array_like, shape (B,), optional
+        Bearings (radians) of the beams of a range array; required with one.
+    range_min, range_max : float, optional
+        The valid ranges of a range array (metres), as in
+        :meth:`Scan.from_ranges`.
+
+    Returns
+    -------
+    Batch
+        The features of each scan, and all of them in one table with the
+        index of their scan.
+
+    Raises
+    ------
+    TypeError
+        If `scans` holds something other than :class:`Scan` objects or
+        `config` is not a :class:`Config`.
+    ValueError
+        If `workers` is not a positive integer, or a range array is not
+        two-dimensional, has no `angles` or angles that
+        :meth:`Scan.from_ranges` rejects.
+
+    Examples
+    --------
+    Ten sweeps of a square room, as one array of ranges:
+
+    >>> import numpy as np
+    >>> from lidarfeat import simulate
+    >>> one = simulate.square_room_scan(side=4.0, resolution=np.radians(0.5), noise=0.0)
+    >>> ranges = np.tile(one.ranges, (10, 1))
+    >>> batch = extract_many(ranges, angles=one.angles, workers=2)
+    >>> [len(f) for f in batch.features] == [4] * 10, np.bincount(batch.scan).tolist()
+    (True, [4, 4, 4, 4, 4, 4, 4, 4, 4, 4])
+    >>> bool(np.array_equal(batch.features[3].xy, extract(one).xy))
+    True
+    """
+    config = _DEFAULT if config is None else config
+    if not isinstance(config, Config):
+        raise TypeError(f"extract_many() needs a lidarfeat.Config, got {type(config).__name__}")
+    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
+        raise ValueError(f"extract_many(): workers must be an integer >= 1, got {workers!r}")
+    if isinstance(scans, np.ndarray) or angles is not None:
+        ranges, bearings, beam, start, n_beams = _stacked(scans, angles, range_min, range_max)
+    else:
+        ranges, bearings, beam, start, n_beams = _concatenated(scans)
+    fields = tuple(params_of(config))
+    n = n_beams.shape[0]
+    cuts = np.linspace(0, n, min(int(workers), max(n, 1)) + 1).astype(np.int64)
+
+    def run(part):
+        first, last = cuts[part], cuts[part + 1]
+        a, b = start[first], start[last]
+        return _detect_many(ranges[a:b], bearings[a:b], beam[a:b], start[first:last + 1] - a,
+                            n_beams[first:last], fields)
+
+    if cuts.shape[0] == 2:
+        parts = [run(0)]
+    else:
+        with ThreadPoolExecutor(cuts.shape[0] - 1) as pool:
+            parts = list(pool.map(run, range(cuts.shape[0] - 1)))
+    xy, scale, strength, cov, corner, counts = (
+        np.concatenate([part[k] for part in parts]) for k in range(6))
+    table = Features(xy, scale, strength, cov, _KIND_NAMES.take(corner.view(np.uint8)))
+    ends = np.cumsum(counts)
+    features = [table[e - c:e] for c, e in zip(counts.tolist(), ends.tolist())]
+    return Batch(features=features, table=table, scan=np.repeat(np.arange(n), counts))
+
+
+def _concatenated(scans):
+    """The returns of a sequence of Scans end to end, with where each scan starts."""
+    scans = list(scans)
+    for i, scan in enumerate(scans):
+        if not isinstance(scan, Scan):
+            raise TypeError(f"extract_many(): scans[{i}] is a {type(scan).__name__}, "
+                            "not a lidarfeat.Scan")
+    sizes = np.array([len(scan.ranges) for scan in scans], dtype=np.int64)
+    start = np.zeros(len(scans) + 1, dtype=np.int64)
+    np.cumsum(sizes, out=start[1:])
+
+    def joined(name, dtype):
+        return (np.concatenate([getattr(scan, name) for scan in scans]) if scans
+                else np.empty(0, dtype=dtype))
+
+    return (joined("ranges", np.float64), joined("angles", np.float64),
+            joined("beam", np.int64), start,
+            np.array([scan.n_beams for scan in scans], dtype=np.int64))
+
+
+def _stacked(ranges, angles, range_min, range_max):
+    """The returns of S sweeps of shared bearings, end to end, as :meth:`Scan.from_ranges`
+    keeps them."""
+    if angles is None:
+        raise ValueError("extract_many(): a range array needs the beams' angles")
+    r = np.asarray(ranges)
+    if r.ndim != 2:
+        raise ValueError(f"extract_many(): a range array must be two-dimensional (scans, "
+                         f"beams), got shape {r.shape}")
+    # One sweep through Scan.from_ranges checks the angles, limits and types.
+    first = Scan.from_ranges(r[0] if r.shape[0] else np.zeros(r.shape[1]), angles,
+                             range_min=range_min, range_max=range_max)
+    r = r.astype(np.float64)
+    a = np.asarray(angles, dtype=np.float64)
+    with np.errstate(invalid="ignore"):
+        ok = (np.isfinite(r) & (r > 0) & (r >= float(range_min))
+              & (r < first.range_max) & (r < MAX_RANGE))
+    start = np.zeros(r.shape[0] + 1, dtype=np.int64)
+    np.cumsum(ok.sum(axis=1), out=start[1:])
+    return (r[ok], np.broadcast_to(a, r.shape)[ok], np.nonzero(ok)[1].astype(np.int64),
+            start, np.full(r.shape[0], r.shape[1], dtype=np.int64))
+
+
+@numba.njit(cache=True, nogil=True)
+def _detect_many(ranges, angles, beam, start, n_beams, fields):
+    """:func:`_detect` of every scan of returns laid end to end (scan i from ``start[i]``
+    to ``start[i + 1]``), as one table and the count of features of each scan."""
+    n = n_beams.shape[0]
+    counts = np.zeros(n, dtype=np.int64)
+    parts = []
+    for i in range(n):
+        a, b = start[i], start[i + 1]
+        part = _detect(ranges[a:b], angles[a:b], beam[a:b], n_beams[i], fields)
+        counts[i] = part[0].shape[0]
+        parts.append(part)
+    total = counts.sum()
+    xy = np.empty((total, 2))
+    scale = np.empty(total)
+    strength = np.empty(total)
+    cov = np.empty((total, 2, 2))
+    corner = np.empty(total, dtype=np.bool_)
+    k = 0
+    for i in range(n):
+        part = parts[i]
+        m = counts[i]
+        xy[k:k + m] = part[0]
+        scale[k:k + m] = part[1]
+        strength[k:k + m] = part[2]
+        cov[k:k + m] = part[3]
+        corner[k:k + m] = part[4]
+        k += m
+    return xy, scale, strength, cov, corner, counts
 
 
 class StructureTensorDetector:

@@ -41,17 +41,10 @@ import numba
 import numpy as np
 
 from .config import Config
+from .params import SHORTEST_STEP, noise_terms, params_of, prior_length
 
 __all__ = ["smooth_ranges", "smoothing_length", "prior_length", "smooth_scan", "smooth_kernel",
            "SHORTEST_STEP"]
-
-#: Shortest distance between points (of the averaged geometry) that the prior
-#: resolves, as a fraction of its length: its coefficients grow as the
-#: inverse cube of that distance, and below it the normal matrix, whose
-#: entries grow as (length / distance) ** 6 (** 4 for the turning angle),
-#: cannot be factored in double precision. :mod:`lidarfeat.spacing` merges returns closer than this.
-SHORTEST_STEP = 0.01
-
 
 def smoothing_length(config: Config, sigma_r: float) -> float:
     """Length (metres) over which the prior of `config` acts at range noise `sigma_r`.
@@ -62,12 +55,6 @@ def smoothing_length(config: Config, sigma_r: float) -> float:
     0.12
     """
     return prior_length(config.beta, sigma_r, config.prior == "curvature-change")
-
-
-@numba.njit(cache=True)
-def prior_length(beta, sigma_r, change):
-    """Reach (metres) of a prior of weight `beta`: the curvature change or the turning angle."""
-    return (beta * sigma_r**2) ** (1 / 6 if change else 1 / 4)
 
 
 def smooth_ranges(ranges: np.ndarray, angles: np.ndarray, bounds: np.ndarray,
@@ -114,31 +101,29 @@ def smoothing_arguments(ranges, angles, bounds, config: Config) -> tuple:
         raise ValueError("config.sigma_r is None: the smoothing needs the range noise; "
                          "estimate it first (lidarfeat.noise.estimate_range_noise)")
     r = np.asarray(ranges, dtype=np.float64)
+    params = params_of(config)
     return (r, np.asarray(angles, dtype=np.float64), np.ones(r.shape[0]),
-            np.asarray(bounds, dtype=np.int64).reshape(-1, 2), float(config.sigma_r),
-            float(config.beta), config.prior == "curvature-change", config.robust == "huber",
-            float(config.huber_threshold), int(config.smoothing_iterations))
+            np.asarray(bounds, dtype=np.int64).reshape(-1, 2), params,
+            noise_terms(params, params.sigma_r))
 
 
 @numba.njit(cache=True)
-def smooth_scan(ranges, angles, count, bounds, sigma, beta, change, huber, huber_threshold,
-                iterations):
+def smooth_scan(ranges, angles, count, bounds, p, noise):
     """Smoothed ranges of every contour, and the factor of each contour's normal matrix H.
 
-    `count` is the number of raw returns each range stands for (``m_i``).
-    Derives the solver's parameters from the configuration's (weight
-    ``beta * sigma**2``, smoothing length, Huber threshold
-    ``huber_threshold * sigma``) in this one place. Returns ``(r_hat, band,
-    inv)``; with ``beta = 0`` the ranges are unchanged and H = diag(m).
+    `count` is the number of raw returns each range stands for (``m_i``);
+    `p` is a :class:`~lidarfeat.params.Params`, `noise` the scan's
+    :class:`~lidarfeat.params.Noise` (the prior's weight, length and Huber
+    threshold). Returns ``(r_hat, band, inv)``; with ``beta = 0`` the ranges
+    are unchanged and H = diag(m).
     """
     r_hat = ranges.copy()
     band = np.zeros((r_hat.shape[0], 4))
     band[:, 0] = count
     inv = 1.0 / np.sqrt(count)
-    if beta > 0 and bounds.shape[0] > 0:
-        smooth_kernel(r_hat, angles, count, bounds, beta * sigma * sigma,
-                      prior_length(beta, sigma, change), change, huber,
-                      huber_threshold * sigma, iterations, band, inv)
+    if p.beta > 0 and bounds.shape[0] > 0:
+        smooth_kernel(r_hat, angles, count, bounds, noise.weight, noise.length, p.change,
+                      p.huber, noise.threshold, p.iterations, band, inv)
     return r_hat, band, inv
 
 

@@ -41,16 +41,10 @@ import numba
 import numpy as np
 
 from .config import Config
-from .contours import NOISE_SLACK
-from .noise import noise_kernel
+from .params import MERGE_NOISE, min_spacing, params_of, scan_noise
 from .scan import Scan
-from .smoothing import SHORTEST_STEP, prior_length
 
 __all__ = ["merge_close_returns", "min_spacing", "MERGE_NOISE"]
-
-#: Returns closer than this many range-noise deviations are merged (or closer
-#: than ``smoothing.SHORTEST_STEP`` smoothing lengths).
-MERGE_NOISE = 1.0
 
 
 def merge_close_returns(scan: Scan, config: Config) -> tuple[Scan, np.ndarray]:
@@ -84,29 +78,13 @@ def merge_close_returns(scan: Scan, config: Config) -> tuple[Scan, np.ndarray]:
     >>> len(merged), int(count.sum()), int(count.max())
     (30, 600, 20)
     """
-    sigma = (noise_kernel(scan.ranges, scan.angles, scan.beam, float(config.join_angle))
-             if config.sigma_r is None else float(config.sigma_r))
-    r, a, beam, n_beams, count = merge_kernel(
-        scan.ranges, scan.angles, scan.beam, scan.n_beams,
-        min_spacing(sigma, float(config.beta), config.prior == "curvature-change"),
-        NOISE_SLACK * sigma)
+    noise = scan_noise(params_of(config), scan.ranges, scan.angles, scan.beam)
+    r, a, beam, n_beams, count = merge_kernel(scan.ranges, scan.angles, scan.beam,
+                                              scan.n_beams, noise.spacing, noise.slack)
     merged = Scan(ranges=r, angles=a, beam=beam, n_beams=n_beams, angle_min=scan.angle_min,
                   angle_max=scan.angle_max, range_max=scan.range_max, stamp=scan.stamp,
                   pose=scan.pose, odometry=scan.odometry)
     return merged, count
-
-
-@numba.njit(cache=True)
-def min_spacing(sigma, beta, change):
-    """Spacing (metres) below which returns are merged, for range noise `sigma` and a prior
-    of weight `beta` (the curvature change if `change`, else the turning angle).
-
-    Examples
-    --------
-    >>> round(min_spacing(0.01, 0.03, True), 4)
-    0.01
-    """
-    return max(MERGE_NOISE * sigma, SHORTEST_STEP * prior_length(beta, sigma, change))
 
 
 @numba.njit(cache=True)

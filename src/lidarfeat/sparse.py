@@ -40,7 +40,7 @@ import numpy as np
 from .config import Config
 from .contours import contour_kernel, free_ends
 from .features import Features
-from .noise import noise_kernel
+from .params import params_of, scan_noise
 from .scan import Scan
 
 __all__ = ["sparse_circles", "CLEARANCE", "MAX_SPACING", "MIN_RADIUS"]
@@ -87,18 +87,17 @@ def sparse_circles(scan: Scan, config: Config) -> Features:
     >>> np.round(np.sqrt(np.linalg.eigvalsh(feats.cov[0])), 2).tolist()
     [0.04, 0.05]
     """
-    sigma = (noise_kernel(scan.ranges, scan.angles, scan.beam, float(config.join_angle))
-             if config.sigma_r is None else float(config.sigma_r))
-    xy, scale, cov = sparse_kernel(scan.ranges, scan.angles, scan.beam, scan.n_beams, sigma,
-                                   float(config.join_angle), float(config.join_min),
-                                   int(config.min_contour_points))
+    params = params_of(config)
+    xy, scale, cov = sparse_kernel(scan.ranges, scan.angles, scan.beam, scan.n_beams, params,
+                                   scan_noise(params, scan.ranges, scan.angles, scan.beam))
     return Features(xy=xy, scale=scale, strength=np.zeros(len(scale)), cov=cov,
                     kind=np.full(len(scale), "circle"))
 
 
 @numba.njit(cache=True)
-def sparse_kernel(r, angles, beam, n_beams, sigma, join_angle, join_min, min_contour_points):
-    bounds = contour_kernel(r, angles, beam, join_angle, sigma, join_min, 2)
+def sparse_kernel(r, angles, beam, n_beams, p, noise):
+    sigma, min_contour_points = noise.sigma, p.min_contour_points
+    bounds = contour_kernel(r, angles, beam, p, noise, 2)
     clear = free_ends(r, beam, n_beams, bounds, CLEARANCE)
     k = 0
     xy = np.empty((bounds.shape[0], 2))

@@ -43,6 +43,7 @@ import numpy as np
 
 from .config import Config
 from .normals import Segments
+from .params import params_of
 
 __all__ = ["Candidates", "window_candidates", "add_segment", "N_SUMS"]
 
@@ -137,12 +138,12 @@ def window_candidates(points: np.ndarray, segments: Segments, bounds: np.ndarray
     >>> bool(np.hypot(*(c.centre[best] - 1.0)) < 0.1), round(float(c.strength[best]), 3)
     (True, 0.5)
     """
-    scales = np.asarray(config.scales, dtype=np.float64)
+    params = params_of(config)
+    scales = params.scales
     bounds = np.asarray(bounds, dtype=np.int64).reshape(-1, 2)
     free = np.zeros(bounds.shape, dtype=np.bool_) if free is None else np.asarray(free, dtype=np.bool_)
     centre, scale_index, strength, score, count, sums, span, contour = window_kernel(
-        points, segments.normal, segments.length, segments.midpoint, bounds, free, scales,
-        float(config.min_isotropy), int(config.min_window_points), float(config.min_arc))
+        points, segments.normal, segments.length, segments.midpoint, bounds, free, params)
     return Candidates(centre=points[centre].reshape(-1, 2), scale=scales[scale_index],
                       strength=strength, score=score, points=count, sums=sums, segments=span,
                       contour=contour)
@@ -202,8 +203,9 @@ def _near(point, x, y, d2):
 
 
 @numba.njit(cache=True)
-def window_kernel(points, normal, length, midpoint, bounds, free, scales, min_isotropy,
-                  min_points, min_arc):
+def window_kernel(points, normal, length, midpoint, bounds, free, p):
+    scales, min_isotropy, min_points, min_arc = (p.scales, p.min_isotropy,
+                                                 p.min_window_points, p.min_arc)
     n_scales = scales.shape[0]
     n = points.shape[0]
     strength = np.full((n, n_scales), -1.0)
