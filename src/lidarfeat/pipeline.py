@@ -200,8 +200,8 @@ def extract_many(scans, config: Config | None = None, *, workers: int = 1,
         Detector parameters; the defaults of :class:`Config` if omitted.
     workers : int, default 1
         Threads, each running its share of the scans (contiguous, in
-        order) in compiled code without Python's lock; the features do not
-        depend on it.
+        order, of about equal returns) in compiled code without Python's
+        lock; the features do not depend on it.
     angles : array_like, shape (B,), optional
         Bearings (radians) of the beams of a range array; required with one.
     range_min, range_max : float, optional
@@ -249,7 +249,10 @@ def extract_many(scans, config: Config | None = None, *, workers: int = 1,
         ranges, bearings, beam, start, n_beams = _concatenated(scans)
     fields = tuple(params_of(config))
     n = n_beams.shape[0]
-    cuts = np.linspace(0, n, min(int(workers), max(n, 1)) + 1).astype(np.int64)
+    # Shares of about equal returns rather than scans: the work grows with them.
+    shares = min(int(workers), max(n, 1))
+    cuts = np.searchsorted(start, np.linspace(0, start[-1], shares + 1)).astype(np.int64)
+    cuts[0], cuts[-1] = 0, n
 
     def run(part):
         first, last = cuts[part], cuts[part + 1]
