@@ -138,32 +138,48 @@ def smooth_kernel(r_hat, angles, count, bounds, lam, length, change, huber, thre
     """
     band_out[:, 0] = count
     inv_out[:] = 1.0 / np.sqrt(count)
+    width = 4 if change else 3
+    shortest = SHORTEST_STEP * length
+    # Work arrays for the longest contour, sliced for each: a scan has tens
+    # of contours, and allocating per contour and iteration cost a third of
+    # the smoothing's time.
+    n_all = r_hat.shape[0]
+    ux_all, uy_all = np.cos(angles), np.sin(angles)
+    half_all = np.empty(n_all, dtype=np.int64)
+    rhs_all, r_all, lam_all = np.empty(n_all), np.empty(n_all), np.empty(n_all)
+    weight_all = np.empty(n_all)
+    rows_all = np.empty((n_all, width))
+    work = np.empty((4, n_all + 1))
     for c in range(bounds.shape[0]):
         start, stop = bounds[c, 0], bounds[c, 1]
-        if stop - start < (4 if change else 3):
+        n = stop - start
+        if n < width:
             continue
-        r0 = r_hat[start:stop].copy()
         m = count[start:stop]
-        rhs = m * r0
-        ux, uy, half = contour_frame(r0, angles[start:stop], length)
-        shortest = SHORTEST_STEP * length
-        rows = np.empty((stop - start - (3 if change else 2), 4 if change else 3))
-        weight = np.ones(rows.shape[0])
-        r = r0.copy()
+        r = r_all[:n]
+        r[:] = r_hat[start:stop]
+        rhs = rhs_all[:n]
+        rhs[:] = m * r
+        ux, uy, half = ux_all[start:stop], uy_all[start:stop], half_all[:n]
+        contour_frame(r, angles[start:stop], length, half)
+        rows = rows_all[:n - width + 1]
+        weight = weight_all[:rows.shape[0]]
+        weight[:] = 1.0
+        lam_w = lam_all[:rows.shape[0]]
+        band, inv = band_out[start:stop, :width], inv_out[start:stop]
         for it in range(iterations):
-            prior_rows(r, ux, uy, half, change, shortest, rows)
+            prior_rows(r, ux, uy, half, change, shortest, rows, work)
             if it > 0 and huber:
                 huber_weights(rows, r, threshold, weight)
-            band, inv = factor(rows, lam * weight, m)
+            lam_w[:] = lam * weight
+            factor(rows, lam_w, m, band, inv)
             substitute(band, inv, rhs, r)
         r_hat[start:stop] = r
-        band_out[start:stop, :band.shape[1]] = band
-        inv_out[start:stop] = inv
 
 
 @numba.njit(cache=True)
-def contour_frame(r0, angles, length):
-    """Beam directions and averaging half-widths of one contour.
+def contour_frame(r0, angles, length, half):
+    """Averaging half-widths of one contour, into `half`.
 
     Normals and spacings for the linearisation come from the estimate
     averaged over about one smoothing `length`: where the noise exceeds the
@@ -171,22 +187,20 @@ def contour_frame(r0, angles, length):
     points point anywhere and the iteration would fold the contour.
     """
     n = r0.shape[0]
-    half = np.empty(n, dtype=np.int64)
     for k in range(n):
         a, b = max(k - 1, 0), min(k + 1, n - 1)
         spacing = r0[k] * (angles[b] - angles[a]) / (b - a)
         half[k] = min(k, n - 1 - k, np.ceil(length / max(spacing, 1e-6)))
-    return np.cos(angles), np.sin(angles), half
 
 
 @numba.njit(cache=True)
-def prior_rows(r, ux, uy, half, change, shortest, rows):
+def prior_rows(r, ux, uy, half, change, shortest, rows, work):
     """Fill `rows`: row q holds the prior's coefficients on r[q], r[q+1], ...; distances
-    between points count as at least `shortest` metres."""
+    between points count as at least `shortest` metres. `work` has four rows of at least
+    ``len(r) + 1``."""
     n = r.shape[0]
-    gx = np.empty(n)
-    gy = np.empty(n)
-    _box_mean(r, ux, uy, half, gx, gy)
+    gx, gy = work[0, :n], work[1, :n]
+    _box_mean(r, ux, uy, half, gx, gy, work[2], work[3])
     if change:
         d0, d1, d2 = _curvature_row(gx, gy, ux, uy, 1, shortest)
         for q in range(rows.shape[0]):
@@ -214,11 +228,12 @@ def huber_weights(rows, r, threshold, weight):
 
 
 @numba.njit(cache=True)
-def _box_mean(r, ux, uy, half, gx, gy):
-    """Mean of the points r*u over k - half[k] .. k + half[k], for every k."""
+def _box_mean(r, ux, uy, half, gx, gy, cx, cy):
+    """Mean of the points r*u over k - half[k] .. k + half[k], for every k; `cx` and
+    `cy` (at least ``len(r) + 1``) hold the prefix sums."""
     n = r.shape[0]
-    cx = np.zeros(n + 1)
-    cy = np.zeros(n + 1)
+    cx[0] = 0.0
+    cy[0] = 0.0
     for k in range(n):
         cx[k + 1] = cx[k] + r[k] * ux[k]
         cy[k + 1] = cy[k] + r[k] * uy[k]
@@ -249,16 +264,16 @@ def _curvature_row(gx, gy, ux, uy, j, shortest):
 
 
 @numba.njit(cache=True)
-def factor(rows, weight, count):
+def factor(rows, weight, count, band, inv):
     """Banded Cholesky factor of H = diag(count) + G^T diag(weight) G; row q of G starts at q.
 
-    Returns ``(band, inv)`` with ``band[i, d] = L[i, i - d]`` and
-    ``inv[i] = 1 / L[i, i]``, for :func:`substitute`.
+    Fills `band` (shape ``(n, width)``) with ``band[i, d] = L[i, i - d]`` and `inv`
+    (shape ``(n,)``) with ``inv[i] = 1 / L[i, i]``, for :func:`substitute`.
     """
     width = rows.shape[1]
     n = rows.shape[0] + width - 1
     p = width - 1  # bandwidth
-    band = np.zeros((n, width))  # first A[i, i - d], then L in place
+    band[:] = 0.0  # first A[i, i - d], then L in place
     band[:, 0] = count
     for q in range(rows.shape[0]):
         w = weight[q]
@@ -266,7 +281,6 @@ def factor(rows, weight, count):
             wa = w * rows[q, a]
             for b in range(a + 1):
                 band[q + a, a - b] += wa * rows[q, b]
-    inv = np.empty(n)
     for i in range(n):
         for d in range(min(p, i), 0, -1):
             j = i - d
@@ -278,7 +292,6 @@ def factor(rows, weight, count):
         for k in range(max(0, i - p), i):
             s -= band[i, i - k] * band[i, i - k]
         inv[i] = 1.0 / np.sqrt(s)
-    return band, inv
 
 
 @numba.njit(cache=True)

@@ -30,8 +30,9 @@ a pillar, a box): all of it is seen.
 
 Candidates are the windows that reach ``min_isotropy`` and are local maxima
 of it along their contour at their scale. Every window sum is a difference of
-prefix sums, and the reach of each window is found by a binary search on
-the arc length, so the detection is O(n log n * scales).
+prefix sums, and the reach of each window along the arc length by two
+pointers that only move forward with the window's centre, so the detection
+is O(n * scales) but for curved stretches, where the reach is walked out.
 """
 
 from __future__ import annotations
@@ -226,21 +227,27 @@ def window_kernel(points, normal, length, midpoint, bounds, free, p):
         # Arc length along the contour to each segment's midpoint. A segment
         # less than rho away along the contour is inside the disk (a chord is
         # never longer than its arc), so the walk out of the disk can start
-        # there: exact, and O(log n) on all but curved stretches.
+        # there: exact, and O(1) amortised on all but curved stretches.
         arc_mid = pre[:-1, 0] + 0.5 * length[first:last + 1]
+        m = arc_mid.shape[0]
         for si in range(n_scales):
             rho = scales[si]
             r2 = rho * rho
             clear2 = (OCCLUDED_END_CLEARANCE * rho) ** 2
+            # The first midpoint beyond at - rho along the contour and the first
+            # at or beyond at + rho: both only move forward as c does.
+            below, above = 0, 0
             for c in range(start, stop):
                 px, py = points[c, 0], points[c, 1]
                 at = pre[c - first, 0]
-                lo = first + np.searchsorted(arc_mid, at - rho, side="right")
-                lo = min(lo, c)
+                while below < m and arc_mid[below] <= at - rho:
+                    below += 1
+                while above < m and arc_mid[above] < at + rho:
+                    above += 1
+                lo = min(first + below, c)
                 while lo - 1 >= first and (midpoint[lo - 1, 0] - px) ** 2 + (midpoint[lo - 1, 1] - py) ** 2 < r2:
                     lo -= 1
-                hi = first + np.searchsorted(arc_mid, at + rho, side="left") - 1
-                hi = max(hi, c - 1)
+                hi = max(first + above - 1, c - 1)
                 while hi + 1 <= last and (midpoint[hi + 1, 0] - px) ** 2 + (midpoint[hi + 1, 1] - py) ** 2 < r2:
                     hi += 1
                 if hi < lo:
