@@ -64,16 +64,18 @@ def noise_kernel(r, angles, beam, join_angle):
     n = r.shape[0]
     if n < 3:
         return NOISE_FALLBACK
+    # Whether returns a and a + 1 lie on one surface: each pair once, as
+    # every triple shares a pair with the next.
+    joined = np.empty(n - 1, dtype=np.bool_)
+    for a in range(n - 1):
+        b = a + 1
+        dphi = angles[b] - angles[a]
+        limit = min(r[a], r[b]) * np.sin(dphi) / np.sin(max(join_angle - dphi, 1e-6))
+        joined[a] = beam[b] - beam[a] == 1 and abs(r[b] - r[a]) < limit + 0.05
     second = np.empty(n - 2)
     m = 0
     for i in range(1, n - 1):
-        ok = True
-        for a, b in ((i - 1, i), (i, i + 1)):
-            dphi = angles[b] - angles[a]
-            limit = min(r[a], r[b]) * np.sin(dphi) / np.sin(max(join_angle - dphi, 1e-6))
-            if beam[b] - beam[a] != 1 or not abs(r[b] - r[a]) < limit + 0.05:
-                ok = False
-        if ok:
+        if joined[i - 1] and joined[i]:
             second[m] = r[i - 1] - 2.0 * r[i] + r[i + 1]
             m += 1
     if m < _MIN_TRIPLES:
