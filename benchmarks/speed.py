@@ -5,7 +5,7 @@ Measures, in one run and under the same conditions:
 1. every scan of the Intel Research Lab log (the paper's indoor dataset):
    median and 90th percentile microseconds per scan;
 2. how the time grows with the beams per scan: simulated scans of the demo
-   world, 180 degree field of view, at 180, 360, 720 and 1440 beams;
+   world, 180 degree field of view, at 180, 360, 720, 1440 and 2880 beams;
 3. how it grows with the number of scales: 1 to 6 window radii an octave
    apart from 0.2 m, on every fifth Intel scan;
 4. the fixed cost of a call: ``extract`` on a scan without returns against
@@ -54,7 +54,7 @@ from lidarfeat import simulate  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared"
-BEAMS = (180, 360, 720, 1440)
+BEAMS = (180, 360, 720, 1440, 2880)
 N_SCALES = (1, 2, 3, 4, 5, 6)
 SIMULATED_SCANS = 40
 
