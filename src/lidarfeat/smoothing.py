@@ -201,20 +201,25 @@ def prior_rows(r, ux, uy, half, change, shortest, rows, work):
     n = r.shape[0]
     gx, gy = work[0, :n], work[1, :n]
     _box_mean(r, ux, uy, half, gx, gy, work[2], work[3])
+    # Distance from averaged point k to k + 1, at least `shortest`: each enters
+    # up to four rows, and is computed once.
+    step_to = work[2, :n - 1]
+    for k in range(n - 1):
+        step_to[k] = max(np.hypot(gx[k + 1] - gx[k], gy[k + 1] - gy[k]), shortest)
     if change:
-        d0, d1, d2 = _curvature_row(gx, gy, ux, uy, 1, shortest)
+        d0, d1, d2 = _curvature_row(gx, gy, ux, uy, 1, step_to)
         for q in range(rows.shape[0]):
             j = q + 1
             c0, c1, c2 = d0, d1, d2  # the curvature at j, from the previous row
-            d0, d1, d2 = _curvature_row(gx, gy, ux, uy, j + 1, shortest)
-            step = max(np.hypot(gx[j + 1] - gx[j], gy[j + 1] - gy[j]), shortest)
+            d0, d1, d2 = _curvature_row(gx, gy, ux, uy, j + 1, step_to)
+            step = step_to[j]
             rows[q, 0] = -c0 / step
             rows[q, 1] = (d0 - c1) / step
             rows[q, 2] = (d1 - c2) / step
             rows[q, 3] = d2 / step
     else:
         for q in range(rows.shape[0]):
-            rows[q, 0], rows[q, 1], rows[q, 2] = _curvature_row(gx, gy, ux, uy, q + 1, shortest)
+            rows[q, 0], rows[q, 1], rows[q, 2] = _curvature_row(gx, gy, ux, uy, q + 1, step_to)
 
 
 @numba.njit(cache=True)
@@ -244,15 +249,15 @@ def _box_mean(r, ux, uy, half, gx, gy, cx, cy):
 
 
 @numba.njit(cache=True)
-def _curvature_row(gx, gy, ux, uy, j, shortest):
+def _curvature_row(gx, gy, ux, uy, j, step_to):
     """Coefficients of the curvature at j on r[j-1], r[j], r[j+1].
 
     The curvature is the normal component of the three-point second
-    derivative for uneven spacing; normal and spacings come from the
-    averaged geometry (gx, gy).
+    derivative for uneven spacing; normal and spacings (`step_to`, from
+    each point to the next) come from the averaged geometry (gx, gy).
     """
-    a = max(np.hypot(gx[j] - gx[j - 1], gy[j] - gy[j - 1]), shortest)
-    b = max(np.hypot(gx[j + 1] - gx[j], gy[j + 1] - gy[j]), shortest)
+    a = step_to[j - 1]
+    b = step_to[j]
     nx = -(gy[j + 1] - gy[j - 1])
     ny = gx[j + 1] - gx[j - 1]
     norm = max(np.hypot(nx, ny), 1e-12)
