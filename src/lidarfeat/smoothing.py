@@ -41,17 +41,10 @@ import numba
 import numpy as np
 
 from .config import Config
+from .params import SHORTEST_STEP, noise_terms, params_of, prior_length
 
 __all__ = ["smooth_ranges", "smoothing_length", "prior_length", "smooth_scan", "smooth_kernel",
            "SHORTEST_STEP"]
-
-#: Shortest distance between points (of the averaged geometry) that the prior
-#: resolves, as a fraction of its length: its coefficients grow as the
-#: inverse cube of that distance, and below it the normal matrix, whose
-#: entries grow as (length / distance) ** 6 (** 4 for the turning angle),
-#: cannot be factored in double precision. :mod:`lidarfeat.spacing` merges returns closer than this.
-SHORTEST_STEP = 0.01
-
 
 def smoothing_length(config: Config, sigma_r: float) -> float:
     """Length (metres) over which the prior of `config` acts at range noise `sigma_r`.
@@ -62,12 +55,6 @@ def smoothing_length(config: Config, sigma_r: float) -> float:
     0.12
     """
     return prior_length(config.beta, sigma_r, config.prior == "curvature-change")
-
-
-@numba.njit(cache=True)
-def prior_length(beta, sigma_r, change):
-    """Reach (metres) of a prior of weight `beta`: the curvature change or the turning angle."""
-    return (beta * sigma_r**2) ** (1 / 6 if change else 1 / 4)
 
 
 def smooth_ranges(ranges: np.ndarray, angles: np.ndarray, bounds: np.ndarray,
@@ -114,31 +101,29 @@ def smoothing_arguments(ranges, angles, bounds, config: Config) -> tuple:
         raise ValueError("config.sigma_r is None: the smoothing needs the range noise; "
                          "estimate it first (lidarfeat.noise.estimate_range_noise)")
     r = np.asarray(ranges, dtype=np.float64)
+    params = params_of(config)
     return (r, np.asarray(angles, dtype=np.float64), np.ones(r.shape[0]),
-            np.asarray(bounds, dtype=np.int64).reshape(-1, 2), float(config.sigma_r),
-            float(config.beta), config.prior == "curvature-change", config.robust == "huber",
-            float(config.huber_threshold), int(config.smoothing_iterations))
+            np.asarray(bounds, dtype=np.int64).reshape(-1, 2), params,
+            noise_terms(params, params.sigma_r))
 
 
 @numba.njit(cache=True)
-def smooth_scan(ranges, angles, count, bounds, sigma, beta, change, huber, huber_threshold,
-                iterations):
+def smooth_scan(ranges, angles, count, bounds, p, noise):
     """Smoothed ranges of every contour, and the factor of each contour's normal matrix H.
 
-    `count` is the number of raw returns each range stands for (``m_i``).
-    Derives the solver's parameters from the configuration's (weight
-    ``beta * sigma**2``, smoothing length, Huber threshold
-    ``huber_threshold * sigma``) in this one place. Returns ``(r_hat, band,
-    inv)``; with ``beta = 0`` the ranges are unchanged and H = diag(m).
+    `count` is the number of raw returns each range stands for (``m_i``);
+    `p` is a :class:`~lidarfeat.params.Params`, `noise` the scan's
+    :class:`~lidarfeat.params.Noise` (the prior's weight, length and Huber
+    threshold). Returns ``(r_hat, band, inv)``; with ``beta = 0`` the ranges
+    are unchanged and H = diag(m).
     """
     r_hat = ranges.copy()
     band = np.zeros((r_hat.shape[0], 4))
     band[:, 0] = count
     inv = 1.0 / np.sqrt(count)
-    if beta > 0 and bounds.shape[0] > 0:
-        smooth_kernel(r_hat, angles, count, bounds, beta * sigma * sigma,
-                      prior_length(beta, sigma, change), change, huber,
-                      huber_threshold * sigma, iterations, band, inv)
+    if p.beta > 0 and bounds.shape[0] > 0:
+        smooth_kernel(r_hat, angles, count, bounds, noise.weight, noise.length, p.change,
+                      p.huber, noise.threshold, p.iterations, band, inv)
     return r_hat, band, inv
 
 
@@ -153,32 +138,48 @@ def smooth_kernel(r_hat, angles, count, bounds, lam, length, change, huber, thre
     """
     band_out[:, 0] = count
     inv_out[:] = 1.0 / np.sqrt(count)
+    width = 4 if change else 3
+    shortest = SHORTEST_STEP * length
+    # Work arrays for the longest contour, sliced for each: a scan has tens
+    # of contours, and allocating per contour and iteration cost a third of
+    # the smoothing's time.
+    n_all = r_hat.shape[0]
+    ux_all, uy_all = np.cos(angles), np.sin(angles)
+    half_all = np.empty(n_all, dtype=np.int64)
+    rhs_all, r_all, lam_all = np.empty(n_all), np.empty(n_all), np.empty(n_all)
+    weight_all = np.empty(n_all)
+    rows_all = np.empty((n_all, width))
+    work = np.empty((4, n_all + 1))
     for c in range(bounds.shape[0]):
         start, stop = bounds[c, 0], bounds[c, 1]
-        if stop - start < (4 if change else 3):
+        n = stop - start
+        if n < width:
             continue
-        r0 = r_hat[start:stop].copy()
         m = count[start:stop]
-        rhs = m * r0
-        ux, uy, half = contour_frame(r0, angles[start:stop], length)
-        shortest = SHORTEST_STEP * length
-        rows = np.empty((stop - start - (3 if change else 2), 4 if change else 3))
-        weight = np.ones(rows.shape[0])
-        r = r0.copy()
+        r = r_all[:n]
+        r[:] = r_hat[start:stop]
+        rhs = rhs_all[:n]
+        rhs[:] = m * r
+        ux, uy, half = ux_all[start:stop], uy_all[start:stop], half_all[:n]
+        contour_frame(r, angles[start:stop], length, half)
+        rows = rows_all[:n - width + 1]
+        weight = weight_all[:rows.shape[0]]
+        weight[:] = 1.0
+        lam_w = lam_all[:rows.shape[0]]
+        band, inv = band_out[start:stop, :width], inv_out[start:stop]
         for it in range(iterations):
-            prior_rows(r, ux, uy, half, change, shortest, rows)
+            prior_rows(r, ux, uy, half, change, shortest, rows, work)
             if it > 0 and huber:
                 huber_weights(rows, r, threshold, weight)
-            band, inv = factor(rows, lam * weight, m)
+            lam_w[:] = lam * weight
+            factor(rows, lam_w, m, band, inv)
             substitute(band, inv, rhs, r)
         r_hat[start:stop] = r
-        band_out[start:stop, :band.shape[1]] = band
-        inv_out[start:stop] = inv
 
 
 @numba.njit(cache=True)
-def contour_frame(r0, angles, length):
-    """Beam directions and averaging half-widths of one contour.
+def contour_frame(r0, angles, length, half):
+    """Averaging half-widths of one contour, into `half`.
 
     Normals and spacings for the linearisation come from the estimate
     averaged over about one smoothing `length`: where the noise exceeds the
@@ -186,36 +187,39 @@ def contour_frame(r0, angles, length):
     points point anywhere and the iteration would fold the contour.
     """
     n = r0.shape[0]
-    half = np.empty(n, dtype=np.int64)
     for k in range(n):
         a, b = max(k - 1, 0), min(k + 1, n - 1)
         spacing = r0[k] * (angles[b] - angles[a]) / (b - a)
         half[k] = min(k, n - 1 - k, np.ceil(length / max(spacing, 1e-6)))
-    return np.cos(angles), np.sin(angles), half
 
 
 @numba.njit(cache=True)
-def prior_rows(r, ux, uy, half, change, shortest, rows):
+def prior_rows(r, ux, uy, half, change, shortest, rows, work):
     """Fill `rows`: row q holds the prior's coefficients on r[q], r[q+1], ...; distances
-    between points count as at least `shortest` metres."""
+    between points count as at least `shortest` metres. `work` has four rows of at least
+    ``len(r) + 1``."""
     n = r.shape[0]
-    gx = np.empty(n)
-    gy = np.empty(n)
-    _box_mean(r, ux, uy, half, gx, gy)
+    gx, gy = work[0, :n], work[1, :n]
+    _box_mean(r, ux, uy, half, gx, gy, work[2], work[3])
+    # Distance from averaged point k to k + 1, at least `shortest`: each enters
+    # up to four rows, and is computed once.
+    step_to = work[2, :n - 1]
+    for k in range(n - 1):
+        step_to[k] = max(np.hypot(gx[k + 1] - gx[k], gy[k + 1] - gy[k]), shortest)
     if change:
-        d0, d1, d2 = _curvature_row(gx, gy, ux, uy, 1, shortest)
+        d0, d1, d2 = _curvature_row(gx, gy, ux, uy, 1, step_to)
         for q in range(rows.shape[0]):
             j = q + 1
             c0, c1, c2 = d0, d1, d2  # the curvature at j, from the previous row
-            d0, d1, d2 = _curvature_row(gx, gy, ux, uy, j + 1, shortest)
-            step = max(np.hypot(gx[j + 1] - gx[j], gy[j + 1] - gy[j]), shortest)
+            d0, d1, d2 = _curvature_row(gx, gy, ux, uy, j + 1, step_to)
+            step = step_to[j]
             rows[q, 0] = -c0 / step
             rows[q, 1] = (d0 - c1) / step
             rows[q, 2] = (d1 - c2) / step
             rows[q, 3] = d2 / step
     else:
         for q in range(rows.shape[0]):
-            rows[q, 0], rows[q, 1], rows[q, 2] = _curvature_row(gx, gy, ux, uy, q + 1, shortest)
+            rows[q, 0], rows[q, 1], rows[q, 2] = _curvature_row(gx, gy, ux, uy, q + 1, step_to)
 
 
 @numba.njit(cache=True)
@@ -229,11 +233,12 @@ def huber_weights(rows, r, threshold, weight):
 
 
 @numba.njit(cache=True)
-def _box_mean(r, ux, uy, half, gx, gy):
-    """Mean of the points r*u over k - half[k] .. k + half[k], for every k."""
+def _box_mean(r, ux, uy, half, gx, gy, cx, cy):
+    """Mean of the points r*u over k - half[k] .. k + half[k], for every k; `cx` and
+    `cy` (at least ``len(r) + 1``) hold the prefix sums."""
     n = r.shape[0]
-    cx = np.zeros(n + 1)
-    cy = np.zeros(n + 1)
+    cx[0] = 0.0
+    cy[0] = 0.0
     for k in range(n):
         cx[k + 1] = cx[k] + r[k] * ux[k]
         cy[k + 1] = cy[k] + r[k] * uy[k]
@@ -244,15 +249,15 @@ def _box_mean(r, ux, uy, half, gx, gy):
 
 
 @numba.njit(cache=True)
-def _curvature_row(gx, gy, ux, uy, j, shortest):
+def _curvature_row(gx, gy, ux, uy, j, step_to):
     """Coefficients of the curvature at j on r[j-1], r[j], r[j+1].
 
     The curvature is the normal component of the three-point second
-    derivative for uneven spacing; normal and spacings come from the
-    averaged geometry (gx, gy).
+    derivative for uneven spacing; normal and spacings (`step_to`, from
+    each point to the next) come from the averaged geometry (gx, gy).
     """
-    a = max(np.hypot(gx[j] - gx[j - 1], gy[j] - gy[j - 1]), shortest)
-    b = max(np.hypot(gx[j + 1] - gx[j], gy[j + 1] - gy[j]), shortest)
+    a = step_to[j - 1]
+    b = step_to[j]
     nx = -(gy[j + 1] - gy[j - 1])
     ny = gx[j + 1] - gx[j - 1]
     norm = max(np.hypot(nx, ny), 1e-12)
@@ -264,16 +269,16 @@ def _curvature_row(gx, gy, ux, uy, j, shortest):
 
 
 @numba.njit(cache=True)
-def factor(rows, weight, count):
+def factor(rows, weight, count, band, inv):
     """Banded Cholesky factor of H = diag(count) + G^T diag(weight) G; row q of G starts at q.
 
-    Returns ``(band, inv)`` with ``band[i, d] = L[i, i - d]`` and
-    ``inv[i] = 1 / L[i, i]``, for :func:`substitute`.
+    Fills `band` (shape ``(n, width)``) with ``band[i, d] = L[i, i - d]`` and `inv`
+    (shape ``(n,)``) with ``inv[i] = 1 / L[i, i]``, for :func:`substitute`.
     """
     width = rows.shape[1]
     n = rows.shape[0] + width - 1
     p = width - 1  # bandwidth
-    band = np.zeros((n, width))  # first A[i, i - d], then L in place
+    band[:] = 0.0  # first A[i, i - d], then L in place
     band[:, 0] = count
     for q in range(rows.shape[0]):
         w = weight[q]
@@ -281,7 +286,6 @@ def factor(rows, weight, count):
             wa = w * rows[q, a]
             for b in range(a + 1):
                 band[q + a, a - b] += wa * rows[q, b]
-    inv = np.empty(n)
     for i in range(n):
         for d in range(min(p, i), 0, -1):
             j = i - d
@@ -293,7 +297,6 @@ def factor(rows, weight, count):
         for k in range(max(0, i - p), i):
             s -= band[i, i - k] * band[i, i - k]
         inv[i] = 1.0 / np.sqrt(s)
-    return band, inv
 
 
 @numba.njit(cache=True)

@@ -15,6 +15,7 @@ and the logs and output folder at the same paths (a shared file system).
 
 from __future__ import annotations
 
+import logging
 import sys
 from pathlib import Path
 
@@ -133,8 +134,11 @@ class _client:
                 sys.warnoptions.append("ignore::UserWarning:multiprocessing.resource_tracker")
                 # One thread per worker process: the detector's kernels are
                 # single-threaded, and a log is one task.
+                # silence_logs: the workers' own log lines (a cancelled task on Ctrl-C,
+                # which reaches them through the terminal too) are not the user's news.
                 self.cluster = d.LocalCluster(n_workers=self.value, threads_per_worker=1,
-                                              processes=True, dashboard_address=None)
+                                              processes=True, dashboard_address=None,
+                                              silence_logs=logging.CRITICAL)
                 self.client = d.Client(self.cluster)
             else:
                 self.client = d.Client(self.value, timeout="30s")
