@@ -1,4 +1,4 @@
-"""Scans per second of ``lidarfeat.extract_many`` with 1 and 2 worker threads.
+"""Scans per second of ``lidarfeat.extract_many`` with 1 and 2 worker threads, and of many logs on Dask.
 
 Loads every scan of a log (Intel by default), compiles the kernels with a
 first call, then times ``extract_many`` over the whole log with each
@@ -7,9 +7,15 @@ the same load), and prints the median and best scans per second of each
 and the ratio of the two. The 2-worker figure needs two free cores; on a
 loaded machine it measures the cores the others leave.
 
+``--dask-logs N`` (default 8) then times ``lidarfeat extract`` over N
+copies of the log, one output each, run one after the other in one
+process and as tasks on a 2-worker Dask ``LocalCluster`` (``--dask
+local:2``; the cluster's start-up is included), and checks that the
+outputs are byte-identical.
+
 Run::
 
-    python benchmarks/throughput.py [--rounds 7] [--log intel-corrected.log.gz]
+    python benchmarks/throughput.py [--rounds 7] [--log intel-corrected.log.gz] [--dask-logs 8]
 """
 
 from __future__ import annotations
@@ -17,8 +23,11 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import shutil
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -37,6 +46,8 @@ def main(argv=None) -> int:
     p.add_argument("--rounds", type=int, default=7)
     p.add_argument("--repeat", type=int, default=3,
                    help="passes over the log per timed round (default 3)")
+    p.add_argument("--dask-logs", type=int, default=8,
+                   help="copies of the log for the Dask comparison (0: skip it)")
     args = p.parse_args(argv)
     path = Path(args.data) / args.log
     if not path.is_file():
@@ -59,7 +70,37 @@ def main(argv=None) -> int:
     print(f"  2 / 1 workers: ratio of medians "
           f"{statistics.median(rates[2]) / statistics.median(rates[1]):.2f}, "
           f"of bests {max(rates[2]) / max(rates[1]):.2f}")
+    if args.dask_logs:
+        return many_logs(path, args.dask_logs, len(scans) // args.repeat)
     return 0
+
+
+def many_logs(path: Path, n: int, scans_per_log: int) -> int:
+    """Time ``lidarfeat extract`` over `n` copies of a log, in one process and on Dask."""
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        logs = []
+        for i in range(n):
+            logs.append(tmp / f"log{i}{''.join(path.suffixes)}")
+            shutil.copyfile(path, logs[-1])
+        seconds = {}
+        for name, extra in (("one process", []), ("dask local:2", ["--dask", "local:2"])):
+            out = tmp / name.replace(" ", "_").replace(":", "")
+            out.mkdir()
+            start = time.perf_counter()
+            subprocess.run([sys.executable, "-m", "lidarfeat", "extract", *map(str, logs),
+                            "-o", str(out), "-q", *extra], check=True)
+            seconds[name] = time.perf_counter() - start
+        a, b = (sorted((tmp / d).iterdir()) for d in ("one_process", "dask_local2"))
+        same = [x.name for x in a] == [y.name for y in b] and all(
+            x.read_bytes() == y.read_bytes() for x, y in zip(a, b))
+    total = n * scans_per_log
+    print(f"lidarfeat extract over {n} copies of {path.name} ({total} scans)")
+    for name, secs in seconds.items():
+        print(f"  {name:>13}: {secs:6.1f} s, {total / secs:6.0f} scans/s")
+    print(f"  dask / one process: {seconds['one process'] / seconds['dask local:2']:.2f}x "
+          f"the throughput; outputs {'byte-identical' if same else 'DIFFER'}")
+    return 0 if same else 1
 
 
 if __name__ == "__main__":
