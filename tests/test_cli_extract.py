@@ -9,7 +9,6 @@ import multiprocessing
 import os
 import re
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Features", "KINDS"]
+__all__ = ["Features", "KINDS", "ellipse_ring"]
 
 #: Kinds of feature the structure-tensor detector reports. Baselines may add
 #: their own (``"tree"``, ``"keypoint"``).
@@ -116,3 +116,18 @@ class Features:
         rot = np.array([[c, -s], [s, c]])
         return Features(self.xy @ rot.T + (x, y), self.scale, self.strength,
                         rot @ self.cov @ rot.T, self.kind)
+
+
+def ellipse_ring(xy, cov, n_sigma: float = 3.0, points: int = 36) -> np.ndarray:
+    """The closed ring (``points + 1`` vertices) of the `n_sigma` ellipse of a 2x2 `cov` at `xy`.
+
+    Examples
+    --------
+    >>> ring = ellipse_ring([1.0, 0.0], np.diag([0.04, 0.01]), n_sigma=1.0, points=4)
+    >>> np.round(ring, 6).tolist()[:3]
+    [[1.0, 0.1], [1.2, 0.0], [1.0, -0.1]]
+    """
+    values, vectors = np.linalg.eigh(0.5 * (np.asarray(cov) + np.asarray(cov).T))
+    t = np.linspace(0.0, 2 * np.pi, points + 1)
+    unit = np.column_stack((np.cos(t), np.sin(t))) * np.sqrt(np.maximum(values, 0.0))
+    return np.asarray(xy, dtype=np.float64) + n_sigma * unit @ vectors.T

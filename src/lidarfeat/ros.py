@@ -22,7 +22,7 @@ import math
 import numpy as np
 
 from ._extras import require
-from .features import Features
+from .features import Features, ellipse_ring
 from .scan import Scan
 from .writers import FeatureWriter
 
@@ -176,7 +176,7 @@ def feature_markers(features: Features, header, make):
             "visualization_msgs/msg/Marker", header=header, ns=MARKER_NAMESPACE, id=2 * i + 1,
             type=_SPHERE_TYPE, action=_ADD, pose=_pose(make, x, y),
             scale=make("geometry_msgs/msg/Vector3", x=size, y=size, z=size), color=colour))
-        ring = _ellipse(features.xy[i], features.cov[i])
+        ring = ellipse_ring(features.xy[i], features.cov[i], ELLIPSE_SIGMA, _ELLIPSE_POINTS)
         markers.append(make(
             "visualization_msgs/msg/Marker", header=header, ns=f"{MARKER_NAMESPACE}/covariance",
             id=2 * i + 2, type=_LINE_STRIP, action=_ADD, pose=_pose(make, 0.0, 0.0),
@@ -218,14 +218,6 @@ def _pose(make, x: float, y: float):
                 orientation=make("geometry_msgs/msg/Quaternion", x=0.0, y=0.0, z=0.0, w=1.0))
 
 
-def _ellipse(xy, cov) -> np.ndarray:
-    """Closed ring of the ELLIPSE_SIGMA-sigma ellipse of `cov` around `xy`."""
-    values, vectors = np.linalg.eigh(0.5 * (cov + cov.T))
-    t = np.linspace(0.0, 2 * math.pi, _ELLIPSE_POINTS + 1)
-    unit = np.column_stack((np.cos(t), np.sin(t))) * np.sqrt(np.maximum(values, 0.0))
-    return xy + ELLIPSE_SIGMA * unit @ vectors.T
-
-
 def rosbags_maker(distro: str = "humble"):
     """A ``make`` for the builders that builds ``rosbags`` messages of a ROS distribution.
 
@@ -264,7 +256,7 @@ def rosbags_maker(distro: str = "humble"):
 
 def _zero(store, node: int, detail, make):
     """The zero value of a field, from rosbags' field definition (node type, detail)."""
-    base, name, array, sequence = 1, 2, 3, 4  # rosbags' Nodetype values
+    base, name, array = 1, 2, 3  # rosbags' Nodetype values; 4, a sequence, is the rest
     if node == base:
         kind = detail[0]
         return "" if kind == "string" else False if kind == "bool" else (

@@ -199,13 +199,7 @@ def _draw(output: Path, image_format: str, poses, scans, features) -> None:
     ax.add_collection(PolyCollection([_triangle(p, 0.35) for p in poses], facecolors=_ROBOT,
                                      edgecolors="white", linewidths=0.3, zorder=7))
 
-    ax.set_xlim(lo[0], hi[0])
-    ax.set_ylim(lo[1], hi[1])
-    ax.set_aspect("equal")
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    ax.grid(True, color="#ececec", linewidth=0.6)
-    ax.set_axisbelow(True)
+    report.map_axes(ax, lo, hi)
     n_feat = sum(len(f) for f in features)
     ax.set_title(f"lidarfeat demo: {len(scans)} simulated scans, {n_feat} features "
                  "(circle radius = feature scale)", fontsize=11)

@@ -15,7 +15,7 @@ import numpy as np
 from ..writers import atomic_file, json_ready
 from .repeatability import epsilon_key
 
-__all__ = ["write_json", "write_text", "figure_format", "save_figure", "format_table",
+__all__ = ["map_axes", "write_json", "write_text", "figure_format", "save_figure", "format_table",
            "plot_repeatability", "plot_scan", "plot_report", "busiest_scan", "to_world", "concat_features",
            "feature_extent", "draw_features", "ellipse_magnification", "KIND_COLOURS",
            "HEADLINE_EPSILON"]
@@ -283,6 +283,17 @@ def _colours(names) -> dict:
 
 #: Colour of each kind of feature in the figures.
 KIND_COLOURS = {"corner": "#d62728", "circle": "#2ca02c"}
+
+
+def map_axes(ax, lo, hi) -> None:
+    """A map's axes: the box `lo` to `hi` (metres) at equal scale, labelled, on a light grid."""
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.grid(True, color="#ececec", linewidth=0.6)
+    ax.set_axisbelow(True)
 
 
 def to_world(xy, pose) -> np.ndarray:

@@ -4,17 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..evaluate.report import map_axes
+from ..features import ellipse_ring
+
 __all__ = ["plot_map"]
 
 _CLOUD, _EST, _REF, _ODO = "#b8c2cf", "#1f4e9c", "#2ca02c", "#d98c1a"
 _KINDS = {"corner": "#d62728", "circle": "#2ca02c"}
-
-
-def _ellipse(cov, n_sigma: float = 3.0, n: int = 40) -> np.ndarray:
-    vals, vecs = np.linalg.eigh(cov)
-    t = np.linspace(0, 2 * np.pi, n)
-    circle = np.column_stack((np.cos(t), np.sin(t)))
-    return circle * (n_sigma * np.sqrt(np.maximum(vals, 0))) @ vecs.T
 
 
 def plot_map(result, scans, path, *, title: str = "", max_points: int = 200_000) -> None:
@@ -88,19 +84,13 @@ def plot_map(result, scans, path, *, title: str = "", max_points: int = 200_000)
     for kind in np.unique(result.landmark_kind):
         m = result.landmark_kind == kind
         colour = _KINDS.get(str(kind), "black")
-        rings = [xy + _ellipse(c) for xy, c in zip(result.landmarks[m], result.landmark_cov[m])]
+        rings = [ellipse_ring(xy, c) for xy, c in zip(result.landmarks[m], result.landmark_cov[m])]
         ax.add_collection(LineCollection(rings, colors=colour, linewidths=0.6, zorder=5))
         ax.scatter(result.landmarks[m, 0], result.landmarks[m, 1], s=4, c=colour,
                    linewidths=0, zorder=6)
         handles.append(Line2D([], [], marker="o", ls="none", color=colour, ms=4,
                               label=f"{kind} landmarks (3-sigma ellipses)"))
-    ax.set_xlim(lo[0], hi[0])
-    ax.set_ylim(lo[1], hi[1])
-    ax.set_aspect("equal")
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    ax.grid(True, color="#ececec", linewidth=0.6)
-    ax.set_axisbelow(True)
+    map_axes(ax, lo, hi)
     if title:
         ax.set_title(title, fontsize=10)
     fig.legend(handles=handles, loc="outside lower center", ncols=3, fontsize=8, frameon=False)
