@@ -62,6 +62,11 @@ def plot_map(result, scans, path, *, title: str = "", max_points: int = 200_000)
     if len(cloud):
         lo = np.minimum(lo, np.percentile(cloud, 0.5, axis=0) - 1.0)
         hi = np.maximum(hi, np.percentile(cloud, 99.5, axis=0) + 1.0)
+    # Every landmark's ellipse whole, none cut at the frame.
+    rings = [ellipse_ring(xy, c) for xy, c in zip(result.landmarks, result.landmark_cov)]
+    if rings:
+        every = np.concatenate(rings)
+        lo, hi = np.minimum(lo, every.min(axis=0) - 0.5), np.maximum(hi, every.max(axis=0) + 0.5)
     width, height = np.maximum(hi - lo, 1.0)
     fig = Figure(figsize=(9.0, min(14.0, 9.0 * height / width) + 1.2), layout="constrained")
     FigureCanvasAgg(fig)
@@ -84,8 +89,8 @@ def plot_map(result, scans, path, *, title: str = "", max_points: int = 200_000)
     for kind in np.unique(result.landmark_kind):
         m = result.landmark_kind == kind
         colour = _KINDS.get(str(kind), "black")
-        rings = [ellipse_ring(xy, c) for xy, c in zip(result.landmarks[m], result.landmark_cov[m])]
-        ax.add_collection(LineCollection(rings, colors=colour, linewidths=0.6, zorder=5))
+        ax.add_collection(LineCollection([r for r, k in zip(rings, m) if k], colors=colour,
+                                         linewidths=0.6, zorder=5))
         ax.scatter(result.landmarks[m, 0], result.landmarks[m, 1], s=4, c=colour,
                    linewidths=0, zorder=6)
         handles.append(Line2D([], [], marker="o", ls="none", color=colour, ms=4,
