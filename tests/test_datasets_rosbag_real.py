@@ -296,3 +296,10 @@ def test_merge_fragments_off_on_the_command_line(tmp_path):
     assert main(["extract", str(path), "-q", "-o", str(tmp_path / "f.jsonl"),
                  "--merge-fragments", "off"]) == 0
     assert len((tmp_path / "f.jsonl").read_text().splitlines()) == 12
+
+
+def test_len_of_a_long_fragmented_bag(tmp_path):
+    # More messages than the first look at the topic takes: counted by a pass.
+    path = _fragmented_bag(tmp_path / "psen", n_sweeps=10)
+    assert len(ds.open(path)) == 10 == len(list(ds.open(path)))
+    assert len(RosBag(path, merge_fragments="off")) == 60

@@ -218,13 +218,16 @@ def run(args) -> int:
         return _run_one(args, config, *jobs[0])
     # Many logs (or Dask): one task per log, each writing its own output.
     tasks = [(args, config, log, out, dask is not None) for log, out in jobs]
-    writers.PLANNED.update(out for _, out in jobs)
+    planned = {out for _, out in jobs}
+    writers.PLANNED.update(planned)
     start = time.perf_counter()
     with progress_bar(len(tasks), desc="logs", quiet=args.quiet, unit="log") as bar:
         try:
             results, failures = fleet.run_tasks(_log_task, tasks, dask=dask, bar=bar)
         except (ValueError, ImportError, OSError) as exc:
             return _fail(exc)
+        finally:
+            writers.PLANNED.difference_update(planned)
     for _, (_, _, notes) in results if not args.quiet else ():
         for line in notes:
             print(f"lidarfeat: {line}", file=sys.stderr)

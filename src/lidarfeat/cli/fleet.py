@@ -131,7 +131,9 @@ class _client:
                 # The worker processes' resource tracker cleans up after an
                 # interrupt and warns that it had to: its job, not news for
                 # the user. It takes this process's warning options.
-                sys.warnoptions.append("ignore::UserWarning:multiprocessing.resource_tracker")
+                quiet_tracker = "ignore::UserWarning:multiprocessing.resource_tracker"
+                if quiet_tracker not in sys.warnoptions:
+                    sys.warnoptions.append(quiet_tracker)
                 # One thread per worker process: the detector's kernels are
                 # single-threaded, and a log is one task.
                 # silence_logs: the workers' own log lines (a cancelled task on Ctrl-C,

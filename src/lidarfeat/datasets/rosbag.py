@@ -18,8 +18,9 @@ tree (:mod:`.tf`).
 
 from __future__ import annotations
 
+import itertools
 import math
-from contextlib import contextmanager
+from contextlib import closing, contextmanager
 from pathlib import Path
 from typing import Iterator, NamedTuple
 
@@ -49,6 +50,10 @@ FRAGMENT_TOLERANCE = 0.5
 #: Longest time (s) between the first and the last fragment of a sweep
 #: when the messages do not state their scan time.
 FRAGMENT_PERIOD = 0.5
+#: ``len()`` of a bag read with fragments merged: when none of its first
+#: this many messages merge, the topic is taken to hold whole sweeps and
+#: the index's message count is the answer (no pass over the bag).
+FRAGMENT_PEEK = 50
 
 
 def _rosbags():
@@ -132,8 +137,9 @@ class RosBag(Dataset):
     ``odometry`` is the laser frame's pose in the root of the bag's
     transform tree (``/tf``, ``/tf_static``, ``nav_msgs/Odometry``; see
     :mod:`.tf`), None where the bag does not say. ``len()`` is the message count of the topic from
-    the bag's index, or, where fragments are merged, the number of sweeps
-    (which takes one pass over the messages, the first time it is asked).
+    the bag's index; where fragments are merged (the first
+    :data:`FRAGMENT_PEEK` messages tell), the number of sweeps, which takes
+    one pass over the messages the first time it is asked.
     Errors name the message by its index on the topic, from 0; any error
     of the reader library becomes a :class:`FormatError` naming the file.
 
@@ -227,7 +233,17 @@ class RosBag(Dataset):
         if not self.merge:
             return self._n
         if self._n_sweeps is None:
-            self._n_sweeps = sum(1 for _ in self._sweeps())
+            # A topic whose first messages are whole sweeps is read as it is
+            # counted in the index; only a fragmented one is counted by a pass.
+            with closing(self._pieces()) as pieces:
+                head = list(itertools.islice(pieces, FRAGMENT_PEEK + 1))
+            in_head = sum(1 for _ in self._sweeps(head))
+            if len(head) <= FRAGMENT_PEEK:  # the whole topic
+                self._n_sweeps = in_head
+            elif in_head < len(head):
+                self._n_sweeps = sum(1 for _ in self._sweeps())
+            else:
+                self._n_sweeps = self._n
         return self._n_sweeps
 
     def _read(self) -> Iterator[Scan | FormatError]:
@@ -254,10 +270,10 @@ class RosBag(Dataset):
             if not isinstance(item, FormatError):
                 yield item.messages
 
-    def _sweeps(self) -> Iterator[_Piece | FormatError]:
-        """The messages with each run of fragments of one sweep merged."""
+    def _sweeps(self, pieces=None) -> Iterator[_Piece | FormatError]:
+        """The messages (`pieces`, default all) with each run of fragments of one sweep merged."""
         run: list = []
-        for item in self._pieces():
+        for item in self._pieces() if pieces is None else pieces:
             if isinstance(item, FormatError):
                 if run:
                     yield _merge(run)
