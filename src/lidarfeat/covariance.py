@@ -33,7 +33,7 @@ import numpy as np
 
 from .config import Config
 from .localization import solve_window
-from .smoothing import smooth_scan, smoothing_arguments, substitute
+from .smoothing import smooth_scan, smoothing_arguments
 from .tensor import Candidates, N_SUMS, add_segment
 
 __all__ = ["covariances"]
@@ -79,45 +79,71 @@ def covariances(candidates: Candidates, corner: np.ndarray, ranges: np.ndarray,
                              angles, count, bounds, band, inv, noise.sigma)
 
 
-@numba.njit(cache=True)
-def _chord(r, ux, uy, k):
-    """Vector from return k to return k+1 of ranges r along the bearings (ux, uy)."""
-    return r[k + 1] * ux[k + 1] - r[k] * ux[k], r[k + 1] * uy[k + 1] - r[k] * uy[k]
+#: Columns of the per-window table of segments that the forward differences
+#: and the chord term share: chord (dx, dy), length, normal (x, y) and
+#: midpoint relative to the window centre (x, y).
+_DX, _DY, _LENGTH, _NX, _NY, _MX, _MY = range(7)
 
 
 @numba.njit(cache=True)
-def _add_segment_of(acc, r, ux, uy, k, ox, oy, sign):
-    """Add (sign=1) or remove (sign=-1) segment k of ranges r to the window sums `acc`."""
-    dx, dy = _chord(r, ux, uy, k)
+def _window_segments(px, py, first, last, ox, oy, table, base):
+    """Sums `base` of segments first..last-1 of the points (px, py), origin (ox, oy).
+
+    Each segment's terms go into its row of `table` (columns ``_DX``..``_MY``),
+    so that the forward differences remove it and the chord term reads it
+    without another hypot and two divisions.
+    """
+    base[:] = 0.0
+    for k in range(first, last):
+        dx, dy = px[k + 1] - px[k], py[k + 1] - py[k]
+        l = np.hypot(dx, dy)
+        table[k, _DX], table[k, _DY], table[k, _LENGTH] = dx, dy, l
+        if l > 0:
+            nx, ny = -dy / l, dx / l
+            mx, my = px[k] + 0.5 * dx - ox, py[k] + 0.5 * dy - oy
+            table[k, _NX], table[k, _NY], table[k, _MX], table[k, _MY] = nx, ny, mx, my
+            add_segment(base, l, nx, ny, mx, my)
+
+
+@numba.njit(cache=True)
+def _remove_segment(acc, table, k):
+    """Take segment k of `table` (see :func:`_window_segments`) out of the window sums `acc`."""
+    l = table[k, _LENGTH]
+    if l > 0:
+        add_segment(acc, -l, table[k, _NX], table[k, _NY], table[k, _MX], table[k, _MY])
+
+
+@numba.njit(cache=True)
+def _add_chord(acc, ax, ay, bx, by, ox, oy):
+    """Add the segment from point a to point b to the window sums `acc`, origin (ox, oy)."""
+    dx, dy = bx - ax, by - ay
     l = np.hypot(dx, dy)
     if l > 0:
-        add_segment(acc, sign * l, -dy / l, dx / l, r[k] * ux[k] + 0.5 * dx - ox,
-                    r[k] * uy[k] + 0.5 * dy - oy)
+        add_segment(acc, l, -dy / l, dx / l, ax + 0.5 * dx - ox, ay + 0.5 * dy - oy)
 
 
 @numba.njit(cache=True)
-def _moved(base, r, ux, uy, t, value, first, last, ox, oy, corner, acc):
-    """The feature point when range t (a window point) takes `value`.
+def _moved(base, table, px, py, t, qx, qy, first, last, ox, oy, corner, acc):
+    """The feature point when window point t moves to (qx, qy).
 
     Only the two segments that touch point t change, so the window sums are
     updated rather than recomputed: O(1) per perturbation.
     """
     acc[:] = base
-    keep = r[t]
-    for k in (t - 1, t):
-        if first <= k < last:
-            _add_segment_of(acc, r, ux, uy, k, ox, oy, -1.0)
-    r[t] = value
-    for k in (t - 1, t):
-        if first <= k < last:
-            _add_segment_of(acc, r, ux, uy, k, ox, oy, 1.0)
-    r[t] = keep
+    if t > first:
+        _remove_segment(acc, table, t - 1)
+    if t < last:
+        _remove_segment(acc, table, t)
+    if t > first:
+        _add_chord(acc, px[t - 1], py[t - 1], qx, qy, ox, oy)
+    if t < last:
+        _add_chord(acc, qx, qy, px[t + 1], py[t + 1], ox, oy)
     x, y, _, _ = solve_window(acc, corner)
     return x, y
 
 
 @numba.njit(cache=True)
-def _chamfer(r, ux, uy, first, last, sums):
+def _chamfer(table, first, last, sums):
     """Covariance of a junction from not knowing the surface between returns.
 
     Where the contour turns by theta at an end of a segment of length l, a
@@ -126,19 +152,18 @@ def _chamfer(r, ux, uy, first, last, sums):
     of the segment's tangent line enters the junction ``A x = sum l n (n.m)``
     through its right-hand side, adding ``A^-1 (sum l^2 v n n^T) A^-1``. On
     coarsely sampled corners this is what the fit's residual cannot see:
-    one chord across the vertex fits a junction exactly.
+    one chord across the vertex fits a junction exactly. `table` holds the
+    window's segments first..last-1 (see :func:`_window_segments`).
     """
     sxx = sxy = syy = 0.0
     for k in range(first, last):
-        dx, dy = _chord(r, ux, uy, k)
-        l = np.hypot(dx, dy)
+        dx, dy, l = table[k, _DX], table[k, _DY], table[k, _LENGTH]
         if l == 0:
             continue
         bend = 0.0
         for j in (k - 1, k + 1):
             if first <= j < last:
-                ex, ey = _chord(r, ux, uy, j)
-                m = np.hypot(ex, ey)
+                ex, ey, m = table[j, _DX], table[j, _DY], table[j, _LENGTH]
                 if m > 0:
                     # sin of the turn, or 1 for turns beyond a right angle.
                     c = (dx * ex + dy * ey) / (l * m)
@@ -159,6 +184,34 @@ def _chamfer(r, ux, uy, first, last, sums):
 
 
 @numba.njit(cache=True)
+def _substitute_pair(band, inv, gx, gy, hx, hy):
+    """:func:`lidarfeat.smoothing.substitute` of two right-hand sides in one pass.
+
+    Each solution gets the operations of ``substitute``, in its order, so
+    the values are the same to the bit; the pair shares the loop and the
+    loads of the factor.
+    """
+    n = gx.shape[0]
+    p = band.shape[1] - 1
+    for i in range(n):
+        sx, sy = gx[i], gy[i]
+        for k in range(max(0, i - p), i):
+            b = band[i, i - k]
+            sx -= b * hx[k]
+            sy -= b * hy[k]
+        hx[i] = sx * inv[i]
+        hy[i] = sy * inv[i]
+    for i in range(n - 1, -1, -1):
+        sx, sy = hx[i], hy[i]
+        for k in range(i + 1, min(n, i + p + 1)):
+            b = band[k, k - i]
+            sx -= b * hx[k]
+            sy -= b * hy[k]
+        hx[i] = sx * inv[i]
+        hy[i] = sy * inv[i]
+
+
+@numba.njit(cache=True)
 def covariance_kernel(centre, sums, segments, contour, corner, ranges, angles, count, bounds,
                       band, inv, sigma):
     """Covariances of the candidates; `band`, `inv` hold each contour's factor of H, `count`
@@ -167,36 +220,48 @@ def covariance_kernel(centre, sums, segments, contour, corner, ranges, angles, c
     cov = np.full((k, 2, 2), np.nan)
     acc = np.zeros(N_SUMS)
     base = np.zeros(N_SUMS)
-    # Once per scan, not per feature: _moved perturbs one range at a time
-    # and puts it back, so the features can share one copy.
-    r_all = ranges.copy()
     ux_all = np.cos(angles)
     uy_all = np.sin(angles)
+    px_all = ranges * ux_all
+    py_all = ranges * uy_all
+    # Scratch for every feature, sized by the longest contour: no
+    # allocation per feature.
+    longest = 0
+    for i in range(k):
+        longest = max(longest, bounds[contour[i], 1] - bounds[contour[i], 0])
+    table = np.empty((longest, 7))
+    gx_all = np.empty(longest)
+    gy_all = np.empty(longest)
+    hx_all = np.empty(longest)
+    hy_all = np.empty(longest)
     for i in range(k):
         start, stop = bounds[contour[i], 0], bounds[contour[i], 1]
         n = stop - start
-        r = r_all[start:stop]
+        r = ranges[start:stop]
         ux = ux_all[start:stop]
         uy = uy_all[start:stop]
+        px = px_all[start:stop]
+        py = py_all[start:stop]
         # Window points: segment lo joins points lo and lo+1, hi joins hi and hi+1.
         first = segments[i, 0] - start
         last = segments[i, 1] + 1 - start
         ox, oy = centre[i, 0], centre[i, 1]
-        base[:] = 0.0
-        for q in range(first, last):
-            _add_segment_of(base, r, ux, uy, q, ox, oy, 1.0)
-        gx = np.zeros(n)
-        gy = np.zeros(n)
+        _window_segments(px, py, first, last, ox, oy, table, base)
+        gx = gx_all[:n]
+        gy = gy_all[:n]
+        gx[:] = 0.0
+        gy[:] = 0.0
         x0, y0, _, _ = solve_window(base, corner[i])
         for t in range(first, last + 1):
-            px, py = _moved(base, r, ux, uy, t, r[t] + _STEP, first, last, ox, oy, corner[i], acc)
-            gx[t] = (px - x0) / _STEP
-            gy[t] = (py - y0) / _STEP
+            value = r[t] + _STEP
+            px_t, py_t = _moved(base, table, px, py, t, value * ux[t], value * uy[t], first,
+                                last, ox, oy, corner[i], acc)
+            gx[t] = (px_t - x0) / _STEP
+            gy[t] = (py_t - y0) / _STEP
         # J H^-1 M H^-1 J^T = (H^-1 J^T)^T M (H^-1 J^T), H symmetric.
-        hx = np.empty(n)
-        hy = np.empty(n)
-        substitute(band[start:stop], inv[start:stop], gx, hx)
-        substitute(band[start:stop], inv[start:stop], gy, hy)
+        hx = hx_all[:n]
+        hy = hy_all[:n]
+        _substitute_pair(band[start:stop], inv[start:stop], gx, gy, hx, hy)
         sxx = sxy = syy = 0.0
         for t in range(n):
             m = count[start + t]
@@ -207,7 +272,7 @@ def covariance_kernel(centre, sums, segments, contour, corner, ranges, angles, c
         sxy *= sigma * sigma
         syy *= sigma * sigma
         if corner[i]:
-            cx, cy, cz = _chamfer(r, ux, uy, first, last, sums[i])
+            cx, cy, cz = _chamfer(table, first, last, sums[i])
             sxx += cx
             sxy += cy
             syy += cz
