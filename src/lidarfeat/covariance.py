@@ -80,9 +80,10 @@ def covariances(candidates: Candidates, corner: np.ndarray, ranges: np.ndarray,
 
 
 #: Columns of the per-window table of segments that the forward differences
-#: and the chord term share: chord (dx, dy), length, normal (x, y) and
-#: midpoint relative to the window centre (x, y).
-_DX, _DY, _LENGTH, _NX, _NY, _MX, _MY = range(7)
+#: and the chord term share: chord (dx, dy), length, normal (x, y),
+#: midpoint relative to the window centre (x, y), and the sine of the turn
+#: from this segment to the next (filled by :func:`_chamfer`).
+_DX, _DY, _LENGTH, _NX, _NY, _MX, _MY, _TURN = range(8)
 
 
 @numba.njit(cache=True)
@@ -106,40 +107,12 @@ def _window_segments(px, py, first, last, ox, oy, table, base):
 
 
 @numba.njit(cache=True)
-def _remove_segment(acc, table, k):
-    """Take segment k of `table` (see :func:`_window_segments`) out of the window sums `acc`."""
-    l = table[k, _LENGTH]
-    if l > 0:
-        add_segment(acc, -l, table[k, _NX], table[k, _NY], table[k, _MX], table[k, _MY])
-
-
-@numba.njit(cache=True)
 def _add_chord(acc, ax, ay, bx, by, ox, oy):
     """Add the segment from point a to point b to the window sums `acc`, origin (ox, oy)."""
     dx, dy = bx - ax, by - ay
     l = np.hypot(dx, dy)
     if l > 0:
         add_segment(acc, l, -dy / l, dx / l, ax + 0.5 * dx - ox, ay + 0.5 * dy - oy)
-
-
-@numba.njit(cache=True)
-def _moved(base, table, px, py, t, qx, qy, first, last, ox, oy, corner, acc):
-    """The feature point when window point t moves to (qx, qy).
-
-    Only the two segments that touch point t change, so the window sums are
-    updated rather than recomputed: O(1) per perturbation.
-    """
-    acc[:] = base
-    if t > first:
-        _remove_segment(acc, table, t - 1)
-    if t < last:
-        _remove_segment(acc, table, t)
-    if t > first:
-        _add_chord(acc, px[t - 1], py[t - 1], qx, qy, ox, oy)
-    if t < last:
-        _add_chord(acc, qx, qy, px[t + 1], py[t + 1], ox, oy)
-    x, y, _, _ = solve_window(acc, corner)
-    return x, y
 
 
 @numba.njit(cache=True)
@@ -155,21 +128,27 @@ def _chamfer(table, first, last, sums):
     one chord across the vertex fits a junction exactly. `table` holds the
     window's segments first..last-1 (see :func:`_window_segments`).
     """
+    # Both segments at a joint see the same turn (the same products, the
+    # cross product's sign aside), so it is taken once per joint.
+    for k in range(first, last - 1):
+        l, m = table[k, _LENGTH], table[k + 1, _LENGTH]
+        if l > 0 and m > 0:
+            dx, dy, ex, ey = table[k, _DX], table[k, _DY], table[k + 1, _DX], table[k + 1, _DY]
+            # sin of the turn, or 1 for turns beyond a right angle.
+            c = (dx * ex + dy * ey) / (l * m)
+            table[k, _TURN] = abs(dx * ey - dy * ex) / (l * m) if c > 0 else 1.0
     sxx = sxy = syy = 0.0
     for k in range(first, last):
-        dx, dy, l = table[k, _DX], table[k, _DY], table[k, _LENGTH]
+        l = table[k, _LENGTH]
         if l == 0:
             continue
         bend = 0.0
-        for j in (k - 1, k + 1):
-            if first <= j < last:
-                ex, ey, m = table[j, _DX], table[j, _DY], table[j, _LENGTH]
-                if m > 0:
-                    # sin of the turn, or 1 for turns beyond a right angle.
-                    c = (dx * ex + dy * ey) / (l * m)
-                    bend = max(bend, abs(dx * ey - dy * ex) / (l * m) if c > 0 else 1.0)
+        if k > first and table[k - 1, _LENGTH] > 0:
+            bend = max(bend, table[k - 1, _TURN])
+        if k + 1 < last and table[k + 1, _LENGTH] > 0:
+            bend = max(bend, table[k, _TURN])
         v = CHAMFER_VARIANCE * (l * bend) ** 2
-        nx, ny = -dy / l, dx / l
+        nx, ny = table[k, _NX], table[k, _NY]
         sxx += l * l * v * nx * nx
         sxy += l * l * v * nx * ny
         syy += l * l * v * ny * ny
@@ -184,16 +163,20 @@ def _chamfer(table, first, last, sums):
 
 
 @numba.njit(cache=True)
-def _substitute_pair(band, inv, gx, gy, hx, hy):
+def _substitute_pair(band, inv, gx, gy, hx, hy, lead):
     """:func:`lidarfeat.smoothing.substitute` of two right-hand sides in one pass.
 
     Each solution gets the operations of ``substitute``, in its order, so
     the values are the same to the bit; the pair shares the loop and the
-    loads of the factor.
+    loads of the factor. `gx` and `gy` must be zero before index `lead`:
+    there the forward pass is zero too (the factor's diagonal is positive)
+    and is not computed.
     """
     n = gx.shape[0]
     p = band.shape[1] - 1
-    for i in range(n):
+    hx[:lead] = 0.0
+    hy[:lead] = 0.0
+    for i in range(lead, n):
         sx, sy = gx[i], gy[i]
         for k in range(max(0, i - p), i):
             b = band[i, i - k]
@@ -229,7 +212,7 @@ def covariance_kernel(centre, sums, segments, contour, corner, ranges, angles, c
     longest = 0
     for i in range(k):
         longest = max(longest, bounds[contour[i], 1] - bounds[contour[i], 0])
-    table = np.empty((longest, 7))
+    table = np.empty((longest, 8))
     gx_all = np.empty(longest)
     gy_all = np.empty(longest)
     hx_all = np.empty(longest)
@@ -252,16 +235,29 @@ def covariance_kernel(centre, sums, segments, contour, corner, ranges, angles, c
         gx[:] = 0.0
         gy[:] = 0.0
         x0, y0, _, _ = solve_window(base, corner[i])
+        # Range t moved by _STEP: only the two segments that touch point t
+        # change, so the window sums are updated rather than recomputed.
         for t in range(first, last + 1):
+            acc[:] = base
+            if t > first and table[t - 1, _LENGTH] > 0:
+                add_segment(acc, -table[t - 1, _LENGTH], table[t - 1, _NX], table[t - 1, _NY],
+                            table[t - 1, _MX], table[t - 1, _MY])
+            if t < last and table[t, _LENGTH] > 0:
+                add_segment(acc, -table[t, _LENGTH], table[t, _NX], table[t, _NY],
+                            table[t, _MX], table[t, _MY])
             value = r[t] + _STEP
-            px_t, py_t = _moved(base, table, px, py, t, value * ux[t], value * uy[t], first,
-                                last, ox, oy, corner[i], acc)
-            gx[t] = (px_t - x0) / _STEP
-            gy[t] = (py_t - y0) / _STEP
+            qx, qy = value * ux[t], value * uy[t]
+            if t > first:
+                _add_chord(acc, px[t - 1], py[t - 1], qx, qy, ox, oy)
+            if t < last:
+                _add_chord(acc, qx, qy, px[t + 1], py[t + 1], ox, oy)
+            x, y, _, _ = solve_window(acc, corner[i])
+            gx[t] = (x - x0) / _STEP
+            gy[t] = (y - y0) / _STEP
         # J H^-1 M H^-1 J^T = (H^-1 J^T)^T M (H^-1 J^T), H symmetric.
         hx = hx_all[:n]
         hy = hy_all[:n]
-        _substitute_pair(band[start:stop], inv[start:stop], gx, gy, hx, hy)
+        _substitute_pair(band[start:stop], inv[start:stop], gx, gy, hx, hy, first)
         sxx = sxy = syy = 0.0
         for t in range(n):
             m = count[start + t]
