@@ -87,6 +87,18 @@ _DX, _DY, _LENGTH, _NX, _NY, _MX, _MY, _TURN = range(8)
 
 
 @numba.njit(cache=True)
+def _segment(ax, ay, bx, by, ox, oy):
+    """Chord, length, normal and midpoint (relative to (ox, oy)) of the segment from point a
+    to point b; normal and midpoint are zero for a segment of length 0, which the window
+    sums leave out."""
+    dx, dy = bx - ax, by - ay
+    l = np.hypot(dx, dy)
+    if not l > 0:
+        return dx, dy, l, 0.0, 0.0, 0.0, 0.0
+    return dx, dy, l, -dy / l, dx / l, ax + 0.5 * dx - ox, ay + 0.5 * dy - oy
+
+
+@numba.njit(cache=True)
 def _window_segments(px, py, first, last, ox, oy, table, base):
     """Sums `base` of segments first..last-1 of the points (px, py), origin (ox, oy).
 
@@ -96,23 +108,19 @@ def _window_segments(px, py, first, last, ox, oy, table, base):
     """
     base[:] = 0.0
     for k in range(first, last):
-        dx, dy = px[k + 1] - px[k], py[k + 1] - py[k]
-        l = np.hypot(dx, dy)
+        dx, dy, l, nx, ny, mx, my = _segment(px[k], py[k], px[k + 1], py[k + 1], ox, oy)
         table[k, _DX], table[k, _DY], table[k, _LENGTH] = dx, dy, l
+        table[k, _NX], table[k, _NY], table[k, _MX], table[k, _MY] = nx, ny, mx, my
         if l > 0:
-            nx, ny = -dy / l, dx / l
-            mx, my = px[k] + 0.5 * dx - ox, py[k] + 0.5 * dy - oy
-            table[k, _NX], table[k, _NY], table[k, _MX], table[k, _MY] = nx, ny, mx, my
             add_segment(base, l, nx, ny, mx, my)
 
 
 @numba.njit(cache=True)
 def _add_chord(acc, ax, ay, bx, by, ox, oy):
     """Add the segment from point a to point b to the window sums `acc`, origin (ox, oy)."""
-    dx, dy = bx - ax, by - ay
-    l = np.hypot(dx, dy)
+    _, _, l, nx, ny, mx, my = _segment(ax, ay, bx, by, ox, oy)
     if l > 0:
-        add_segment(acc, l, -dy / l, dx / l, ax + 0.5 * dx - ox, ay + 0.5 * dy - oy)
+        add_segment(acc, l, nx, ny, mx, my)
 
 
 @numba.njit(cache=True)
