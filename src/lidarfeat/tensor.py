@@ -167,17 +167,19 @@ def add_segment(acc, l, nx, ny, mx, my):
 
 
 @numba.njit(cache=True)
-def _prefix(normal, length, midpoint, start, stop):
-    """Prefix sums of the window terms of segments start..stop-1, origin at midpoint[start]."""
-    m = stop - start
-    out = np.zeros((m + 1, N_SUMS))
+def _prefix(normal, length, midpoint, start, stop, out, arc_mid):
+    """Prefix sums of the window terms of segments start..stop-1, origin at midpoint[start],
+    in rows start..stop of `out`, and the arc length to each segment's midpoint in `arc_mid`."""
     ox, oy = midpoint[start, 0], midpoint[start, 1]
-    for k in range(m):
-        s = start + k
-        out[k + 1] = out[k]
-        add_segment(out[k + 1], length[s], normal[s, 0], normal[s, 1],
+    # Element by element: a whole-row assignment costs more than the sums.
+    for q in range(N_SUMS):
+        out[start, q] = 0.0
+    for s in range(start, stop):
+        for q in range(N_SUMS):
+            out[s + 1, q] = out[s, q]
+        add_segment(out[s + 1], length[s], normal[s, 0], normal[s, 1],
                     midpoint[s, 0] - ox, midpoint[s, 1] - oy)
-    return out
+        arc_mid[s] = out[s, 0] + 0.5 * length[s]
 
 
 @numba.njit(cache=True)
@@ -204,50 +206,62 @@ def _near(point, x, y, d2):
 
 
 @numba.njit(cache=True)
+def _isotropy(pre, lo, hi):
+    """lambda_min and half the trace of the tensor of segments lo..hi, from the prefix sums."""
+    a = pre[hi + 1, 1] - pre[lo, 1]
+    b = pre[hi + 1, 2] - pre[lo, 2]
+    d = pre[hi + 1, 3] - pre[lo, 3]
+    half_tr = 0.5 * (a + d)
+    disc = np.sqrt(0.25 * (a - d) ** 2 + b * b)
+    return half_tr - disc, half_tr
+
+
+@numba.njit(cache=True)
 def window_kernel(points, normal, length, midpoint, bounds, free, p):
     scales, min_isotropy, min_points, min_arc = (p.scales, p.min_isotropy,
                                                  p.min_window_points, p.min_arc)
     n_scales = scales.shape[0]
     n = points.shape[0]
-    strength = np.full((n, n_scales), -1.0)
-    score = np.full((n, n_scales), -1.0)
-    count = np.zeros((n, n_scales), dtype=np.int64)
-    span = np.zeros((n, n_scales, 2), dtype=np.int64)
-    owner = np.zeros(n, dtype=np.int64)
-    sums = np.zeros((n, n_scales, N_SUMS))
-    raw = np.zeros(N_SUMS)
+    # The score of every window decides which are local maxima, but only
+    # those few need their strength, point count and shifted sums: the rest
+    # are taken from the prefix sums (kept for the whole scan, a contour's
+    # rows from its first point) and the reach once the maxima are known.
+    score = np.full((n_scales, n), -1.0)
+    reach = np.empty((n_scales, n, 2), dtype=np.int64)
+    keep = np.zeros((n, n_scales), dtype=np.bool_)
+    owner = np.empty(n, dtype=np.int64)
+    pre = np.empty((n, N_SUMS))
+    arc_mid = np.empty(n)
+    k = 0
     for ci in range(bounds.shape[0]):
         start, stop = bounds[ci, 0], bounds[ci, 1]
         first, last = start, stop - 2  # segments of this contour
         if last < first:
             continue
         owner[start:stop] = ci
-        pre = _prefix(normal, length, midpoint, first, last + 1)
-        ox, oy = midpoint[first, 0], midpoint[first, 1]
         # Arc length along the contour to each segment's midpoint. A segment
         # less than rho away along the contour is inside the disk (a chord is
         # never longer than its arc), so the walk out of the disk can start
         # there: exact, and O(1) amortised on all but curved stretches.
-        arc_mid = pre[:-1, 0] + 0.5 * length[first:last + 1]
-        m = arc_mid.shape[0]
+        _prefix(normal, length, midpoint, first, last + 1, pre, arc_mid)
         for si in range(n_scales):
             rho = scales[si]
             r2 = rho * rho
             clear2 = (OCCLUDED_END_CLEARANCE * rho) ** 2
             # The first midpoint beyond at - rho along the contour and the first
             # at or beyond at + rho: both only move forward as c does.
-            below, above = 0, 0
+            below, above = first, first
             for c in range(start, stop):
                 px, py = points[c, 0], points[c, 1]
-                at = pre[c - first, 0]
-                while below < m and arc_mid[below] <= at - rho:
+                at = pre[c, 0]
+                while below <= last and arc_mid[below] <= at - rho:
                     below += 1
-                while above < m and arc_mid[above] < at + rho:
+                while above <= last and arc_mid[above] < at + rho:
                     above += 1
-                lo = min(first + below, c)
+                lo = min(below, c)
                 while lo - 1 >= first and (midpoint[lo - 1, 0] - px) ** 2 + (midpoint[lo - 1, 1] - py) ** 2 < r2:
                     lo -= 1
-                hi = max(first + above - 1, c - 1)
+                hi = max(above - 1, c - 1)
                 while hi + 1 <= last and (midpoint[hi + 1, 0] - px) ** 2 + (midpoint[hi + 1, 1] - py) ** 2 < r2:
                     hi += 1
                 if hi < lo:
@@ -260,37 +274,26 @@ def window_kernel(points, normal, length, midpoint, bounds, free, p):
                         or (right_end and not free[ci, 1]
                             and _near(points[stop - 1], px, py, clear2))):
                     continue
-                npts = hi - lo + 2
                 # A whole contour of fewer returns (a far trunk) stays a
                 # candidate; localization.isolated_circles decides it.
-                if npts < min_points and not (left_end and right_end):
+                if hi - lo + 2 < min_points and not (left_end and right_end):
                     continue
-                for q in range(N_SUMS):
-                    raw[q] = pre[hi + 1 - first, q] - pre[lo - first, q]
-                if raw[0] < min_arc * rho:
+                l = pre[hi + 1, 0] - pre[lo, 0]
+                if l < min_arc * rho:
                     continue
-                a, b, d = raw[1], raw[2], raw[3]
-                half_tr = 0.5 * (a + d)
-                disc = np.sqrt(0.25 * (a - d) ** 2 + b * b)
-                strength[c, si] = (half_tr - disc) / (2.0 * rho)
-                score[c, si] = (half_tr - disc) / max(half_tr, 1e-300)
-                count[c, si] = npts
-                span[c, si, 0] = lo
-                span[c, si, 1] = hi
-                _shift(raw, px - ox, py - oy, sums[c, si])
-    # Candidates: strong windows that are local maxima along their contour.
-    k = 0
-    keep = np.zeros((n, n_scales), dtype=np.bool_)
-    for ci in range(bounds.shape[0]):
-        start, stop = bounds[ci, 0], bounds[ci, 1]
-        for si in range(n_scales):
+                lam, half_tr = _isotropy(pre, lo, hi)
+                score[si, c] = lam / max(half_tr, 1e-300)
+                reach[si, c, 0] = lo
+                reach[si, c, 1] = hi
+            # Candidates: strong windows that are local maxima along their contour.
+            row = score[si]
             for c in range(start, stop):
-                s = score[c, si]
+                s = row[c]
                 if s < min_isotropy:
                     continue
-                if c > start and score[c - 1, si] > s:
+                if c > start and row[c - 1] > s:
                     continue
-                if c + 1 < stop and score[c + 1, si] >= s:
+                if c + 1 < stop and row[c + 1] >= s:
                     continue
                 keep[c, si] = True
                 k += 1
@@ -302,18 +305,29 @@ def window_kernel(points, normal, length, midpoint, bounds, free, p):
     out_sums = np.empty((k, N_SUMS))
     out_span = np.empty((k, 2), dtype=np.int64)
     out_contour = np.empty(k, dtype=np.int64)
+    raw = np.empty(N_SUMS)
     j = 0
     for c in range(n):
         for si in range(n_scales):
-            if keep[c, si]:
-                centre[j] = c
-                scale_index[j] = si
-                out_strength[j] = strength[c, si]
-                out_score[j] = score[c, si]
-                out_count[j] = count[c, si]
-                out_sums[j] = sums[c, si]
-                out_span[j] = span[c, si]
-                out_contour[j] = owner[c]
-                j += 1
+            if not keep[c, si]:
+                continue
+            ci = owner[c]
+            first = bounds[ci, 0]
+            lo, hi = reach[si, c, 0], reach[si, c, 1]
+            for q in range(N_SUMS):
+                raw[q] = pre[hi + 1, q] - pre[lo, q]
+            lam, _ = _isotropy(pre, lo, hi)
+            centre[j] = c
+            scale_index[j] = si
+            out_strength[j] = lam / (2.0 * scales[si])
+            out_score[j] = score[si, c]
+            out_count[j] = hi - lo + 2
+            out_span[j, 0] = lo
+            out_span[j, 1] = hi
+            out_contour[j] = ci
+            _shift(raw, points[c, 0] - midpoint[first, 0], points[c, 1] - midpoint[first, 1],
+                   out_sums[j])
+            j += 1
     return (centre, scale_index, out_strength, out_score, out_count, out_sums, out_span,
             out_contour)
+
