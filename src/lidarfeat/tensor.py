@@ -222,10 +222,10 @@ def window_kernel(points, normal, length, midpoint, bounds, free, p):
                                                  p.min_window_points, p.min_arc)
     n_scales = scales.shape[0]
     n = points.shape[0]
-    # The score of every window decides which are local maxima, but only
-    # those few need their strength, point count and shifted sums: the rest
-    # are taken from the prefix sums (kept for the whole scan, a contour's
-    # rows from its first point) and the reach once the maxima are known.
+    # Every window's score decides which are local maxima, but only those few
+    # need their strength, point count and shifted sums: they are computed
+    # once the maxima are known, from the window's reach and the prefix sums
+    # (kept for the whole scan, a contour's rows from its first point).
     score = np.full((n_scales, n), -1.0)
     reach = np.empty((n_scales, n, 2), dtype=np.int64)
     keep = np.zeros((n, n_scales), dtype=np.bool_)
