@@ -246,6 +246,11 @@ def window_kernel(points, normal, length, midpoint, bounds, free, p):
         _prefix(normal, length, midpoint, first, last + 1, pre, arc_mid)
         for si in range(n_scales):
             rho = scales[si]
+            # A window holds at most its whole contour (the prefix sums of the
+            # lengths only grow): on a contour shorter than min_arc * rho every
+            # window of this scale is too short.
+            if pre[stop - 1, 0] < min_arc * rho:
+                continue
             r2 = rho * rho
             clear2 = (OCCLUDED_END_CLEARANCE * rho) ** 2
             # The first midpoint beyond at - rho along the contour and the first
