@@ -113,11 +113,11 @@ def free_ends(r, beam, n_beams, bounds, clearance=0.0):
 
 
 @numba.njit(cache=True)
-def _gap_limit(r, angles, i, grazing, slack, join_min):
-    """Largest distance (metres) between returns i-1 and i of a surface seen at `grazing`."""
-    dphi = angles[i] - angles[i - 1]
-    limit = min(r[i], r[i - 1]) * np.sin(dphi) / np.sin(max(grazing - dphi, 1e-6))
-    return max(limit + slack, join_min)
+def _gap_limit(near, sin_dphi, sin_rest, slack, join_min):
+    """Largest distance (metres) between two returns, the nearer at `near` metres, of a
+    surface seen at a grazing angle g: `sin_dphi` and `sin_rest` are the sines of the
+    bearing increment dphi and of g - dphi."""
+    return max(near * sin_dphi / sin_rest + slack, join_min)
 
 
 @numba.njit(cache=True)
@@ -145,14 +145,24 @@ def contour_kernel(r, angles, beam, p, noise, min_points):
     out = np.empty((n, 2), dtype=np.int64)
     k = 0
     start = 0
+    # Most beams share one bearing increment: its trigonometry is taken once
+    # per distinct value (it was half the stage's time).
+    last = np.nan
+    cos_dphi = sin_dphi = sin_steep = sin_join = 0.0
     for i in range(1, n + 1):
         joined = False
         if i < n and beam[i] - beam[i - 1] == 1:
             dphi = angles[i] - angles[i - 1]
-            gap = np.sqrt(r[i] ** 2 + r[i - 1] ** 2 - 2.0 * r[i] * r[i - 1] * np.cos(dphi))
-            if gap <= _gap_limit(r, angles, i, STEEP, slack, join_min):
+            if dphi != last:
+                last = dphi
+                cos_dphi, sin_dphi = np.cos(dphi), np.sin(dphi)
+                sin_steep = np.sin(max(STEEP - dphi, 1e-6))
+                sin_join = np.sin(max(join_angle - dphi, 1e-6))
+            near = min(r[i], r[i - 1])
+            gap = np.sqrt(r[i] ** 2 + r[i - 1] ** 2 - 2.0 * r[i] * r[i - 1] * cos_dphi)
+            if gap <= _gap_limit(near, sin_dphi, sin_steep, slack, join_min):
                 joined = True
-            elif gap <= _gap_limit(r, angles, i, join_angle, slack, join_min):
+            elif gap <= _gap_limit(near, sin_dphi, sin_join, slack, join_min):
                 # A long step joins only where the surface goes on the same way
                 # (a wall seen at a grazing angle); an isolated one is the
                 # jump from a near surface to one behind it.

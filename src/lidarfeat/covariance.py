@@ -73,7 +73,7 @@ def covariances(candidates: Candidates, corner: np.ndarray, ranges: np.ndarray,
     """
     arguments = smoothing_arguments(ranges, angles, bounds, config)
     r_hat, band, inv = smooth_scan(*arguments)
-    _, angles, count, bounds, _, noise = arguments
+    _, angles, _, _, count, bounds, _, noise = arguments
     return covariance_kernel(candidates.centre, candidates.sums, candidates.segments,
                              candidates.contour, np.asarray(corner, dtype=np.bool_), r_hat,
                              angles, count, bounds, band, inv, noise.sigma)

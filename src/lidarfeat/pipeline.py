@@ -116,10 +116,11 @@ def _detect(ranges, angles, beam, n_beams, fields):
                                                       noise.spacing, noise.slack)
     sigma = noise.sigma
     bounds = contour_kernel(ranges, angles, beam, p, noise, p.min_contour_points)
-    r_hat, band, inv = smooth_scan(ranges, angles, raw, bounds, p, noise)
+    ux, uy = np.cos(angles), np.sin(angles)
+    r_hat, band, inv = smooth_scan(ranges, angles, ux, uy, raw, bounds, p, noise)
     points = np.empty((r_hat.shape[0], 2))
-    points[:, 0] = r_hat * np.cos(angles)
-    points[:, 1] = r_hat * np.sin(angles)
+    points[:, 0] = r_hat * ux
+    points[:, 1] = r_hat * uy
     normal, seg_length, midpoint = segment_kernel(points)
     free = free_ends(ranges, beam, n_beams, bounds)
     centre, scale_index, strength, score, count, sums, span, contour = window_kernel(

@@ -101,17 +101,19 @@ def smoothing_arguments(ranges, angles, bounds, config: Config) -> tuple:
         raise ValueError("config.sigma_r is None: the smoothing needs the range noise; "
                          "estimate it first (lidarfeat.noise.estimate_range_noise)")
     r = np.asarray(ranges, dtype=np.float64)
+    a = np.asarray(angles, dtype=np.float64)
     params = params_of(config)
-    return (r, np.asarray(angles, dtype=np.float64), np.ones(r.shape[0]),
+    return (r, a, np.cos(a), np.sin(a), np.ones(r.shape[0]),
             np.asarray(bounds, dtype=np.int64).reshape(-1, 2), params,
             noise_terms(params, params.sigma_r))
 
 
 @numba.njit(cache=True)
-def smooth_scan(ranges, angles, count, bounds, p, noise):
+def smooth_scan(ranges, angles, ux, uy, count, bounds, p, noise):
     """Smoothed ranges of every contour, and the factor of each contour's normal matrix H.
 
-    `count` is the number of raw returns each range stands for (``m_i``);
+    `ux` and `uy` are the cosines and sines of the bearings `angles` (the
+    pipeline takes them once per scan for every stage); `count` is the number of raw returns each range stands for (``m_i``);
     `p` is a :class:`~lidarfeat.params.Params`, `noise` the scan's
     :class:`~lidarfeat.params.Noise` (the prior's weight, length and Huber
     threshold). Returns ``(r_hat, band, inv)``; with ``beta = 0`` the ranges
@@ -122,14 +124,14 @@ def smooth_scan(ranges, angles, count, bounds, p, noise):
     band[:, 0] = count
     inv = 1.0 / np.sqrt(count)
     if p.beta > 0 and bounds.shape[0] > 0:
-        smooth_kernel(r_hat, angles, count, bounds, noise.weight, noise.length, p.change,
+        smooth_kernel(r_hat, angles, ux, uy, count, bounds, noise.weight, noise.length, p.change,
                       p.huber, noise.threshold, p.iterations, band, inv)
     return r_hat, band, inv
 
 
 @numba.njit(cache=True)
-def smooth_kernel(r_hat, angles, count, bounds, lam, length, change, huber, threshold,
-                  iterations, band_out, inv_out):
+def smooth_kernel(r_hat, angles, ux_all, uy_all, count, bounds, lam, length, change, huber,
+                  threshold, iterations, band_out, inv_out):
     """Smooth every contour of `r_hat` in place (see the module docstring).
 
     The Cholesky factor of each contour's final normal matrix H is left in
@@ -144,7 +146,6 @@ def smooth_kernel(r_hat, angles, count, bounds, lam, length, change, huber, thre
     # of contours, and allocating per contour and iteration cost a third of
     # the smoothing's time.
     n_all = r_hat.shape[0]
-    ux_all, uy_all = np.cos(angles), np.sin(angles)
     half_all = np.empty(n_all, dtype=np.int64)
     rhs_all, r_all, lam_all = np.empty(n_all), np.empty(n_all), np.empty(n_all)
     weight_all = np.empty(n_all)
@@ -166,7 +167,10 @@ def smooth_kernel(r_hat, angles, count, bounds, lam, length, change, huber, thre
         weight = weight_all[:rows.shape[0]]
         weight[:] = 1.0
         lam_w = lam_all[:rows.shape[0]]
-        band, inv = band_out[start:stop, :width], inv_out[start:stop]
+        # All four columns, also for the three-wide turning-angle band (its
+        # last column stays zero): a slice of whole rows keeps numba's
+        # contiguous layout, which the inner loops index several times faster.
+        band, inv = band_out[start:stop], inv_out[start:stop]
         for it in range(iterations):
             prior_rows(r, ux, uy, half, change, shortest, rows, work)
             if it > 0 and huber:
@@ -277,7 +281,7 @@ def factor(rows, weight, count, band, inv):
     """
     width = rows.shape[1]
     n = rows.shape[0] + width - 1
-    p = width - 1  # bandwidth
+    p = width - 1  # bandwidth; `band` may have more columns, left zero
     band[:] = 0.0  # first A[i, i - d], then L in place
     band[:, 0] = count
     for q in range(rows.shape[0]):
