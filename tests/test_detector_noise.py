@@ -12,7 +12,7 @@ import pytest
 
 import lidarfeat
 from lidarfeat import simulate
-from lidarfeat.evaluate.truth import truth_scores
+from lidarfeat.evaluate.truth import procedural_nees, truth_scores
 
 
 def room_corners_in_sensor_frame(side, position, heading):
@@ -40,6 +40,20 @@ def test_mean_nees_of_corners_is_consistent(resolution):
     assert 1.0 <= scores["nees_mean"] <= 4.0, (
         f"mean NEES {scores['nees_mean']:.2f} over {scores['nees_count']} corners "
         f"(position RMSE {100 * scores['rmse_m']:.2f} cm)")
+
+
+@pytest.mark.parametrize("kind", ["corner", "tree"])
+def test_nees_on_procedural_worlds_is_chi_square_in_shape(kind):
+    # Random rooms (corners of every angle), walls, boxes and trunks, full
+    # sweeps at 0.25-1 degree and 1-3 cm noise: not only the mean of a
+    # consistent 2-D covariance (2) but its median (1.39) and its tail (5 %
+    # beyond 5.99), within a band that 300-700 samples allow.
+    sample = procedural_nees(worlds=40, poses=8, seed=11)
+    s = sample.summary(sample.kind == kind)
+    assert s["count"] > 250
+    assert 1.5 <= s["mean"] <= 2.5, s
+    assert 1.0 <= s["median"] <= 1.8, s
+    assert 0.02 <= s["beyond_95"] <= 0.10, s
 
 
 def test_oblique_coarsely_sampled_corners_have_no_overconfident_tail():

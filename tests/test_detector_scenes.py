@@ -106,3 +106,25 @@ def test_dense_noisy_walls_close_by_give_no_feature():
                              fov=np.radians(270.0), noise=0.01, rng=rng)
         found += lidarfeat.extract(scan).xy.round(2).tolist()
     assert not found, f"{len(found)} features on near walls in 40 scans, e.g. {found[:4]}"
+
+
+@pytest.mark.parametrize("fov, resolution, noise", [(180, 1.0, 0.01), (240, 0.36, 0.02)])
+def test_corners_lie_on_a_surface_in_corridors_with_recesses(fov, resolution, noise):
+    # A window over a door recess holds the wall, the recess's sides and its
+    # back: the junction of their tangent lines lies off every surface.
+    # Before the surface rule, a few percent of such scans held one.
+    corners, off = 0, []
+    for seed in range(3):
+        world = simulate.corridor_world(seed)
+        rng = np.random.default_rng(seed)
+        for k, pose in enumerate(simulate.corridor_poses(world, 25, seed=seed + 50)):
+            scan = simulate.scan(world, pose, resolution=np.radians(resolution),
+                                 fov=np.radians(fov), noise=noise, rng=rng, range_max=5.6)
+            found = lidarfeat.extract(scan)
+            xy = found.xy[found.kind == "corner"]
+            returns = np.c_[scan.ranges * np.cos(scan.angles), scan.ranges * np.sin(scan.angles)]
+            gap = np.linalg.norm(xy[:, None] - returns[None], axis=2).min(axis=1, initial=np.inf)
+            corners += len(xy)
+            off += [(seed, k, round(float(d), 3)) for d in gap[gap > 0.15]]
+    assert corners > 300
+    assert off == []

@@ -18,6 +18,15 @@ point lies further than ``MAX_OFFSET`` radii from the window centre, or
 whose system is singular, are not features: their position is not
 determined by the data in the window.
 
+A junction must lie on the surface it was found on (:func:`on_surface`):
+within ``SURFACE_NOISE`` range-noise deviations plus one chord length of
+its window's returns. A large window over a door recess or a niche holds
+the wall, the recess's sides and its back; its normals are isotropic and
+the junction of their tangent lines lies tens of centimetres off every
+surface, a feature at no place a later scan could see again. Such a
+candidate is dropped before suppression, so that it cannot suppress the
+real corners of the recess.
+
 An isolated object (:func:`isolated_circles`: the window holds its whole
 contour and the sensor sees past both ends) is decided on its raw returns
 instead: a trunk hit by five or six returns under a few centimetres of
@@ -36,7 +45,8 @@ import numpy as np
 from .normals import line_residual
 from .tensor import Candidates
 
-__all__ = ["localize", "isolated_circles", "solve_window", "MAX_OFFSET", "CIRCLE_EVIDENCE"]
+__all__ = ["localize", "isolated_circles", "on_surface", "solve_window", "MAX_OFFSET",
+           "CIRCLE_EVIDENCE", "SURFACE_NOISE"]
 
 #: How many times better the circle must fit than the junction for a feature
 #: to be a circle. Smoothing rounds a corner into a short arc that fits a
@@ -58,6 +68,14 @@ PARAMETER_PENALTY = 2.0
 #: centre: a trunk's centre lies a radius behind its surface, and a point
 #: further out is not determined by the data in the window.
 MAX_OFFSET = 1.5
+
+
+#: How many range-noise deviations, beyond the length of the chord nearest to
+#: it, a junction may lie from its window's returns. A vertex that no beam
+#: hit lies within a chord's length of the chord that cuts it (for turns up
+#: to about 125 degrees), and the noise moves the returns by a few
+#: deviations.
+SURFACE_NOISE = 3.0
 
 
 def localize(candidates: Candidates):
@@ -330,3 +348,70 @@ def isolated_kernel(xy, corner, valid, centre, scale, sums, span, contour, bound
             valid[i] = True
             xy[i, 0] = centre[i, 0] + ox
             xy[i, 1] = centre[i, 1] + oy
+
+
+def on_surface(candidates: Candidates, xy, corner, valid, ranges, angles, sigma_r: float):
+    """Drop the junctions that lie off their window's surface, in place.
+
+    A junction (``corner``) stays valid when some chord between consecutive
+    returns of its window (raw returns, not smoothed) lies within
+    ``SURFACE_NOISE * sigma_r`` plus that chord's length of it.
+
+    Parameters
+    ----------
+    candidates : Candidates
+    xy, corner, valid : ndarray
+        The output of :func:`localize`; `valid` is changed in place.
+    ranges, angles : ndarray, shape (n,)
+        Raw ranges (metres) and bearings (radians) of the contours' returns.
+    sigma_r : float
+        Range noise, metres.
+
+    Examples
+    --------
+    A wall with a recess 0.3 m deep and 0.8 m wide, seen from 2 m: a
+    window of radius 0.8 m over the recess holds both of its sides, and the
+    junction of its tangent lines lies inside the recess, off every wall.
+
+    >>> import numpy as np
+    >>> from lidarfeat import Config
+    >>> from lidarfeat.normals import segment_normals
+    >>> from lidarfeat.tensor import window_candidates
+    >>> def line(a, b, n):
+    ...     return np.linspace(a, b, n, endpoint=False)
+    >>> pts = np.r_[line((2.0, -1.2), (2.0, -0.4), 40), line((2.0, -0.4), (2.3, -0.4), 15),
+    ...             line((2.3, -0.4), (2.3, 0.4), 40), line((2.3, 0.4), (2.0, 0.4), 15),
+    ...             line((2.0, 0.4), (2.0, 1.2), 40)]
+    >>> ranges, angles = np.hypot(*pts.T), np.arctan2(pts[:, 1], pts[:, 0])
+    >>> c = window_candidates(pts, segment_normals(pts), np.array([[0, len(pts)]]),
+    ...                       Config(scales=(0.8,)))
+    >>> xy, corner, valid = localize(c)
+    >>> before = valid & corner
+    >>> on_surface(c, xy, corner, valid, ranges, angles, 0.01)
+    >>> int(before.sum()) > int((valid & corner).sum())
+    True
+    """
+    a = np.asarray(angles, dtype=np.float64)
+    surface_kernel(xy, corner, valid, candidates.segments, np.asarray(ranges, dtype=np.float64),
+                   np.cos(a), np.sin(a), float(sigma_r))
+
+
+@numba.njit(cache=True)
+def surface_kernel(xy, corner, valid, span, ranges, ux, uy, sigma):
+    """:func:`on_surface` on arrays: `span` holds each window's first and last segment,
+    `ux` and `uy` the cosines and sines of the bearings."""
+    slack = SURFACE_NOISE * sigma
+    for i in range(xy.shape[0]):
+        if not (valid[i] and corner[i]):
+            continue
+        px, py = xy[i, 0], xy[i, 1]
+        near = False
+        for k in range(span[i, 0], span[i, 1] + 1):
+            ax, ay = ranges[k] * ux[k] - px, ranges[k] * uy[k] - py
+            ex, ey = ranges[k + 1] * ux[k + 1] - px - ax, ranges[k + 1] * uy[k + 1] - py - ay
+            chord2 = ex * ex + ey * ey
+            t = 0.0 if chord2 == 0 else min(max(-(ax * ex + ay * ey) / chord2, 0.0), 1.0)
+            if np.hypot(ax + t * ex, ay + t * ey) <= slack + 0.5 * np.sqrt(chord2):
+                near = True
+                break
+        valid[i] = near

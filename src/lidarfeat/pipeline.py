@@ -20,7 +20,7 @@ from .config import Config
 from .contours import contour_kernel, free_ends
 from .covariance import covariance_kernel
 from .features import Features
-from .localization import MAX_OFFSET, isolated_kernel, localize_kernel
+from .localization import MAX_OFFSET, isolated_kernel, localize_kernel, surface_kernel
 from .normals import segment_kernel
 from .params import Params, params_of, scan_noise
 from .scan import MAX_RANGE, Scan
@@ -130,6 +130,7 @@ def _detect(ranges, angles, beam, n_beams, fields):
     xy, corner, valid = localize_kernel(centre_xy, scale, sums, MAX_OFFSET)
     isolated_kernel(xy, corner, valid, centre_xy, scale, sums, span, contour, bounds, free,
                     ranges, angles, sigma, MAX_OFFSET, count, p.min_window_points)
+    surface_kernel(xy, corner, valid, span, ranges, ux, uy, sigma)
     # Most isotropic first; suppression keeps a candidate when no better one is near.
     order = np.argsort(-score, kind="mergesort")
     order = order[valid[order]]

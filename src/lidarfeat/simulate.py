@@ -14,7 +14,7 @@ import numpy as np
 from .scan import Scan
 
 __all__ = ["World", "scan", "to_sensor", "visible_corners", "visible_trees", "office_world",
-           "park_world", "demo_world", "demo_drive", "free_poses", "square_room_scan"]
+           "park_world", "corridor_world", "corridor_poses", "random_world", "demo_world", "demo_drive", "free_poses", "square_room_scan"]
 
 
 @dataclass(frozen=True)
@@ -295,6 +295,58 @@ def office_world(seed: int = 0) -> World:
     return World(np.concatenate(segs), np.array(circles).reshape(-1, 3))
 
 
+def corridor_world(seed: int = 0, length: float = 30.0) -> World:
+    """A corridor whose walls are broken by door recesses and niches.
+
+    The corridor is 1.8-2.6 m wide; along each wall, stretches of 0.3-3 m
+    alternate with rectangular recesses 0.6-1.5 m wide and 0.1-0.6 m deep:
+    the scene where one large window spans a recess and both walls beside
+    it, whose tangent lines meet off every surface.
+
+    Examples
+    --------
+    >>> w = corridor_world(0)
+    >>> bool(len(w.corners()) > 20), len(w.circles)
+    (True, 0)
+    """
+    rng = np.random.default_rng(seed)
+    width = rng.uniform(1.8, 2.6)
+    segs = [polygon([(0.0, 0.0), (0.0, width)], closed=False),
+            polygon([(length, 0.0), (length, width)], closed=False)]
+    for y, outward in ((0.0, -1.0), (width, 1.0)):
+        x, vertices = 0.0, [(0.0, y)]
+        while True:
+            x += rng.uniform(0.3, 3.0)
+            wide = rng.uniform(0.6, 1.5)
+            if x + wide > length - 0.6:
+                break
+            back = y + outward * rng.uniform(0.1, 0.6)
+            vertices += [(x, y), (x, back), (x + wide, back), (x + wide, y)]
+            x += wide
+        vertices.append((length, y))
+        segs.append(polygon(vertices, closed=False))
+    return World(np.concatenate(segs), np.empty((0, 3)))
+
+
+def corridor_poses(world: World, n: int, *, seed: int = 0) -> np.ndarray:
+    """`n` poses of a robot driving along a :func:`corridor_world`: at least 0.5 m from
+    every wall, heading along the corridor either way within 17 degrees.
+
+    Examples
+    --------
+    >>> poses = corridor_poses(corridor_world(1), 5)
+    >>> poses.shape, bool(np.all(np.cos(poses[:, 2]) ** 2 > 0.9))
+    ((5, 3), True)
+    """
+    rng = np.random.default_rng(seed)
+    top = world.segments[:, :, 1].max()
+    length = world.segments[:, :, 0].max()
+    poses = free_poses(world, n, clearance=0.5, bounds=((0.5, 0.0), (length - 0.5, top)),
+                       seed=seed)
+    poses[:, 2] = rng.choice([0.0, np.pi], n) + rng.uniform(-0.3, 0.3, n)
+    return poses
+
+
 def park_world(seed: int = 0, n_trees: int = 60) -> World:
     """A park: trunks of 0.1-0.4 m radius scattered around a building.
 
@@ -315,6 +367,62 @@ def park_world(seed: int = 0, n_trees: int = 60) -> World:
         if all(np.hypot(*(c - t[:2])) > r + t[2] + 1.5 for t in trees):
             trees.append((c[0], c[1], r))
     return World(segs, np.array(trees))
+
+
+def random_world(seed: int = 0) -> World:
+    """A procedurally generated indoor or outdoor scene, different for every seed.
+
+    A room whose outline joins 5-9 vertices at random bearings and 3-12 m
+    from its centre (corners of every angle, convex and concave, walls of
+    every length), with 0-3 free-standing walls of 0.5-4 m, 0-6 boxes of
+    0.2-1.2 m sides at any orientation and 0-12 round trunks or pillars of
+    0.05-0.5 m radius, all at least 0.4 m apart. For checks that must
+    hold in general rather than in a few fixed worlds (covariance
+    consistency).
+
+    Examples
+    --------
+    >>> w = random_world(3)
+    >>> bool(len(w.corners()) >= 5), bool(np.array_equal(w.segments, random_world(3).segments))
+    (True, True)
+    """
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(5, 10))
+    bearings = np.sort(rng.uniform(0.0, 2 * np.pi, n))
+    while np.max(np.diff(np.r_[bearings, bearings[0] + 2 * np.pi])) > 0.45 * np.pi:
+        bearings = np.sort(rng.uniform(0.0, 2 * np.pi, n))
+    radii = rng.uniform(3.0, 12.0, n)
+    segs = [polygon(np.c_[radii * np.cos(bearings), radii * np.sin(bearings)])]
+    circles = []
+    # The outline holds the disc of 0.76 times its smallest radius (no two
+    # vertices more than 0.45 pi apart): everything is placed inside 0.6.
+    inner = 0.6 * radii.min()
+    for kind, count in (("wall", rng.integers(0, 4)), ("box", rng.integers(0, 7)),
+                        ("trunk", rng.integers(0, 13))):
+        placed = tries = 0
+        while placed < count and tries < 200:
+            tries += 1
+            at, far = rng.uniform(0, 2 * np.pi), inner * np.sqrt(rng.uniform())
+            centre = far * np.array([np.cos(at), np.sin(at)])
+            if kind == "wall":
+                half, angle = rng.uniform(0.25, 2.0), rng.uniform(0, np.pi)
+                d = half * np.array([np.cos(angle), np.sin(angle)])
+                shape, reach = polygon([centre - d, centre + d], closed=False), half
+            elif kind == "box":
+                size = rng.uniform(0.2, 1.2, 2)
+                shape, reach = _box(*centre, *size, rng.uniform(0, np.pi)), np.hypot(*size) / 2
+            else:
+                radius = rng.uniform(0.05, 0.5)
+                shape, reach = None, radius
+            so_far = World(np.concatenate(segs), np.array(circles).reshape(-1, 3))
+            if _clearance(so_far, centre) < reach + 0.4:
+                continue
+            if shape is None:
+                circles.append((*centre, reach))
+            else:
+                segs.append(shape)
+            placed += 1
+    return World(np.concatenate(segs), np.array(circles).reshape(-1, 3))
 
 
 def demo_world() -> World:

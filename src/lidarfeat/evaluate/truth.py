@@ -14,6 +14,8 @@ precision pairs give the RMSE, and the feature covariances their mean NEES
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
@@ -21,12 +23,17 @@ from .. import simulate
 from ..features import Features
 
 __all__ = ["match_points", "truth_scores", "scan_truth", "simulated_truth", "demo_scenes",
-           "evaluate_truth", "MATCH_RADIUS", "CLASSES", "DEMO_REGIONS"]
+           "evaluate_truth", "procedural_nees", "NeesSample", "MATCH_RADIUS", "CLASSES",
+           "DEMO_REGIONS", "NEES_MATCH_RADIUS"]
 
 #: Distance (metres) within which a feature counts as finding a truth point.
 MATCH_RADIUS = 0.3
 #: Classes of truth point.
 CLASSES = ("corner", "tree")
+#: Distance (metres) within which a feature is paired with a visible truth
+#: point for :func:`procedural_nees`: a few deviations of the worst located
+#: features, well inside the spacing of the truth points.
+NEES_MATCH_RADIUS = 0.10
 #: Parts of :func:`lidarfeat.simulate.demo_world` where sensor poses are drawn:
 #: name -> (lower, upper) corner of the positions, metres.
 DEMO_REGIONS = {"office": ((0.0, 0.0), (24.0, 14.0)), "park": ((0.0, 15.0), (40.0, 54.0))}
@@ -262,3 +269,101 @@ def evaluate_truth(detector, scans, truths, radius: float = MATCH_RADIUS) -> dic
            "time_per_scan_us": float(np.mean(seconds) * 1e6) if len(seconds) else None}
     out.update(truth_scores(features, truths, radius))
     return out
+
+
+@dataclass(frozen=True)
+class NeesSample:
+    """NEES of features paired with the truth, from :func:`procedural_nees`.
+
+    Attributes
+    ----------
+    nees : ndarray, shape (N,)
+        ``e^T Sigma^-1 e`` of each paired feature.
+    kind : ndarray of str, shape (N,)
+        The truth's class of each: ``"corner"`` or ``"tree"``.
+    resolution, noise : ndarray, shape (N,)
+        Angular resolution (radians) and range noise (metres) of its scan.
+    range : ndarray, shape (N,)
+        Distance of the truth point from the sensor, metres.
+    """
+
+    nees: np.ndarray
+    kind: np.ndarray
+    resolution: np.ndarray
+    noise: np.ndarray
+    range: np.ndarray
+
+    def summary(self, mask=None) -> dict:
+        """Count, mean, median and share beyond the chi-square 95 % bound (5.99) of `mask`."""
+        v = self.nees if mask is None else self.nees[mask]
+        if not len(v):
+            return {"count": 0, "mean": None, "median": None, "beyond_95": None}
+        return {"count": int(len(v)), "mean": float(np.mean(v)), "median": float(np.median(v)),
+                "beyond_95": float(np.mean(v > CHI2_2_95))}
+
+
+#: The 95 % quantile of the chi-square distribution with two degrees of freedom.
+CHI2_2_95 = -2.0 * np.log(0.05)
+
+
+def procedural_nees(detector=None, *, worlds: int = 40, poses: int = 8, seed: int = 0,
+                    resolutions_deg=(0.25, 0.5, 1.0), noise=(0.01, 0.03)) -> NeesSample:
+    """NEES of a detector's features on procedurally generated worlds.
+
+    Each of `worlds` worlds of :func:`lidarfeat.simulate.random_world` is seen
+    from `poses` random free poses, each scan a full sweep at a resolution
+    drawn from `resolutions_deg` and a range noise drawn uniformly from the
+    interval `noise` (metres). Features are paired one to one with the
+    corners and trunks the scan shows (:func:`scan_truth`) within
+    ``NEES_MATCH_RADIUS``.
+
+    Parameters
+    ----------
+    detector : Detector, optional
+        Anything with ``.detect(scan) -> Features``; the structure-tensor
+        detector with its defaults if omitted.
+    worlds, poses, seed : int
+        How many worlds and poses per world; the seed of all of them.
+    resolutions_deg : sequence of float
+        Angular resolutions to draw from, degrees.
+    noise : (float, float)
+        Range of the range noise, metres.
+
+    Returns
+    -------
+    NeesSample
+
+    Examples
+    --------
+    >>> sample = procedural_nees(worlds=2, poses=2)
+    >>> s = sample.summary(sample.kind == "corner")
+    >>> s["count"] > 0, 0.2 < s["median"] < 5
+    (True, True)
+    """
+    if detector is None:
+        from ..pipeline import StructureTensorDetector
+        detector = StructureTensorDetector()
+    rng = np.random.default_rng(seed)
+    rows = []
+    for w in range(worlds):
+        world = simulate.random_world(int(rng.integers(2**31)))
+        for pose in simulate.free_poses(world, poses, clearance=0.5,
+                                        seed=int(rng.integers(2**31))):
+            resolution = np.radians(rng.choice(np.asarray(resolutions_deg, dtype=float)))
+            sigma = rng.uniform(*noise)
+            scan = simulate.scan(world, pose, resolution=resolution, noise=sigma, rng=rng,
+                                 fov=2 * np.pi - resolution)
+            found = detector.detect(scan)
+            truth = scan_truth(world, scan, pose)
+            for kind in CLASSES:
+                ia, ib = match_points(found.xy, truth[kind], NEES_MATCH_RADIUS)
+                if not len(ia):
+                    continue
+                error = found.xy[ia] - truth[kind][ib]
+                nees = _nees(error, found.cov[ia])
+                rows += [(v, kind, resolution, sigma, float(np.hypot(*truth[kind][j])))
+                         for v, j in zip(nees, ib)]
+    v, kind, res, sig, dist = zip(*rows) if rows else ((),) * 5
+    return NeesSample(np.array(v, dtype=float), np.array(kind, dtype=str),
+                      np.array(res, dtype=float), np.array(sig, dtype=float),
+                      np.array(dist, dtype=float))
