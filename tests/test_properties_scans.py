@@ -157,15 +157,12 @@ def _repeating_ranges():
     return room.ranges, np.cumsum(np.full(3600, 0.001)), {}
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-    "a shape with a rotational symmetry (a noise-free wall centred on the sensor, ranges "
-    "repeating in bearing) has many windows alike; the smoothing's normal matrix "
-    "amplifies the rounding of rotated bearings to about 1e-9 m in the smoothed ranges, "
-    "which decides which of them are local maxima and survive (12 features against 11; "
-    "up to 0.46 m apart)"))
 @pytest.mark.parametrize("raw", [_round_room(), _repeating_ranges()],
                          ids=["round-room", "repeating-ranges"])
 def test_rotating_a_symmetric_scan_rotates_its_features(raw):
+    # Many windows alike (a noise-free wall centred on the sensor, ranges
+    # repeating in bearing): which survive is decided by the tie-breaks of the
+    # local maxima and of the ranking, which do not depend on the bearings.
     check_rotation(raw, 1.0, skip=lambda ok: None)
 
 

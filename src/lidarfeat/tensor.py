@@ -284,16 +284,20 @@ def window_kernel(points, normal, length, midpoint, bounds, free, p):
     for ci in range(bounds.shape[0]):
         start, stop = bounds[ci, 0], bounds[ci, 1]
         for si in range(n_scales):
-            for c in range(start, stop):
+            c = start
+            while c < stop:
                 s = score[c, si]
-                if s < min_isotropy:
-                    continue
-                if c > start and score[c - 1, si] > s:
-                    continue
-                if c + 1 < stop and score[c + 1, si] >= s:
-                    continue
-                keep[c, si] = True
-                k += 1
+                e = c  # the run of windows of equal score from c, which hold the same segments
+                while e + 1 < stop and score[e + 1, si] == s:
+                    e += 1
+                if (s >= min_isotropy and (c == start or score[c - 1, si] < s)
+                        and (e + 1 == stop or score[e + 1, si] < s)):
+                    # Both ends of the run: the same windows whichever way the
+                    # scan turns (suppression keeps one).
+                    keep[c, si] = True
+                    keep[e, si] = True
+                    k += 1 if e == c else 2
+                c = e + 1
     centre = np.empty(k, dtype=np.int64)
     scale_index = np.empty(k, dtype=np.int64)
     out_strength = np.empty(k)
