@@ -72,3 +72,36 @@ def test_features_are_finite_on_real_data(intel):
     for i, scan in enumerate(scans[::10]):
         f = lidarfeat.extract(scan)
         assert np.all(np.isfinite(f.xy)) and np.all(np.isfinite(f.cov)), f"scan {10 * i}"
+
+
+def _same_points(a, b, tolerance=1e-3):
+    """Whether point sets `a` and `b` have the same size and pair up within `tolerance`."""
+    if len(a) != len(b):
+        return False
+    if not len(a):
+        return True
+    d = np.linalg.norm(a[:, None] - b[None], axis=2)
+    return bool(np.all(d.min(axis=1) <= tolerance) and np.all(d.min(axis=0) <= tolerance))
+
+
+def test_mirrored_and_rotated_scans_give_mirrored_and_rotated_features(intel):
+    # A sensor mounted upside down (or scanning clockwise) reads the scan
+    # backwards; one mounted at another yaw adds a constant to every bearing.
+    scans, _ = intel
+    turn = 0.7
+    c, s = np.cos(turn), np.sin(turn)
+    mirrored, rotated = [], []
+    for i, scan in enumerate(scans):
+        found = lidarfeat.extract(scan).xy
+        back = lidarfeat.Scan(ranges=scan.ranges[::-1], angles=-scan.angles[::-1],
+                              beam=scan.n_beams - 1 - scan.beam[::-1], n_beams=scan.n_beams,
+                              angle_min=-scan.angle_max, angle_max=-scan.angle_min,
+                              range_max=scan.range_max)
+        if not _same_points(found, lidarfeat.extract(back).xy * [1.0, -1.0]):
+            mirrored.append(i)
+        turned = lidarfeat.Scan(ranges=scan.ranges, angles=scan.angles + turn, beam=scan.beam,
+                                n_beams=scan.n_beams, angle_min=scan.angle_min + turn,
+                                angle_max=scan.angle_max + turn, range_max=scan.range_max)
+        if not _same_points(found @ np.array([[c, s], [-s, c]]), lidarfeat.extract(turned).xy):
+            rotated.append(i)
+    assert mirrored == [] and rotated == []

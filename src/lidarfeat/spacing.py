@@ -88,28 +88,73 @@ def merge_close_returns(scan: Scan, config: Config) -> tuple[Scan, np.ndarray]:
 
 
 @numba.njit(cache=True)
-def merge_kernel(r, angles, beam, n_beams, spacing, slack):
-    """Merged ``(ranges, angles, beam, n_beams, count)``; the inputs themselves, with counts
-    of one, when no two returns are close."""
+def _group_starts(r, angles, beam, spacing, slack, from_first):
+    """Where the groups of merged returns start (``out[k]``: a group starts at return k;
+    ``out[n]`` is True), growing each group greedily from the first return on, or from
+    the last one back if not `from_first`."""
     n = r.shape[0]
-    starts = np.empty(n + 1, dtype=np.int64)
-    g = 0
-    i = 0
-    while i < n:
-        starts[g] = i
-        g += 1
-        j = i + 1
+    out = np.zeros(n + 1, dtype=np.bool_)
+    out[0] = out[n] = True
+    step = 1 if from_first else -1
+    i = 0 if from_first else n - 1
+    while 0 <= i < n:
+        j = i + step
         # Against the run's mean so far, not its first return: a noisy first
         # return would otherwise end its run early and stand alone, a spike
         # that weighs less than its merged neighbours and that the Huber prior
         # keeps as a corner.
         offset = 0.0
-        while (j < n and beam[j] - beam[j - 1] == 1
-               and abs(r[j] - r[i] - offset / (j - i)) <= slack
-               and r[i] * (angles[j] - angles[i]) < spacing):
+        while (0 <= j < n and beam[max(i, j)] - beam[min(i, j)] == abs(j - i)
+               and abs(r[j] - r[i] - offset / abs(j - i)) <= slack
+               and r[i] * abs(angles[j] - angles[i]) < spacing):
             offset += r[j] - r[i]
-            j += 1
+            j += step
+        out[i if from_first else j + 1] = True
         i = j
+    return out
+
+
+@numba.njit(cache=True)
+def _unevenness(starts, p, q):
+    """The number of groups that `starts` makes of returns p..q-1, and the sum of their
+    squared sizes: fewer and more even groups compare smaller."""
+    groups = 0
+    squares = 0
+    size = 0
+    for k in range(p, q + 1):
+        if k > p and (k == q or starts[k]):
+            groups += 1
+            squares += size * size
+            size = 0
+        size += 1
+    return groups, squares
+
+
+@numba.njit(cache=True)
+def merge_kernel(r, angles, beam, n_beams, spacing, slack):
+    """Merged ``(ranges, angles, beam, n_beams, count)``; the inputs themselves, with counts
+    of one, when no two returns are close."""
+    n = r.shape[0]
+    # A run read from its other end can group differently; where the two
+    # groupings differ, the one of fewer and more even groups is taken, so
+    # that a scan read backwards is merged the same way.
+    forward = _group_starts(r, angles, beam, spacing, slack, True)
+    backward = _group_starts(r, angles, beam, spacing, slack, False)
+    starts = np.empty(n + 1, dtype=np.int64)
+    g = 0
+    p = 0
+    while p < n:
+        q = p + 1
+        while not (forward[q] and backward[q]):
+            q += 1
+        chosen = forward
+        if _unevenness(backward, p, q) < _unevenness(forward, p, q):
+            chosen = backward
+        for k in range(p, q):
+            if chosen[k]:
+                starts[g] = k
+                g += 1
+        p = q
     starts[g] = n
     if g == n:
         return r, angles, beam, n_beams, np.ones(n)
