@@ -13,7 +13,9 @@ span less than :func:`min_spacing` metres at their range, and whose ranges
 agree with the run's mean within the contour's noise slack
 (``NOISE_SLACK * sigma_r``, so a depth jump is never averaged away), become
 one return: the mean range at the mean bearing, standing for ``m`` raw
-returns. The smoothing weighs it by ``m`` (the mean of ``m`` returns has
+returns. A group grows greedily, return by return; where growing from the
+run's first return and from its last give different groups, the fewer and
+more even are kept, so that a scan read backwards merges alike. The smoothing weighs it by ``m`` (the mean of ``m`` returns has
 variance ``sigma_r**2 / m``) and the covariances carry that weight, so they
 stay consistent. The merged returns form a sweep of their own: a merged run
 is one beam of it, and every no-return stays one beam, so gaps and the
