@@ -65,8 +65,15 @@ def direct_windows(points, segments, bounds, free, config):
         for c in range(start, stop):
             for si in range(n_scales):
                 s = score[c, si]
-                if (s >= config.min_isotropy and not (c > start and score[c - 1, si] > s)
-                        and not (c + 1 < stop and score[c + 1, si] >= s)):
+                # The run of equal scores through c, and the windows either side of it.
+                lo_run, hi_run = c, c
+                while lo_run - 1 >= start and score[lo_run - 1, si] == s:
+                    lo_run -= 1
+                while hi_run + 1 < stop and score[hi_run + 1, si] == s:
+                    hi_run += 1
+                peak = ((lo_run == start or score[lo_run - 1, si] < s)
+                        and (hi_run + 1 == stop or score[hi_run + 1, si] < s))
+                if s >= config.min_isotropy and peak and c in (lo_run, hi_run):
                     strength, count, lo, hi, owner, window_sums = window[c, si]
                     rows.append((c, si, strength, s, count, lo, hi, owner))
                     sums.append(window_sums)

@@ -20,7 +20,7 @@ from .config import Config
 from .contours import contour_kernel, free_ends
 from .covariance import covariance_kernel
 from .features import Features
-from .localization import MAX_OFFSET, isolated_kernel, localize_kernel
+from .localization import MAX_OFFSET, isolated_kernel, localize_kernel, surface_kernel
 from .normals import segment_kernel
 from .params import Params, params_of, scan_noise
 from .scan import MAX_RANGE, Scan
@@ -116,10 +116,11 @@ def _detect(ranges, angles, beam, n_beams, fields):
                                                       noise.spacing, noise.slack)
     sigma = noise.sigma
     bounds = contour_kernel(ranges, angles, beam, p, noise, p.min_contour_points)
-    r_hat, band, inv = smooth_scan(ranges, angles, raw, bounds, p, noise)
+    ux, uy = np.cos(angles), np.sin(angles)
+    r_hat, band, inv = smooth_scan(ranges, angles, ux, uy, raw, bounds, p, noise)
     points = np.empty((r_hat.shape[0], 2))
-    points[:, 0] = r_hat * np.cos(angles)
-    points[:, 1] = r_hat * np.sin(angles)
+    points[:, 0] = r_hat * ux
+    points[:, 1] = r_hat * uy
     normal, seg_length, midpoint = segment_kernel(points)
     free = free_ends(ranges, beam, n_beams, bounds)
     centre, scale_index, strength, score, count, sums, span, contour = window_kernel(
@@ -129,8 +130,9 @@ def _detect(ranges, angles, beam, n_beams, fields):
     xy, corner, valid = localize_kernel(centre_xy, scale, sums, MAX_OFFSET)
     isolated_kernel(xy, corner, valid, centre_xy, scale, sums, span, contour, bounds, free,
                     ranges, angles, sigma, MAX_OFFSET, count, p.min_window_points)
+    surface_kernel(xy, corner, valid, span, ranges, ux, uy, sigma)
     # Most isotropic first; suppression keeps a candidate when no better one is near.
-    order = np.argsort(-score, kind="mergesort")
+    order = _ranked(score, scale, centre_xy)
     order = order[valid[order]]
     order = order[suppress_kernel(centre_xy[order], xy[order], scale[order])]
     cov = covariance_kernel(centre_xy[order], sums[order], span[order], contour[order],
@@ -144,6 +146,16 @@ def _detect(ranges, angles, beam, n_beams, fields):
         cov = np.concatenate((cov, s_cov))
         corner = np.concatenate((corner, np.zeros(s_scale.shape[0], dtype=np.bool_)))
     return _precise(xy, scale, strength, cov, corner, p.max_position_std)
+
+
+@numba.njit(cache=True)
+def _ranked(score, scale, centre):
+    """Candidates by decreasing score; equal scores (windows that hold the same
+    segments) by increasing scale, then by increasing range of the centre: an order
+    that does not depend on which way the scan turns."""
+    near = np.argsort(centre[:, 0] ** 2 + centre[:, 1] ** 2, kind="mergesort")
+    small = near[np.argsort(scale[near], kind="mergesort")]
+    return small[np.argsort(-score[small], kind="mergesort")]
 
 
 @numba.njit(cache=True)

@@ -29,7 +29,10 @@ are kept, and so is a contour that lies inside the disk as a whole (a trunk,
 a pillar, a box): all of it is seen.
 
 Candidates are the windows that reach ``min_isotropy`` and are local maxima
-of it along their contour at their scale. Every window sum is a difference of
+of it along their contour at their scale. Consecutive windows that hold the
+same segments score exactly alike: such a run is a maximum when the windows
+either side of it score lower, and both its ends are candidates (suppression
+keeps one), so that a scan read backwards gives the same features. Every window sum is a difference of
 prefix sums, and the reach of each window along the arc length by two
 pointers that only move forward with the window's centre, so the detection
 is O(n * scales) but for curved stretches, where the reach is walked out.
@@ -292,16 +295,20 @@ def window_kernel(points, normal, length, midpoint, bounds, free, p):
                 reach[si, c, 1] = hi
             # Candidates: strong windows that are local maxima along their contour.
             row = score[si]
-            for c in range(start, stop):
+            c = start
+            while c < stop:
                 s = row[c]
-                if s < min_isotropy:
-                    continue
-                if c > start and row[c - 1] > s:
-                    continue
-                if c + 1 < stop and row[c + 1] >= s:
-                    continue
-                keep[c, si] = True
-                k += 1
+                e = c  # the run of windows of equal score from c, which hold the same segments
+                while e + 1 < stop and row[e + 1] == s:
+                    e += 1
+                if (s >= min_isotropy and (c == start or row[c - 1] < s)
+                        and (e + 1 == stop or row[e + 1] < s)):
+                    # Both ends of the run: the same windows whichever way the
+                    # scan turns (suppression keeps one).
+                    keep[c, si] = True
+                    keep[e, si] = True
+                    k += 1 if e == c else 2
+                c = e + 1
     centre = np.empty(k, dtype=np.int64)
     scale_index = np.empty(k, dtype=np.int64)
     out_strength = np.empty(k)
