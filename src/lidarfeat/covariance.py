@@ -73,10 +73,10 @@ def covariances(candidates: Candidates, corner: np.ndarray, ranges: np.ndarray,
     """
     arguments = smoothing_arguments(ranges, angles, bounds, config)
     r_hat, band, inv = smooth_scan(*arguments)
-    _, angles, _, _, count, bounds, _, noise = arguments
+    _, _, ux, uy, count, bounds, _, noise = arguments
     return covariance_kernel(candidates.centre, candidates.sums, candidates.segments,
                              candidates.contour, np.asarray(corner, dtype=np.bool_), r_hat,
-                             angles, count, bounds, band, inv, noise.sigma)
+                             ux, uy, count, bounds, band, inv, noise.sigma)
 
 
 #: Columns of the per-window table of segments that the forward differences
@@ -203,16 +203,15 @@ def _substitute_pair(band, inv, gx, gy, hx, hy, lead):
 
 
 @numba.njit(cache=True)
-def covariance_kernel(centre, sums, segments, contour, corner, ranges, angles, count, bounds,
-                      band, inv, sigma):
-    """Covariances of the candidates; `band`, `inv` hold each contour's factor of H, `count`
-    the raw returns behind each range."""
+def covariance_kernel(centre, sums, segments, contour, corner, ranges, ux_all, uy_all, count,
+                      bounds, band, inv, sigma):
+    """Covariances of the candidates; `ux_all`, `uy_all` are the cosines and sines of the
+    bearings, `band`, `inv` hold each contour's factor of H, `count` the raw returns behind
+    each range."""
     k = centre.shape[0]
     cov = np.full((k, 2, 2), np.nan)
     acc = np.zeros(N_SUMS)
     base = np.zeros(N_SUMS)
-    ux_all = np.cos(angles)
-    uy_all = np.sin(angles)
     px_all = ranges * ux_all
     py_all = ranges * uy_all
     # Scratch for every feature, sized by the longest contour: no

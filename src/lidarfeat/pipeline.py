@@ -136,7 +136,7 @@ def _detect(ranges, angles, beam, n_beams, fields):
     order = order[valid[order]]
     order = order[suppress_kernel(centre_xy[order], xy[order], scale[order])]
     cov = covariance_kernel(centre_xy[order], sums[order], span[order], contour[order],
-                            corner[order], r_hat, angles, raw, bounds, band, inv, sigma)
+                            corner[order], r_hat, ux, uy, raw, bounds, band, inv, sigma)
     xy, scale, strength, corner = xy[order], scale[order], strength[order], corner[order]
     if p.sparse:
         s_xy, s_scale, s_cov = sparse_kernel(ranges, angles, beam, n_beams, p, noise)
