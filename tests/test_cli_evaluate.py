@@ -62,7 +62,10 @@ def test_table_json_and_plot(log, tmp_path, capsys):
     table = capsys.readouterr().out.splitlines()
     assert table[0].split() == ["detector", "feat/scan", "us/scan", "rep", "1", "lift", "1",
                                 "rep", "5", "lift", "5", "rms", "1"]
-    assert [row.split()[0] for row in table[1:]] == ["line-corner", "tree", "copy"]
+    assert [row.split()[0] for row in table[1:4]] == ["line-corner", "tree", "copy"]
+    # 16 scans never come back to a place: the revisit measure says so in one line.
+    assert table[4:] == ["revisit pairs (scans >= 100 apart, <= 50 per scan): "
+                         "0 within 1.5 m, 0 within 3 m"]
     result = json.loads(out_json.read_text())
     assert result["log"] == "office.log" and result["scans"] == N_SCANS
     assert result["lidarfeat"] == lidarfeat.__version__ and result["input"] == str(path.resolve())
@@ -76,6 +79,10 @@ def test_table_json_and_plot(log, tmp_path, capsys):
         lc["repeatability"]["5"]["0.3"] / lc["chance"]["5"]["0.3"])
     assert lc["time_per_scan_us"] > 0 and lc["features_per_scan"] > 1
     assert set(lc["redetection_rms_m"]) == {"1", "5"}
+    assert lc["revisit"]["pairs"] == {"1.5": 0, "3": 0}
+    assert lc["revisit"]["repeatability"]["1.5"]["0.3"] is None
+    assert result["protocol"]["revisit"] == {"radii_m": [1.5, 3.0], "min_gap": 100,
+                                             "max_partners": 50}
     # The external copy of line-corner's features scores exactly the same, untimed.
     copy = result["detectors"]["copy"]
     assert copy["repeatability"] == lc["repeatability"]
@@ -157,8 +164,8 @@ def test_table_fits_100_columns_with_every_detector_and_gap(log, tmp_path, capsy
     out = tmp_path / "r.json"
     assert main(["evaluate", str(path), "--json", str(out), "-q"]) == 0
     table = capsys.readouterr().out.splitlines()
-    assert len(table) == 5 and max(len(line) for line in table) <= 100
-    assert table[0].endswith("rep 10  lift 10  rms 1")
+    assert len(table) == 6 and max(len(line) for line in table) <= 100
+    assert table[0].endswith("rep 10  lift 10  rms 1") and table[5].startswith("revisit")
     # What the table leaves out is in the JSON.
     d = json.loads(out.read_text())["detectors"]["structure-tensor"]
     assert set(d["chance"]) == {"1", "5", "10"} and "thinned" in d

@@ -11,6 +11,7 @@ from .. import __version__, datasets
 from ..baselines import BUILT_IN, make_detector
 from ..evaluate import report
 from ..evaluate.repeatability import OCCLUSION_TOLERANCE
+from ..evaluate.revisit import MIN_GAP, REVISIT_RADII
 from ..evaluate.run import EPSILONS, GAPS, POSE_SOURCES, evaluate_log, reference_poses
 from ..evaluate.stability import stability
 from . import fleet
@@ -29,6 +30,8 @@ examples:
       two detectors, the structure tensor with far trunks
   lidarfeat evaluate intel.log.gz --detectors structure-tensor,falko.txt --gaps 1,5
       against keypoints from another program (a detections file, one entry per scan)
+  lidarfeat evaluate intel.log.gz --revisit-radii 1,2,4
+      places seen again on a later pass: scans within 1, 2 and 4 m of each other
 """
 
 
@@ -41,8 +44,10 @@ def add_parser(sub) -> argparse.ArgumentParser:
         "repeatability of their features within epsilon (features predicted visible in the "
         "other scan, from the log's reference poses), the same figure for as many random "
         "scan points (chance), lift = repeatability / chance, the re-detection RMS and the "
-        "time per scan. Prints a table (epsilon 0.3 m) that fits 100 columns; --json writes "
-        "every figure. The log needs poses (reference poses or odometry). Exit status 2 on "
+        "time per scan. With reference poses, the same figures over revisits: pairs of scans "
+        f"at least {MIN_GAP} apart in the log whose poses lie within a radius (default "
+        f"{', '.join(f'{r:g}' for r in REVISIT_RADII)} m). Prints tables (epsilon 0.3 m) "
+        "that fit 100 columns; --json writes every figure. The log needs poses (reference poses or odometry). Exit status 2 on "
         "bad input, checked before the detectors run.")
     p.add_argument("log", nargs="+", help="log file (CARMEN, Victoria Park, ROS bag, .npz, "
                    ".csv); with several, --json and --plot name folders, each log's files "
@@ -78,6 +83,10 @@ def add_parser(sub) -> argparse.ArgumentParser:
                    help=f"scan gaps k (default {','.join(map(str, GAPS))})")
     p.add_argument("--epsilons", type=positive_floats, default=EPSILONS, metavar="E,E",
                    help=f"match radii in metres (default {','.join(map(str, EPSILONS))})")
+    p.add_argument("--revisit-radii", type=_radii, default=REVISIT_RADII, metavar="R,R",
+                   help="pose radii in metres of the revisit pairs (scans at least "
+                   f"{MIN_GAP} apart; default {','.join(f'{r:g}' for r in REVISIT_RADII)}; "
+                   "'none' leaves them out); only with reference poses")
     p.add_argument("--no-occlusion", action="store_true",
                    help="count features in the other scan's field of view even when "
                    f"hidden more than {OCCLUSION_TOLERANCE} m behind what it measured")
@@ -121,6 +130,10 @@ def _int_list(text: str) -> tuple:
     if not values:
         raise argparse.ArgumentTypeError(f"need at least one gap, got {text!r}")
     return values
+
+
+def _radii(text: str) -> tuple:
+    return () if text.strip().lower() == "none" else positive_floats(text)
 
 
 def run(args) -> int:
@@ -235,8 +248,11 @@ def _evaluate_log(args, config, names, path, json_path, plot, *, quiet: bool) ->
             scans, detectors, log=_log_name(path), log_scans=log_scans,
             pose_source=args.poses,
             gaps=args.gaps, epsilons=args.epsilons, occlusion=not args.no_occlusion,
-            progress=bars)
+            revisit_radii=args.revisit_radii, progress=bars)
     text = report.format_table(result, compact=True)
+    revisits = report.format_revisit_table(result)
+    if revisits:
+        text += "\n" + revisits
     if args.poses == "static":
         text += "\n" + _stability_lines(result, features)
     if json_path:

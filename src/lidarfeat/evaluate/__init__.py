@@ -4,6 +4,8 @@ One module per family of figures:
 
 - :mod:`.repeatability`: repeatability of features between scans with known
   poses, its chance level, and the re-detection error;
+- :mod:`.revisit`: the same over revisits, scans of different passes whose
+  poses lie close together;
 - :mod:`.truth`: precision, recall, position error and NEES against the
   exact truth of simulated scans;
 - :mod:`.trajectory`: ATE, RPE and pose NEES of an estimated trajectory;
@@ -24,6 +26,7 @@ Examples
 from .agreement import agreement
 from .repeatability import (Repeatability, chance, predicted_visible, random_points,
                             relative_pose, repeatability)
+from .revisit import revisit, revisit_chance, revisit_pairs
 from .run import (evaluate_detector, evaluate_features, evaluate_log, reference_poses,
                   run_detector)
 from .trajectory import align, apply_transform, ate, pose_nees, rpe
@@ -31,5 +34,6 @@ from .truth import demo_scenes, evaluate_truth, truth_scores
 
 __all__ = ["Repeatability", "agreement", "align", "apply_transform", "ate", "chance", "demo_scenes", "evaluate_detector",
            "evaluate_features", "evaluate_log", "evaluate_truth", "pose_nees", "predicted_visible",
-           "random_points", "reference_poses", "relative_pose", "repeatability", "rpe",
+           "random_points", "reference_poses", "relative_pose", "repeatability", "revisit",
+           "revisit_chance", "revisit_pairs", "rpe",
            "run_detector", "truth_scores"]

@@ -61,12 +61,13 @@ class Repeatability:
 
     Attributes
     ----------
-    gaps : tuple of int
-        Scan gaps ``k`` of the pairs ``(i, i + k)``.
+    gaps : tuple
+        Scan gaps ``k`` of the pairs ``(i, i + k)``, or the labels of the
+        sets of pairs given to :func:`repeatability` (``pairs=``).
     epsilons : tuple of float
         Match radii in metres, increasing.
     pairs : ndarray of int, shape (G,)
-        Number of scan pairs per gap.
+        Number of scan pairs per gap (or per set of pairs).
     visible : ndarray of int, shape (G,)
         Features of the first scan of each pair predicted visible in the
         second, summed over pairs.
@@ -121,7 +122,7 @@ class Repeatability:
         NaN becomes ``None`` so the result is valid JSON.
         """
         values = self.rate if values is None else np.asarray(values)
-        return {str(k): {epsilon_key(e): _finite_or_none(values[g, j])
+        return {_label_key(k): {epsilon_key(e): _finite_or_none(values[g, j])
                          for j, e in enumerate(self.epsilons)}
                 for g, k in enumerate(self.gaps)}
 
@@ -153,33 +154,35 @@ def relative_pose(pose_from, pose_to) -> np.ndarray:
     return np.array([c * dx + s * dy, -s * dx + c * dy, dth])
 
 
-def _apply(pose, xy: np.ndarray) -> np.ndarray:
-    x, y, th = pose
-    c, s = np.cos(th), np.sin(th)
-    return np.column_stack((c * xy[:, 0] - s * xy[:, 1] + x, s * xy[:, 0] + c * xy[:, 1] + y))
+class _Sweeps:
+    """The sweeps of many scans (no-returns as +inf), for bearing lookups of many points at once."""
 
+    def __init__(self, scans):
+        self.angle_min = np.array([s.angle_min for s in scans], dtype=np.float64)
+        self.angle_max = np.array([s.angle_max for s in scans], dtype=np.float64)
+        self.increment = np.array([s.angle_increment for s in scans], dtype=np.float64)
+        self.range_max = np.array([s.range_max for s in scans], dtype=np.float64)
+        self.n_beams = np.array([s.n_beams for s in scans], dtype=np.int64)
+        self.first_beam = np.concatenate(([0], np.cumsum(self.n_beams)[:-1])).astype(np.int64)
+        # One more +inf at the end: every lookup index is valid, even into a sweep of no beams.
+        self.ranges = np.full(int(self.n_beams.sum()) + 1, np.inf)
+        for s, first in zip(scans, self.first_beam):
+            self.ranges[first + s.beam] = s.ranges
 
-class _Sweep:
-    """A scan's full sweep (no-returns as +inf), for bearing lookups."""
-
-    __slots__ = ("angle_min", "angle_max", "increment", "ranges", "range_max")
-
-    def __init__(self, scan: Scan):
-        self.angle_min = scan.angle_min
-        self.angle_max = scan.angle_max
-        self.increment = scan.angle_increment
-        self.ranges = np.full(scan.n_beams, np.inf)
-        self.ranges[scan.beam] = scan.ranges
-        self.range_max = scan.range_max
-
-    def visible(self, xy: np.ndarray, occlusion: bool, tolerance: float) -> np.ndarray:
+    def visible(self, xy: np.ndarray, scan: np.ndarray, occlusion: bool,
+                tolerance: float) -> np.ndarray:
+        """Which points `xy` (sensor frame of ``scan[k]`` for point k) that scan could see."""
         rho = np.hypot(xy[:, 0], xy[:, 1])
         bearing = np.arctan2(xy[:, 1], xy[:, 0])
-        ok = (bearing >= self.angle_min) & (bearing <= self.angle_max) & (rho < self.range_max)
-        if occlusion and len(self.ranges) and self.increment > 0:
-            beam = np.rint((bearing - self.angle_min) / self.increment).astype(np.int64)
-            np.clip(beam, 0, len(self.ranges) - 1, out=beam)
-            ok &= rho <= self.ranges[beam] + tolerance
+        lo = self.angle_min[scan]
+        ok = (bearing >= lo) & (bearing <= self.angle_max[scan]) & (rho < self.range_max[scan])
+        if occlusion:
+            inc, n = self.increment[scan], self.n_beams[scan]
+            # Sweeps without evenly spaced beams cannot be looked up: field of view only.
+            lookup = (inc > 0) & (n > 0)
+            beam = np.rint((bearing - lo) / np.where(lookup, inc, 1.0))
+            beam = np.clip(beam, 0, np.maximum(n - 1, 0)).astype(np.int64)
+            ok &= ~lookup | (rho <= self.ranges[self.first_beam[scan] + beam] + tolerance)
         return ok
 
 
@@ -223,7 +226,7 @@ def predicted_visible(xy, scan: Scan, *, occlusion: bool = True,
     [True, True, True, False]
     """
     xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
-    return _Sweep(scan).visible(xy, occlusion, tolerance)
+    return _Sweeps([scan]).visible(xy, np.zeros(len(xy), dtype=np.int64), occlusion, tolerance)
 
 
 def _positions(features, index: int) -> np.ndarray:
@@ -260,10 +263,87 @@ def _check_grid(gaps, epsilons):
     return gaps, epsilons
 
 
+#: Pairs counted at once: bounds the memory of the mapped features.
+_PAIR_CHUNK = 4096
+
+
+class _PairCounter:
+    """Counts visible and matched features over many scan pairs in a few array operations.
+
+    Every scan's features go into one KD-tree, scan ``j``'s shifted along x
+    by ``j`` times a spacing of twice the farthest feature coordinate plus
+    twice the largest epsilon (and 1 m): a point mapped into scan ``j`` and
+    shifted likewise then finds only features of scan ``j`` within epsilon,
+    so one query serves every pair of a chunk. Points farther out than any
+    feature plus epsilon cannot match and are not queried.
+    """
+
+    def __init__(self, xy, poses, scans, eps, occlusion, tolerance):
+        self.poses, self.eps = poses, eps
+        self.occlusion, self.tolerance = occlusion, tolerance
+        self.sweeps = _Sweeps(scans)
+        self.counts = np.array([len(p) for p in xy], dtype=np.int64)
+        self.first = np.concatenate(([0], np.cumsum(self.counts)[:-1])).astype(np.int64)
+        self.xy = np.concatenate(xy) if len(xy) else np.empty((0, 2))
+        self.reach = np.abs(self.xy).max(initial=0.0) + float(eps[-1])
+        self.spacing = 2.0 * self.reach + 1.0
+        owner = np.repeat(np.arange(len(xy)), self.counts)
+        shifted = self.xy + np.column_stack((owner * self.spacing, np.zeros(len(owner))))
+        self.tree = cKDTree(shifted) if len(shifted) else None
+
+    def count(self, pairs: np.ndarray):
+        """(visible, matched per epsilon, summed squared error per epsilon) over `pairs`."""
+        src, dst = pairs[:, 0], pairs[:, 1]
+        n = self.counts[src]
+        total = int(n.sum())
+        zero = (0, np.zeros(len(self.eps), dtype=np.int64), np.zeros(len(self.eps)))
+        if not total:
+            return zero
+        pair = np.repeat(np.arange(len(pairs)), n)
+        row = np.arange(total) - np.repeat(np.cumsum(n) - n, n) + self.first[src][pair]
+        pi, pj = self.poses[src][pair], self.poses[dst][pair]
+        # relative_pose and the mapping, for every feature of every pair at once.
+        c, s = np.cos(pj[:, 2]), np.sin(pj[:, 2])
+        dx, dy = pi[:, 0] - pj[:, 0], pi[:, 1] - pj[:, 1]
+        th = np.arctan2(np.sin(pi[:, 2] - pj[:, 2]), np.cos(pi[:, 2] - pj[:, 2]))
+        tx, ty = c * dx + s * dy, -s * dx + c * dy
+        ct, st = np.cos(th), np.sin(th)
+        f = self.xy[row]
+        q = np.column_stack((ct * f[:, 0] - st * f[:, 1] + tx, st * f[:, 0] + ct * f[:, 1] + ty))
+        target = dst[pair]
+        keep = self.sweeps.visible(q, target, self.occlusion, self.tolerance)
+        seen = int(keep.sum())
+        near = keep & (np.abs(q).max(axis=1) <= self.reach)
+        q, target = q[near], target[near]
+        if self.tree is None or not len(q):
+            return (seen,) + zero[1:]
+        q[:, 0] += target * self.spacing
+        d, _ = self.tree.query(q, distance_upper_bound=float(self.eps[-1]))
+        hit = d[:, None] <= self.eps[None, :]
+        return (seen, hit.sum(axis=0), np.where(hit, d[:, None] ** 2, 0.0).sum(axis=0))
+
+
+def _gap_pairs(n: int, k: int) -> np.ndarray:
+    first = np.arange(max(n - k, 0))
+    return np.column_stack((first, first + k))
+
+
+def _check_pairs(pairs, n: int) -> dict:
+    out = {}
+    for label, p in pairs.items():
+        p = np.asarray(p, dtype=np.int64).reshape(-1, 2)
+        if p.size and (p.min() < 0 or p.max() >= n):
+            raise ValueError(f"pairs {label}: scan indices must lie in 0..{n - 1}")
+        out[label] = p
+    if not out:
+        raise ValueError("pairs: need at least one set of scan pairs")
+    return out
+
+
 def repeatability(features, poses, scans, gaps=(1, 5, 10), epsilons=(0.1, 0.2, 0.3, 0.5),
                   occlusion: bool = True,
-                  tolerance: float = OCCLUSION_TOLERANCE) -> Repeatability:
-    """Repeatability of features over scan pairs ``(i, i + k)``.
+                  tolerance: float = OCCLUSION_TOLERANCE, *, pairs=None) -> Repeatability:
+    """Repeatability of features over scan pairs ``(i, i + k)``, or over given pairs.
 
     Parameters
     ----------
@@ -284,6 +364,12 @@ def repeatability(features, poses, scans, gaps=(1, 5, 10), epsilons=(0.1, 0.2, 0
         range only.
     tolerance : float, default 0.3
         Occlusion tolerance in metres.
+    pairs : mapping, optional
+        Instead of `gaps`: label -> array_like (P, 2) of scan indices
+        ``(i, j)``, the features of scan ``i`` mapped into scan ``j``. The
+        labels take the place of the gaps in the result (the revisit
+        measure, :func:`lidarfeat.evaluate.revisit.revisit`, labels its
+        pairs by their pose radius).
 
     Returns
     -------
@@ -294,7 +380,8 @@ def repeatability(features, poses, scans, gaps=(1, 5, 10), epsilons=(0.1, 0.2, 0
     ------
     ValueError
         If the lengths of `features`, `poses` and `scans` differ, a pose is
-        missing or not finite, or a feature array has the wrong shape.
+        missing or not finite, a feature array has the wrong shape, or a
+        pair names a scan that does not exist.
 
     Examples
     --------
@@ -310,36 +397,35 @@ def repeatability(features, poses, scans, gaps=(1, 5, 10), epsilons=(0.1, 0.2, 0
     [[1.0, 1.0, 1.0, 1.0], [1.0, 1.0, 1.0, 1.0]]
     >>> r.visible.tolist()
     [14, 7]
+    >>> repeatability(feats, np.zeros((3, 3)), [scan] * 3, epsilons=(0.3,),
+    ...               pairs={"both": [[0, 2], [2, 0]]}).visible.tolist()
+    [14]
     """
-    gaps, epsilons = _check_grid(gaps, epsilons)
     n = len(scans)
+    if pairs is None:
+        gaps, epsilons = _check_grid(gaps, epsilons)
+        sets = {k: _gap_pairs(n, k) for k in gaps}
+    else:
+        _, epsilons = _check_grid((1,), epsilons)
+        sets = _check_pairs(pairs, n)
     if len(features) != n:
         raise ValueError(f"got features for {len(features)} scans but {n} scans")
     poses = _check_poses(poses, n)
     xy = [_positions(f, i) for i, f in enumerate(features)]
-    sweeps = [_Sweep(s) for s in scans]
-    trees = [cKDTree(p) if len(p) else None for p in xy]
-    eps = np.asarray(epsilons)
-    pairs = np.zeros(len(gaps), dtype=np.int64)
-    visible = np.zeros(len(gaps), dtype=np.int64)
-    matched = np.zeros((len(gaps), len(eps)), dtype=np.int64)
-    sq_error = np.zeros((len(gaps), len(eps)))
-    for g, k in enumerate(gaps):
-        for i in range(n - k):
-            j = i + k
-            pairs[g] += 1
-            if not len(xy[i]):
-                continue
-            q = _apply(relative_pose(poses[i], poses[j]), xy[i])
-            q = q[sweeps[j].visible(q, occlusion, tolerance)]
-            visible[g] += len(q)
-            if trees[j] is None or not len(q):
-                continue
-            d, _ = trees[j].query(q, distance_upper_bound=eps[-1])
-            hit = d[:, None] <= eps[None, :]
-            matched[g] += hit.sum(axis=0)
-            sq_error[g] += np.where(hit, d[:, None] ** 2, 0.0).sum(axis=0)
-    return Repeatability(gaps, epsilons, pairs, visible, matched, sq_error,
+    counter = _PairCounter(xy, poses, scans, np.asarray(epsilons), occlusion, tolerance)
+    g_n = len(sets)
+    counts = np.zeros(g_n, dtype=np.int64)
+    visible = np.zeros(g_n, dtype=np.int64)
+    matched = np.zeros((g_n, len(epsilons)), dtype=np.int64)
+    sq_error = np.zeros((g_n, len(epsilons)))
+    for g, set_pairs in enumerate(sets.values()):
+        counts[g] = len(set_pairs)
+        for start in range(0, len(set_pairs), _PAIR_CHUNK):
+            v, m, e = counter.count(set_pairs[start:start + _PAIR_CHUNK])
+            visible[g] += v
+            matched[g] += m
+            sq_error[g] += e
+    return Repeatability(tuple(sets), epsilons, counts, visible, matched, sq_error,
                          int(sum(len(p) for p in xy)), n)
 
 
@@ -425,7 +511,7 @@ def random_points(scans, counts, rng) -> list:
 
 def chance(counts, poses, scans, gaps=(1, 5, 10), epsilons=(0.1, 0.2, 0.3, 0.5),
            occlusion: bool = True, tolerance: float = OCCLUSION_TOLERANCE,
-           draws: int = 5, seed: int = 0) -> Repeatability:
+           draws: int = 5, seed: int = 0, *, pairs=None) -> Repeatability:
     """Repeatability of random scan points, as many per scan as a detector gave.
 
     This is the figure a detector scores by luck at its feature density: the
@@ -435,7 +521,7 @@ def chance(counts, poses, scans, gaps=(1, 5, 10), epsilons=(0.1, 0.2, 0.3, 0.5),
     ----------
     counts : sequence of int
         Number of points to draw in each scan (a detector's feature counts).
-    poses, scans, gaps, epsilons, occlusion, tolerance
+    poses, scans, gaps, epsilons, occlusion, tolerance, pairs
         As for :func:`repeatability`.
     draws : int, default 5
         Independent draws pooled together, to steady the figure.
@@ -465,9 +551,14 @@ def chance(counts, poses, scans, gaps=(1, 5, 10), epsilons=(0.1, 0.2, 0.3, 0.5),
     total = None
     for _ in range(draws):
         r = repeatability(random_points(scans, counts, rng), poses, scans, gaps, epsilons,
-                          occlusion, tolerance)
+                          occlusion, tolerance, pairs=pairs)
         total = r if total is None else total + r
     return total
+
+
+def _label_key(label) -> str:
+    # Gaps are ints ("5"), revisit radii floats ("1.5", "3"), other labels strings.
+    return label if isinstance(label, str) else epsilon_key(label)
 
 
 def _finite_or_none(value):

@@ -16,7 +16,7 @@ from ..writers import atomic_file, json_ready
 from .repeatability import epsilon_key
 
 __all__ = ["map_axes", "write_json", "write_text", "figure_format", "save_figure", "format_table",
-           "plot_repeatability", "plot_scan", "plot_report", "busiest_scan", "to_world", "concat_features",
+           "format_revisit_table", "plot_repeatability", "plot_scan", "plot_report", "busiest_scan", "to_world", "concat_features",
            "feature_extent", "draw_features", "ellipse_magnification", "KIND_COLOURS",
            "HEADLINE_EPSILON"]
 
@@ -156,12 +156,63 @@ def format_table(result: dict, *, epsilon: float = HEADLINE_EPSILON,
                     _cell(d["lift"][k].get(key), ".2f"),
                     _cell(d["redetection_rms_m"][k], ".3f")]
         rows.append(row)
-    if markdown:
-        lines = ["| " + " | ".join(head) + " |",
-                 "|---|" + "---:|" * (len(head) - 1)]
-        lines += ["| " + " | ".join(r) + " |" for r in rows]
-        return "\n".join(lines)
-    return _aligned([head] + rows)
+    return _markdown([head] + rows) if markdown else _aligned([head] + rows)
+
+
+def format_revisit_table(result: dict, *, epsilon: float = HEADLINE_EPSILON,
+                         markdown: bool = False) -> str:
+    """The revisit figures at `epsilon`: a line saying which pairs, then a row per detector.
+
+    Columns per pose radius ``R`` (metres): ``rev R`` (repeatability over
+    the revisit pairs), ``chance R`` and ``lift R`` (see
+    :func:`~lidarfeat.evaluate.revisit.revisit`; the re-detection RMS is in
+    the JSON). Empty when the result has
+    no revisit figures (no reference poses); a single line when the log
+    never comes back to a place.
+
+    Parameters
+    ----------
+    result : dict
+        From :func:`~lidarfeat.evaluate.run.evaluate_log` (or its JSON).
+    epsilon : float, default 0.3
+    markdown : bool, default False
+        A Markdown table instead of aligned plain text.
+
+    Examples
+    --------
+    >>> r = {"protocol": {"revisit": {"radii_m": [1.5], "min_gap": 100, "max_partners": 50}},
+    ...      "detectors": {"x": {"revisit": {"repeatability": {"1.5": {"0.3": 0.7}},
+    ...          "chance": {"1.5": {"0.3": 0.25}}, "lift": {"1.5": {"0.3": 2.8}},
+    ...          "pairs": {"1.5": 812}}}}}
+    >>> print(format_revisit_table(r))
+    revisit pairs (scans >= 100 apart, <= 50 per scan): 812 within 1.5 m
+    detector  rev 1.5  chance 1.5  lift 1.5
+    x           0.700       0.250      2.80
+    """
+    protocol = result.get("protocol", {}).get("revisit")
+    dets = {n: d["revisit"] for n, d in result["detectors"].items() if "revisit" in d}
+    if not protocol or not dets:
+        return ""
+    key = epsilon_key(epsilon)
+    radii = [epsilon_key(r) for r in protocol["radii_m"]]
+    pairs = next(iter(dets.values()))["pairs"]
+    line = (f"revisit pairs (scans >= {protocol['min_gap']} apart, "
+            f"<= {protocol['max_partners']} per scan): "
+            + ", ".join(f"{pairs[r]} within {r} m" for r in radii))
+    if not any(pairs[r] for r in radii):
+        return line
+    head = ["detector"] + [c for r in radii for c in (f"rev {r}", f"chance {r}", f"lift {r}")]
+    rows = [[name] + [c for r in radii for c in (
+        _cell(d["repeatability"][r].get(key), ".3f"), _cell(d["chance"][r].get(key), ".3f"),
+        _cell(d["lift"][r].get(key), ".2f"))] for name, d in dets.items()]
+    if markdown:  # a blank line, or the table would continue the paragraph
+        return line + "\n\n" + _markdown([head] + rows)
+    return line + "\n" + _aligned([head] + rows)
+
+
+def _markdown(rows) -> str:
+    lines = ["| " + " | ".join(rows[0]) + " |", "|---|" + "---:|" * (len(rows[0]) - 1)]
+    return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in rows[1:]])
 
 
 def _aligned(rows) -> str:

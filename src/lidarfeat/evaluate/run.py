@@ -11,6 +11,7 @@ from ..features import Features
 from .agreement import agreement
 from .repeatability import (OCCLUSION_TOLERANCE, _positions, chance, clustered_share,
                             epsilon_key, repeatability, thin)
+from .revisit import MAX_PARTNERS, MIN_GAP, REVISIT_RADII, revisit, revisit_chance
 
 __all__ = ["run_detector", "evaluate_features", "evaluate_detector", "evaluate_log",
            "reference_poses", "POSE_SOURCES", "GAPS", "EPSILONS", "RMS_EPSILON", "AGREEMENT_RADIUS"]
@@ -137,7 +138,7 @@ def run_detector(detector, scans, log_scans: int | None = None, progress=None):
 def evaluate_features(features, scans, poses=None, *, seconds=None, gaps=GAPS,
                       epsilons=EPSILONS, occlusion: bool = True,
                       tolerance: float = OCCLUSION_TOLERANCE, chance_draws: int = 5,
-                      seed: int = 0) -> dict:
+                      seed: int = 0, revisit_radii=()) -> dict:
     """Every repeatability figure of one detector's features, as a JSON-ready dict.
 
     Parameters
@@ -153,6 +154,9 @@ def evaluate_features(features, scans, poses=None, *, seconds=None, gaps=GAPS,
         As for :func:`~lidarfeat.evaluate.repeatability`.
     chance_draws, seed
         As for :func:`~lidarfeat.evaluate.chance`.
+    revisit_radii : sequence of float, default ()
+        Pose radii (metres) of the revisit measure
+        (:func:`~lidarfeat.evaluate.revisit.revisit`); none by default.
 
     Returns
     -------
@@ -168,6 +172,10 @@ def evaluate_features(features, scans, poses=None, *, seconds=None, gaps=GAPS,
         :func:`~lidarfeat.evaluate.repeatability.clustered_share`) and
         ``thinned`` (``features_per_scan`` and ``repeatability`` of the
         features thinned to one per 0.3 m disc, in the detector's order).
+        With `revisit_radii`, ``revisit``: the same ``repeatability``,
+        ``chance``, ``lift``, ``redetection_rms_m``,
+        ``redetection_rms_by_epsilon``, ``visible`` and ``pairs`` over the
+        revisit pairs, keyed by radius (``"1.5"``, ``"3"``) instead of gap.
 
     Examples
     --------
@@ -188,28 +196,39 @@ def evaluate_features(features, scans, poses=None, *, seconds=None, gaps=GAPS,
     counts = [len(f) for f in features]
     luck = chance(counts, poses, scans, rep.gaps, rep.epsilons, occlusion, tolerance,
                   draws=chance_draws, seed=seed)
+    secs = None if seconds is None else np.asarray(seconds, dtype=np.float64)
+    timed = secs is not None and len(secs) and np.all(np.isfinite(secs))
+    out = {
+        "features_per_scan": rep.features_per_scan,
+        "time_per_scan_us": float(np.mean(secs) * 1e6) if timed else None,
+        "time_median_us": float(np.median(secs) * 1e6) if timed else None,
+        **_figures(rep, luck),
+        "clustered": clustered_share(xy, RMS_EPSILON),
+        "thinned": {"features_per_scan": distinct.features_per_scan,
+                    "repeatability": distinct.as_dict()},
+    }
+    if len(revisit_radii):
+        options = dict(epsilons=epsilons, occlusion=occlusion, tolerance=tolerance)
+        out["revisit"] = _figures(
+            revisit(features, poses, scans, revisit_radii, **options),
+            revisit_chance(counts, poses, scans, revisit_radii, draws=chance_draws, seed=seed,
+                           **options))
+    return out
+
+
+def _figures(rep, luck) -> dict:
+    """Repeatability, chance, lift, re-detection RMS, visible and pairs, per set of pairs."""
     with np.errstate(invalid="ignore", divide="ignore"):
         lift = rep.rate / luck.rate
     eps = rep.epsilons
     e_rms = eps.index(RMS_EPSILON) if RMS_EPSILON in eps else len(eps) - 1
     rms = rep.as_dict(rep.rms)
-    secs = None if seconds is None else np.asarray(seconds, dtype=np.float64)
-    timed = secs is not None and len(secs) and np.all(np.isfinite(secs))
-    return {
-        "features_per_scan": rep.features_per_scan,
-        "time_per_scan_us": float(np.mean(secs) * 1e6) if timed else None,
-        "time_median_us": float(np.median(secs) * 1e6) if timed else None,
-        "repeatability": rep.as_dict(),
-        "chance": luck.as_dict(),
-        "lift": rep.as_dict(lift),
-        "redetection_rms_m": {k: v[epsilon_key(eps[e_rms])] for k, v in rms.items()},
-        "redetection_rms_by_epsilon": rms,
-        "visible": {str(k): int(v) for k, v in zip(rep.gaps, rep.visible)},
-        "pairs": {str(k): int(v) for k, v in zip(rep.gaps, rep.pairs)},
-        "clustered": clustered_share(xy, RMS_EPSILON),
-        "thinned": {"features_per_scan": distinct.features_per_scan,
-                    "repeatability": distinct.as_dict()},
-    }
+    keys = list(rms)
+    return {"repeatability": rep.as_dict(), "chance": luck.as_dict(), "lift": rep.as_dict(lift),
+            "redetection_rms_m": {k: v[epsilon_key(eps[e_rms])] for k, v in rms.items()},
+            "redetection_rms_by_epsilon": rms,
+            "visible": {k: int(v) for k, v in zip(keys, rep.visible)},
+            "pairs": {k: int(v) for k, v in zip(keys, rep.pairs)}}
 
 
 def evaluate_detector(detector, scans, poses=None, **options) -> dict:
@@ -257,7 +276,8 @@ def evaluate_detector(detector, scans, poses=None, **options) -> dict:
 def evaluate_log(scans, detectors, *, log: str = "", log_scans: int | None = None,
                  pose_source: str = "auto", gaps=GAPS, epsilons=EPSILONS,
                  occlusion: bool = True, tolerance: float = OCCLUSION_TOLERANCE,
-                 chance_draws: int = 5, seed: int = 0, progress=None):
+                 chance_draws: int = 5, seed: int = 0, revisit_radii=REVISIT_RADII,
+                 progress=None):
     """Evaluate several detectors on one log, in the same run.
 
     Parameters
@@ -275,6 +295,11 @@ def evaluate_log(scans, detectors, *, log: str = "", log_scans: int | None = Non
         See :func:`reference_poses`.
     gaps, epsilons, occlusion, tolerance, chance_draws, seed
         The protocol (see :func:`evaluate_features`).
+    revisit_radii : sequence of float, default (1.5, 3.0)
+        Pose radii (metres) of the revisit measure, computed only with
+        reference poses (``pose_source`` ``"pose"``, or ``"auto"`` finding
+        them): dead reckoning drifts too far over a loop to tell where a
+        place is met again. ``()`` leaves it out.
     progress : callable, optional
         Called as ``progress(name, done, total)``: with ``done = 0`` before
         each detector runs, then after each of its scans.
@@ -283,7 +308,9 @@ def evaluate_log(scans, detectors, *, log: str = "", log_scans: int | None = Non
     -------
     result : dict
         ``log``, ``scans``, ``log_scans``, ``poses`` (the pose source used), ``protocol``
-        (every parameter above), ``detectors`` (name -> the dict of
+        (every parameter above; ``revisit`` holds ``radii_m``, ``min_gap`` and
+        ``max_partners``, or is ``None`` where the measure was not made),
+        ``detectors`` (name -> the dict of
         :func:`evaluate_features`) and, when a detector is named ``"tree"``,
         ``tree_agreement`` (name of every other detector -> the dict of
         :func:`~lidarfeat.evaluate.agreement.agreement` within
@@ -319,8 +346,13 @@ def evaluate_log(scans, detectors, *, log: str = "", log_scans: int | None = Non
               "protocol": {"gaps": [int(k) for k in gaps], "epsilons": [float(e) for e in epsilons],
                            "occlusion": bool(occlusion), "occlusion_tolerance_m": tolerance,
                            "chance_draws": chance_draws, "seed": seed,
-                           "rms_epsilon_m": RMS_EPSILON},
+                           "rms_epsilon_m": RMS_EPSILON, "revisit": None},
               "detectors": {}}
+    if pose_source != "pose":
+        revisit_radii = ()
+    if len(revisit_radii):
+        result["protocol"]["revisit"] = {"radii_m": [float(r) for r in revisit_radii],
+                                         "min_gap": MIN_GAP, "max_partners": MAX_PARTNERS}
     features = {}
     for detector in detectors:
         done = None
@@ -331,7 +363,8 @@ def evaluate_log(scans, detectors, *, log: str = "", log_scans: int | None = Non
         features[detector.name] = feats
         result["detectors"][detector.name] = evaluate_features(
             feats, scans, poses, seconds=seconds, gaps=gaps, epsilons=epsilons,
-            occlusion=occlusion, tolerance=tolerance, chance_draws=chance_draws, seed=seed)
+            occlusion=occlusion, tolerance=tolerance, chance_draws=chance_draws, seed=seed,
+            revisit_radii=revisit_radii)
     if "tree" in features:
         result["tree_agreement"] = {name: agreement(f, features["tree"], AGREEMENT_RADIUS)
                                     for name, f in features.items() if name != "tree"}
