@@ -83,14 +83,8 @@ def peer_files(peers: Path, log: str) -> list:
         p for k, p in found.items() if k not in PEER_ORDER)
 
 
-def evaluate_one(job):
-    """Worker: evaluate one log; returns (name, result, seconds)."""
-    name, path, peers, max_scans, json_dir, fig_dir = job
-    start = time.perf_counter()
-    scans = list(lidarfeat.datasets.open(path))
-    total = len(scans)
-    if name not in FULL_LOGS:
-        scans = scans[:max_scans]
+def detectors_for(name: str, peers: list) -> list:
+    """Every built-in detector, the sparse-object variant outdoors, and the peers' keypoints."""
     detectors = [make_detector(n) for n in BUILT_IN]
     if name in OUTDOOR_LOGS:
         sparse = make_detector("structure-tensor", lidarfeat.Config(sparse_objects=True))
@@ -100,7 +94,19 @@ def evaluate_one(job):
         det = ExternalDetections(p)
         det.name = det.name.split("_", 1)[1]      # "intel_falko_default" -> "falko_default"
         detectors.append(det)
-    result, features = evaluate_log(scans, detectors, log=name, log_scans=total)
+    return detectors
+
+
+def evaluate_one(job):
+    """Worker: evaluate one log; returns (name, result, seconds)."""
+    name, path, peers, max_scans, json_dir, fig_dir = job
+    start = time.perf_counter()
+    scans = list(lidarfeat.datasets.open(path))
+    total = len(scans)
+    if name not in FULL_LOGS:
+        scans = scans[:max_scans]
+    result, features = evaluate_log(scans, detectors_for(name, peers), log=name,
+                                    log_scans=total)
     report.write_json(json_dir / f"{name}.json", result)
     if name in FIGURE_LOGS:
         i = int(MAP_AT * len(scans))
@@ -250,6 +256,12 @@ def write_report(out: Path, results: dict, truth: dict, args, seconds: float) ->
                          f"{s['time_per_scan_us']:.0f} |")
         lines.append("")
     lines += ros_stability.section(Path(args.data))
+    # The revisit section has its own script (benchmarks/revisit.py): kept as it was.
+    import revisit  # noqa: E402  (beside this script; it imports this one)
+
+    kept = ros_stability.section_in(out.read_text(), revisit.BEGIN, revisit.END) \
+        if out.is_file() else None
+    lines += ["", kept] if kept else []
     report.write_text(out, "\n".join(lines))
 
 

@@ -85,13 +85,27 @@ def main(argv=None) -> int:
     text = "\n".join(lines)
     print(text)
     if args.update:
-        page = Path(args.update).read_text()
-        pattern = re.compile(re.escape(BEGIN) + ".*?" + re.escape(END), re.S)
-        page = pattern.sub(lambda _: text, page) if pattern.search(page) else (
-            page.rstrip("\n") + "\n\n" + text + "\n")
-        report.write_text(args.update, page)
+        update_section(args.update, BEGIN, END, text)
         print(f"updated {args.update}", file=sys.stderr)
     return 0
+
+
+def update_section(path, begin: str, end: str, text: str) -> None:
+    """Replace the part of markdown file `path` from `begin` to `end` with `text` (or append it)."""
+    page = Path(path).read_text()
+    page = page.rstrip("\n") + "\n\n" + text + "\n" if section_in(page, begin, end) is None \
+        else _pattern(begin, end).sub(lambda _: text, page)
+    report.write_text(path, page)
+
+
+def section_in(page: str, begin: str, end: str) -> str | None:
+    """The part of `page` from `begin` to `end`, markers included, or None."""
+    found = _pattern(begin, end).search(page)
+    return found.group(0) if found else None
+
+
+def _pattern(begin: str, end: str):
+    return re.compile(re.escape(begin) + ".*?" + re.escape(end), re.S)
 
 
 if __name__ == "__main__":

@@ -160,7 +160,7 @@ def format_table(result: dict, *, epsilon: float = HEADLINE_EPSILON,
 
 
 def format_revisit_table(result: dict, *, epsilon: float = HEADLINE_EPSILON,
-                         markdown: bool = False) -> str:
+                         markdown: bool = False, gap: int | None = None) -> str:
     """The revisit figures at `epsilon`: a line saying which pairs, then a row per detector.
 
     Columns per pose radius ``R`` (metres): ``rev R`` (repeatability over
@@ -177,6 +177,9 @@ def format_revisit_table(result: dict, *, epsilon: float = HEADLINE_EPSILON,
     epsilon : float, default 0.3
     markdown : bool, default False
         A Markdown table instead of aligned plain text.
+    gap : int, optional
+        Also ``feat/scan`` and the short-gap ``rep k`` of this gap, to
+        compare with.
 
     Examples
     --------
@@ -201,10 +204,18 @@ def format_revisit_table(result: dict, *, epsilon: float = HEADLINE_EPSILON,
             + ", ".join(f"{pairs[r]} within {r} m" for r in radii))
     if not any(pairs[r] for r in radii):
         return line
-    head = ["detector"] + [c for r in radii for c in (f"rev {r}", f"chance {r}", f"lift {r}")]
-    rows = [[name] + [c for r in radii for c in (
-        _cell(d["repeatability"][r].get(key), ".3f"), _cell(d["chance"][r].get(key), ".3f"),
-        _cell(d["lift"][r].get(key), ".2f"))] for name, d in dets.items()]
+    head = ["detector"] + (["feat/scan", f"rep {gap}"] if gap is not None else [])
+    head += [c for r in radii for c in (f"rev {r}", f"chance {r}", f"lift {r}")]
+    rows = []
+    for name, d in dets.items():
+        row = [name]
+        if gap is not None:
+            whole = result["detectors"][name]
+            row += [_cell(whole["features_per_scan"], ".1f"),
+                    _cell(whole["repeatability"][str(gap)].get(key), ".3f")]
+        rows.append(row + [c for r in radii for c in (
+            _cell(d["repeatability"][r].get(key), ".3f"), _cell(d["chance"][r].get(key), ".3f"),
+            _cell(d["lift"][r].get(key), ".2f"))])
     if markdown:  # a blank line, or the table would continue the paragraph
         return line + "\n\n" + _markdown([head] + rows)
     return line + "\n" + _aligned([head] + rows)

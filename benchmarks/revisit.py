@@ -1,0 +1,153 @@
+"""Revisit repeatability of every detector on every shared log with reference poses.
+
+Pairs of scans from different passes (at least 100 scans apart) whose
+reference poses lie within 1.5 m and within 3 m
+(``lidarfeat.evaluate.revisit``), each scan with at most its 50 nearest
+partners, features mapped both ways; the short-gap protocol otherwise
+(epsilon 0.3 m, occlusion test, chance from as many random returns, lift).
+The detectors are those of ``benchmarks/evaluate_all.py``: this detector,
+every baseline, the sparse-object variant on the outdoor log, and the FALKO
+and FLIRT keypoints of ``../shared/peers`` where they exist. Prints a
+markdown section; ``--update docs/results.md`` replaces that section in the
+file (``benchmarks/evaluate_all.py`` keeps it when it rewrites the page).
+
+Logs longer than ``--max-scans`` (default 1000) are cut to their first scans,
+as the rasterising Kanade-Tomasi baseline takes about 0.15 s a scan; the
+section says where. One JSON file per log goes to ``--json-dir``.
+
+Run::
+
+    python benchmarks/revisit.py [--update docs/results.md] [--workers 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import multiprocessing
+import os
+import sys
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "src"))
+
+import lidarfeat  # noqa: E402
+import lidarfeat.datasets  # noqa: E402
+from lidarfeat.evaluate import report  # noqa: E402
+from lidarfeat.evaluate.revisit import MAX_PARTNERS, MIN_GAP, REVISIT_RADII  # noqa: E402
+from lidarfeat.evaluate.run import evaluate_log  # noqa: E402
+import evaluate_all  # noqa: E402  (beside this script)
+import ros_stability  # noqa: E402
+
+BEGIN, END = "<!-- revisit -->", "<!-- /revisit -->"
+#: The short-gap figure shown beside the revisit ones.
+COMPARE_GAP = 5
+
+
+def evaluate_one(job):
+    """Worker: every detector on one log; returns (name, result, seconds)."""
+    name, path, peers, max_scans, json_dir = job
+    start = time.perf_counter()
+    scans = list(lidarfeat.datasets.open(path))
+    total = len(scans)
+    scans = scans[:max_scans]
+    result, _ = evaluate_log(scans, evaluate_all.detectors_for(name, peers), log=name,
+                             log_scans=total, pose_source="pose", revisit_radii=REVISIT_RADII)
+    report.write_json(Path(json_dir) / f"{name}.json", result)
+    return name, result, time.perf_counter() - start
+
+
+def headline(results: dict) -> list:
+    """Per log, this detector against the best baseline and the best peer at 1.5 m."""
+    r15 = f"{REVISIT_RADII[0]:g}"
+    rows = [f"| log | pairs within {r15} m | structure-tensor rev {r15} (lift) | best baseline "
+            f"rev {r15} (lift) | best peer rev {r15} (lift) |", "|---|---:|---|---|---|"]
+    for name, r in results.items():
+        dets = {n: d["revisit"] for n, d in r["detectors"].items()}
+
+        def rev(n):
+            return dets[n]["repeatability"][r15]["0.3"]
+
+        def cell(n):
+            if n is None or rev(n) is None:
+                return "-"
+            return f"{n}: {rev(n):.3f} ({dets[n]['lift'][r15]['0.3']:.2f})"
+
+        base = [n for n in evaluate_all.BUILT_IN[1:] if n in dets and rev(n) is not None]
+        peers = [n for n in dets if n not in evaluate_all.BUILT_IN
+                 and n != evaluate_all.SPARSE_NAME and rev(n) is not None]
+        pairs = next(iter(dets.values()))["pairs"][r15]
+        rows.append(f"| {name} | {pairs} | {cell('structure-tensor')} | "
+                    f"{cell(max(base, key=rev) if base else None)} | "
+                    f"{cell(max(peers, key=rev) if peers else None)} |")
+    return rows
+
+
+def section(results: dict, args, seconds: float) -> list:
+    """The markdown lines of the revisit section."""
+    radii = " and ".join(f"{r:g} m" for r in REVISIT_RADII)
+    lines = [BEGIN, "## Revisits: places seen again on a later pass", "",
+             f"Written by `python benchmarks/revisit.py` (`--max-scans {args.max_scans}`, "
+             f"{args.workers} workers) in {seconds / 60:.1f} minutes, lidarfeat "
+             f"{lidarfeat.__version__}. Pairs of scans at least {MIN_GAP} apart in the log whose "
+             f"reference poses lie within {radii} (each scan with at most its {MAX_PARTNERS} "
+             "nearest partners, features mapped both ways), otherwise the protocol of the "
+             "tables above at epsilon = 0.3 m: `rev R` repeatability over the pairs within "
+             "R m, `chance R` the same for as many random returns, `lift R` = rev / chance; "
+             f"`rep {COMPARE_GAP}` is the short-gap figure of the same run, for comparison. "
+             "Definitions and the check against independent figures: "
+             "[evaluation.md](evaluation.md#revisits). A log that never comes back within a "
+             "radius has no figure there (`-`).", "",
+             *headline(results), ""]
+    for name, r in results.items():
+        where = f" (the first of {r['log_scans']})" if r["scans"] < r["log_scans"] else ""
+        lines += [f"### {name}", "", f"{r['scans']} scans{where}.", "",
+                  report.format_revisit_table(r, markdown=True, gap=COMPARE_GAP), ""]
+    return lines + [END]
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--data", default=os.environ.get(
+        "LIDARFEAT_DATA", str(REPO.parent / "shared" / "datasets")))
+    p.add_argument("--peers", default=str(REPO.parent / "shared" / "peers"))
+    p.add_argument("--max-scans", type=int, default=1000)
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--json-dir", default=str(REPO / "out" / "revisit"))
+    p.add_argument("--only", help="comma-separated log names (default: all)")
+    p.add_argument("--update", metavar="FILE",
+                   help="replace the section in this markdown file (e.g. docs/results.md)")
+    args = p.parse_args(argv)
+    data = Path(args.data)
+    if not data.is_dir():
+        print(f"revisit: no datasets at {data}", file=sys.stderr)
+        return 2
+    # The CARMEN logs carry reference poses; Victoria Park has dead reckoning only.
+    logs = [(n, path) for n, path in evaluate_all.find_logs(data) if n.endswith(".log.gz")]
+    if args.only:
+        keep = set(args.only.split(","))
+        logs = [(n, path) for n, path in logs if n in keep]
+    Path(args.json_dir).mkdir(parents=True, exist_ok=True)
+    jobs = [(n, path, evaluate_all.peer_files(Path(args.peers), n), args.max_scans,
+             args.json_dir) for n, path in logs]
+    # Longest first, so that the workers finish together.
+    jobs.sort(key=lambda j: -min(evaluate_all._length(j[1]), args.max_scans))
+    start = time.perf_counter()
+    results = {}
+    with multiprocessing.Pool(args.workers) as pool:
+        for name, result, secs in pool.imap_unordered(evaluate_one, jobs):
+            results[name] = result
+            print(f"{name}: {result['scans']} scans in {secs:.0f} s", file=sys.stderr)
+            print(report.format_revisit_table(result, gap=COMPARE_GAP), file=sys.stderr)
+    results = {n: results[n] for n, _ in logs}
+    text = "\n".join(section(results, args, time.perf_counter() - start))
+    print(text)
+    if args.update:
+        ros_stability.update_section(args.update, BEGIN, END, text)
+        print(f"updated {args.update}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
