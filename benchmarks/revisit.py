@@ -15,9 +15,16 @@ Logs longer than ``--max-scans`` (default 1000) are cut to their first scans,
 as the rasterising Kanade-Tomasi baseline takes about 0.15 s a scan; the
 section says where. One JSON file per log goes to ``--json-dir``.
 
+``--check`` instead runs variants of the definition (pairs one way or both,
+with or without the occlusion test, how many partners per scan) on the
+peers' keypoints, which are fixed files, and prints them against figures
+measured by an independent script with the same definitions
+(docs/evaluation.md, "Revisits").
+
 Run::
 
     python benchmarks/revisit.py [--update docs/results.md] [--workers 2]
+    python benchmarks/revisit.py --check
 """
 
 from __future__ import annotations
@@ -32,10 +39,15 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "src"))
 
+import numpy as np  # noqa: E402
+
 import lidarfeat  # noqa: E402
 import lidarfeat.datasets  # noqa: E402
+from lidarfeat.baselines import ExternalDetections  # noqa: E402
 from lidarfeat.evaluate import report  # noqa: E402
-from lidarfeat.evaluate.revisit import MAX_PARTNERS, MIN_GAP, REVISIT_RADII  # noqa: E402
+from lidarfeat.evaluate.repeatability import chance, repeatability  # noqa: E402
+from lidarfeat.evaluate.revisit import (MAX_PARTNERS, MIN_GAP, REVISIT_RADII,  # noqa: E402
+                                        revisit_pairs)
 from lidarfeat.evaluate.run import evaluate_log  # noqa: E402
 import evaluate_all  # noqa: E402  (beside this script)
 import ros_stability  # noqa: E402
@@ -43,6 +55,66 @@ import ros_stability  # noqa: E402
 BEGIN, END = "<!-- revisit -->", "<!-- /revisit -->"
 #: The short-gap figure shown beside the revisit ones.
 COMPARE_GAP = 5
+
+
+#: Revisit figures at epsilon 0.3 m from an independent script with the same
+#: definitions: (log, detector) -> {radius: (repeatability, lift or None)}.
+INDEPENDENT = {
+    ("intel", "falko_a0.3_br4"): {1.5: (0.725, 2.54), 3.0: (0.600, None)},
+    ("intel", "flirt_edge"): {1.5: (0.753, 1.66), 3.0: (0.667, None)},
+    ("intel", "structure-tensor"): {1.5: (0.736, 2.71), 3.0: (0.654, None)},
+    ("csail", "falko_a0.3_br4"): {1.5: (0.612, None)},
+    ("csail", "structure-tensor"): {1.5: (0.476, None)},
+}
+#: (label, pair directions, occlusion test, partners per scan) of each variant.
+VARIANTS = (("both ways, occlusion, all partners", "both", True, None),
+            (f"both ways, occlusion, {MAX_PARTNERS} partners (the default)", "both", True,
+             MAX_PARTNERS),
+            ("both ways, occlusion, 20 partners", "both", True, 20),
+            ("earlier into later only, occlusion, all", "forward", True, None),
+            ("later into earlier only, occlusion, all", "backward", True, None),
+            ("both ways, field of view only, all", "both", False, None))
+
+
+def _variant_pairs(poses, radius, directions, partners):
+    pairs = revisit_pairs(poses, radius, max_partners=partners)
+    if directions == "forward":
+        return pairs[pairs[:, 0] < pairs[:, 1]]
+    if directions == "backward":
+        return pairs[pairs[:, 0] > pairs[:, 1]]
+    return pairs
+
+
+def check(data: Path, peers: Path) -> list:
+    """Markdown lines: the variants' figures for the peers' keypoints against the independent ones."""
+    lines = ["| log | detector | variant | " + " | ".join(
+        f"rev {r:g} (independent) | lift {r:g} (independent)" for r in REVISIT_RADII) + " |",
+        "|---|---|---|" + "---:|---:|" * len(REVISIT_RADII)]
+    for (log, name), theirs in INDEPENDENT.items():
+        files = list(peers.glob(f"{log}_{name}.txt.gz"))
+        if not files:
+            continue        # this detector's own figure changes with the code: see results.md
+        scans = list(lidarfeat.datasets.open(data / f"{log}-corrected.log.gz"))
+        poses = np.array([s.pose for s in scans])
+        keypoints = ExternalDetections(files[0]).scans
+        counts = [len(k) for k in keypoints]
+        for label, directions, occlusion, partners in VARIANTS:
+            sets = {r: _variant_pairs(poses, r, directions, partners) for r in REVISIT_RADII}
+            rep = repeatability(keypoints, poses, scans, epsilons=(0.3,), occlusion=occlusion,
+                                pairs=sets)
+            luck = chance(counts, poses, scans, epsilons=(0.3,), occlusion=occlusion,
+                          pairs=sets)
+            cells = []
+            for g, r in enumerate(REVISIT_RADII):
+                ref_rep, ref_lift = theirs.get(r, (None, None))
+                cells += [f"{rep.rate[g, 0]:.3f} ({_opt(ref_rep, '.3f')})",
+                          f"{rep.rate[g, 0] / luck.rate[g, 0]:.2f} ({_opt(ref_lift, '.2f')})"]
+            lines.append(f"| {log} | {name} | {label} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def _opt(value, fmt):
+    return "-" if value is None else format(value, fmt)
 
 
 def evaluate_one(job):
@@ -118,11 +190,17 @@ def main(argv=None) -> int:
     p.add_argument("--only", help="comma-separated log names (default: all)")
     p.add_argument("--update", metavar="FILE",
                    help="replace the section in this markdown file (e.g. docs/results.md)")
+    p.add_argument("--check", action="store_true",
+                   help="instead: variants of the definition on the peers' keypoints, against "
+                   "the independent figures")
     args = p.parse_args(argv)
     data = Path(args.data)
     if not data.is_dir():
         print(f"revisit: no datasets at {data}", file=sys.stderr)
         return 2
+    if args.check:
+        print("\n".join(check(data, Path(args.peers))))
+        return 0
     # The CARMEN logs carry reference poses; Victoria Park has dead reckoning only.
     logs = [(n, path) for n, path in evaluate_all.find_logs(data) if n.endswith(".log.gz")]
     if args.only:
