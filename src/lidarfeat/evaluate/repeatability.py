@@ -140,18 +140,21 @@ def relative_pose(pose_from, pose_to) -> np.ndarray:
 
     Both are world poses ``(x, y, theta)``; a point ``p`` in the first frame
     is at ``R(theta) p + (x, y)`` in the second, with the returned values.
+    Arrays of poses, shape (..., 3), give one relative pose per row.
 
     Examples
     --------
     >>> np.round(relative_pose([1.0, 0.0, 0.0], [0.0, 0.0, np.pi / 2]), 6).tolist()
     [0.0, -1.0, -1.570796]
+    >>> relative_pose([[1.0, 0.0, 0.0], [0.0, 2.0, 0.0]], [0.0, 0.0, 0.0]).tolist()
+    [[1.0, 0.0, 0.0], [0.0, 2.0, 0.0]]
     """
-    xi, yi, ti = (float(v) for v in pose_from)
-    xj, yj, tj = (float(v) for v in pose_to)
-    c, s = np.cos(tj), np.sin(tj)
-    dx, dy = xi - xj, yi - yj
-    dth = np.arctan2(np.sin(ti - tj), np.cos(ti - tj))
-    return np.array([c * dx + s * dy, -s * dx + c * dy, dth])
+    a = np.asarray(pose_from, dtype=np.float64)
+    b = np.asarray(pose_to, dtype=np.float64)
+    c, s = np.cos(b[..., 2]), np.sin(b[..., 2])
+    dx, dy = a[..., 0] - b[..., 0], a[..., 1] - b[..., 1]
+    dth = np.arctan2(np.sin(a[..., 2] - b[..., 2]), np.cos(a[..., 2] - b[..., 2]))
+    return np.stack((c * dx + s * dy, -s * dx + c * dy, dth), axis=-1)
 
 
 class _Sweeps:
@@ -253,14 +256,18 @@ def _check_poses(poses, n: int) -> np.ndarray:
     return p
 
 
-def _check_grid(gaps, epsilons):
+def _check_gaps(gaps) -> tuple:
     gaps = tuple(int(k) for k in gaps)
-    epsilons = tuple(sorted(float(e) for e in epsilons))
     if not gaps or any(k < 1 for k in gaps):
         raise ValueError(f"gaps must be integers >= 1, got {gaps}")
+    return gaps
+
+
+def _check_epsilons(epsilons) -> tuple:
+    epsilons = tuple(sorted(float(e) for e in epsilons))
     if not epsilons or any(not (e > 0 and np.isfinite(e)) for e in epsilons):
         raise ValueError(f"epsilons must be positive distances in metres, got {epsilons}")
-    return gaps, epsilons
+    return epsilons
 
 
 #: Pairs counted at once: bounds the memory of the mapped features.
@@ -270,12 +277,12 @@ _PAIR_CHUNK = 4096
 class _PairCounter:
     """Counts visible and matched features over many scan pairs in a few array operations.
 
-    Every scan's features go into one KD-tree, scan ``j``'s shifted along x
-    by ``j`` times a spacing of twice the farthest feature coordinate plus
-    twice the largest epsilon (and 1 m): a point mapped into scan ``j`` and
-    shifted likewise then finds only features of scan ``j`` within epsilon,
-    so one query serves every pair of a chunk. Points farther out than any
-    feature plus epsilon cannot match and are not queried.
+    Every scan's features go into one KD-tree of 3-D points ``(x, y, j S)``,
+    ``j`` the scan's index and ``S`` an integer larger than the largest
+    epsilon: a point mapped into scan ``j`` and placed at height ``j S``
+    finds only features of scan ``j`` within epsilon, at its exact 2-D
+    distance (the heights are integers, exact in floating point, and cancel),
+    so one query serves every pair of a chunk.
     """
 
     def __init__(self, xy, poses, scans, eps, occlusion, tolerance):
@@ -285,11 +292,10 @@ class _PairCounter:
         self.counts = np.array([len(p) for p in xy], dtype=np.int64)
         self.first = np.concatenate(([0], np.cumsum(self.counts)[:-1])).astype(np.int64)
         self.xy = np.concatenate(xy) if len(xy) else np.empty((0, 2))
-        self.reach = np.abs(self.xy).max(initial=0.0) + float(eps[-1])
-        self.spacing = 2.0 * self.reach + 1.0
+        self.layer = float(np.floor(eps[-1]) + 1.0)
         owner = np.repeat(np.arange(len(xy)), self.counts)
-        shifted = self.xy + np.column_stack((owner * self.spacing, np.zeros(len(owner))))
-        self.tree = cKDTree(shifted) if len(shifted) else None
+        self.tree = cKDTree(np.column_stack((self.xy, owner * self.layer))) \
+            if len(self.xy) else None
 
     def count(self, pairs: np.ndarray):
         """(visible, matched per epsilon, summed squared error per epsilon) over `pairs`."""
@@ -301,26 +307,20 @@ class _PairCounter:
             return zero
         pair = np.repeat(np.arange(len(pairs)), n)
         row = np.arange(total) - np.repeat(np.cumsum(n) - n, n) + self.first[src][pair]
-        pi, pj = self.poses[src][pair], self.poses[dst][pair]
-        # relative_pose and the mapping, for every feature of every pair at once.
-        c, s = np.cos(pj[:, 2]), np.sin(pj[:, 2])
-        dx, dy = pi[:, 0] - pj[:, 0], pi[:, 1] - pj[:, 1]
-        th = np.arctan2(np.sin(pi[:, 2] - pj[:, 2]), np.cos(pi[:, 2] - pj[:, 2]))
-        tx, ty = c * dx + s * dy, -s * dx + c * dy
-        ct, st = np.cos(th), np.sin(th)
+        rel = relative_pose(self.poses[src], self.poses[dst])[pair]
+        c, s = np.cos(rel[:, 2]), np.sin(rel[:, 2])
         f = self.xy[row]
-        q = np.column_stack((ct * f[:, 0] - st * f[:, 1] + tx, st * f[:, 0] + ct * f[:, 1] + ty))
+        q = np.column_stack((c * f[:, 0] - s * f[:, 1] + rel[:, 0],
+                             s * f[:, 0] + c * f[:, 1] + rel[:, 1]))
         target = dst[pair]
         keep = self.sweeps.visible(q, target, self.occlusion, self.tolerance)
-        seen = int(keep.sum())
-        near = keep & (np.abs(q).max(axis=1) <= self.reach)
-        q, target = q[near], target[near]
+        q, target = q[keep], target[keep]
         if self.tree is None or not len(q):
-            return (seen,) + zero[1:]
-        q[:, 0] += target * self.spacing
-        d, _ = self.tree.query(q, distance_upper_bound=float(self.eps[-1]))
+            return (len(q),) + zero[1:]
+        d, _ = self.tree.query(np.column_stack((q, target * self.layer)),
+                               distance_upper_bound=float(self.eps[-1]))
         hit = d[:, None] <= self.eps[None, :]
-        return (seen, hit.sum(axis=0), np.where(hit, d[:, None] ** 2, 0.0).sum(axis=0))
+        return (len(q), hit.sum(axis=0), np.where(hit, d[:, None] ** 2, 0.0).sum(axis=0))
 
 
 def _gap_pairs(n: int, k: int) -> np.ndarray:
@@ -402,12 +402,9 @@ def repeatability(features, poses, scans, gaps=(1, 5, 10), epsilons=(0.1, 0.2, 0
     [14]
     """
     n = len(scans)
-    if pairs is None:
-        gaps, epsilons = _check_grid(gaps, epsilons)
-        sets = {k: _gap_pairs(n, k) for k in gaps}
-    else:
-        _, epsilons = _check_grid((1,), epsilons)
-        sets = _check_pairs(pairs, n)
+    epsilons = _check_epsilons(epsilons)
+    sets = {k: _gap_pairs(n, k) for k in _check_gaps(gaps)} if pairs is None \
+        else _check_pairs(pairs, n)
     if len(features) != n:
         raise ValueError(f"got features for {len(features)} scans but {n} scans")
     poses = _check_poses(poses, n)
