@@ -55,6 +55,10 @@ import ros_stability  # noqa: E402
 BEGIN, END = "<!-- revisit -->", "<!-- /revisit -->"
 #: The short-gap figure shown beside the revisit ones.
 COMPARE_GAP = 5
+#: Pairs whose headings differ by more than this (radians) count as seen from
+#: the other side: with a 180 degree scanner they share only the edges of
+#: their fields of view.
+FACING_APART = np.pi / 2
 
 
 #: Revisit figures at epsilon 0.3 m from an independent script with the same
@@ -113,8 +117,29 @@ def check(data: Path, peers: Path) -> list:
     return lines
 
 
+def _load(json_path: Path, log_path: Path, max_scans: int) -> dict:
+    """An earlier run's result for one log, with its pairs' headings if it lacks them."""
+    import json
+
+    result = json.loads(json_path.read_text())
+    if "revisit_facing_apart" not in result:
+        scans = list(lidarfeat.datasets.open(log_path))[:max_scans]
+        result["revisit_facing_apart"] = facing_apart(np.array([s.pose for s in scans]))
+    return result
+
+
 def _opt(value, fmt):
     return "-" if value is None else format(value, fmt)
+
+
+def facing_apart(poses) -> dict:
+    """Per radius, the share of the revisit pairs whose headings differ by more than 90 degrees."""
+    out = {}
+    for r in REVISIT_RADII:
+        pairs = revisit_pairs(poses, r)
+        turn = np.angle(np.exp(1j * (poses[pairs[:, 0], 2] - poses[pairs[:, 1], 2])))
+        out[f"{r:g}"] = float(np.mean(np.abs(turn) > FACING_APART)) if len(pairs) else None
+    return out
 
 
 def evaluate_one(job):
@@ -126,6 +151,7 @@ def evaluate_one(job):
     scans = scans[:max_scans]
     result, _ = evaluate_log(scans, evaluate_all.detectors_for(name, peers), log=name,
                              log_scans=total, pose_source="pose", revisit_radii=REVISIT_RADII)
+    result["revisit_facing_apart"] = facing_apart(np.array([s.pose for s in scans]))
     report.write_json(Path(json_dir) / f"{name}.json", result)
     return name, result, time.perf_counter() - start
 
@@ -133,8 +159,9 @@ def evaluate_one(job):
 def headline(results: dict) -> list:
     """Per log, this detector against the best baseline and the best peer at 1.5 m."""
     r15 = f"{REVISIT_RADII[0]:g}"
-    rows = [f"| log | pairs within {r15} m | structure-tensor rev {r15} (lift) | best baseline "
-            f"rev {r15} (lift) | best peer rev {r15} (lift) |", "|---|---:|---|---|---|"]
+    rows = [f"| log | pairs within {r15} m | facing apart | structure-tensor rev {r15} (lift) | "
+            f"best baseline rev {r15} (lift) | best peer rev {r15} (lift) |",
+            "|---|---:|---:|---|---|---|"]
     for name, r in results.items():
         dets = {n: d["revisit"] for n, d in r["detectors"].items()}
 
@@ -150,7 +177,9 @@ def headline(results: dict) -> list:
         peers = [n for n in dets if n not in evaluate_all.BUILT_IN
                  and n != evaluate_all.SPARSE_NAME and rev(n) is not None]
         pairs = next(iter(dets.values()))["pairs"][r15]
-        rows.append(f"| {name} | {pairs} | {cell('structure-tensor')} | "
+        apart = r["revisit_facing_apart"][r15]
+        apart = "-" if apart is None else f"{100 * apart:.0f} %"
+        rows.append(f"| {name} | {pairs} | {apart} | {cell('structure-tensor')} | "
                     f"{cell(max(base, key=rev) if base else None)} | "
                     f"{cell(max(peers, key=rev) if peers else None)} |")
     return rows
@@ -161,8 +190,10 @@ def section(results: dict, args, seconds: float) -> list:
     radii = " and ".join(f"{r:g} m" for r in REVISIT_RADII)
     lines = [BEGIN, "## Revisits: places seen again on a later pass", "",
              f"Written by `python benchmarks/revisit.py` (`--max-scans {args.max_scans}`, "
-             f"{args.workers} workers) in {seconds / 60:.1f} minutes, lidarfeat "
-             f"{lidarfeat.__version__}. Pairs of scans at least {MIN_GAP} apart in the log whose "
+             + ("from the JSON files of the run that measured the detectors, `--from-json`"
+                if args.from_json else
+                f"{args.workers} workers, in {seconds / 60:.1f} minutes")
+             + f"), lidarfeat {lidarfeat.__version__}. Pairs of scans at least {MIN_GAP} apart in the log whose "
              f"reference poses lie within {radii} (each scan with at most its {MAX_PARTNERS} "
              "nearest partners, features mapped both ways), otherwise the protocol of the "
              "tables above at epsilon = 0.3 m: `rev R` repeatability over the pairs within "
@@ -170,7 +201,11 @@ def section(results: dict, args, seconds: float) -> list:
              f"`rep {COMPARE_GAP}` is the short-gap figure of the same run, for comparison. "
              "Definitions and the check against independent figures: "
              "[evaluation.md](evaluation.md#revisits). A log that never comes back within a "
-             "radius has no figure there (`-`).", "",
+             "radius has no figure there (`-`). `facing apart`: the share of the pairs whose "
+             "headings differ by more than 90 degrees (a corridor driven back the other way): "
+             "a 180 degree scanner then shares only the edges of its field of view with the "
+             "other scan, mostly side walls, where random returns repeat easily and corners "
+             "are seen from their other side, so lift can fall to 1 or below.", "",
              *headline(results), ""]
     for name, r in results.items():
         where = f" (the first of {r['log_scans']})" if r["scans"] < r["log_scans"] else ""
@@ -190,6 +225,9 @@ def main(argv=None) -> int:
     p.add_argument("--only", help="comma-separated log names (default: all)")
     p.add_argument("--update", metavar="FILE",
                    help="replace the section in this markdown file (e.g. docs/results.md)")
+    p.add_argument("--from-json", action="store_true",
+                   help="write the section from the JSON files of an earlier run (--json-dir) "
+                   "instead of running the detectors again")
     p.add_argument("--check", action="store_true",
                    help="instead: variants of the definition on the peers' keypoints, against "
                    "the independent figures")
@@ -213,6 +251,10 @@ def main(argv=None) -> int:
     jobs.sort(key=lambda j: -min(evaluate_all._length(j[1]), args.max_scans))
     start = time.perf_counter()
     results = {}
+    if args.from_json:
+        results = {n: _load(Path(args.json_dir) / f"{n}.json", path, args.max_scans)
+                   for n, path in logs}
+        jobs = []
     with multiprocessing.Pool(args.workers) as pool:
         for name, result, secs in pool.imap_unordered(evaluate_one, jobs):
             results[name] = result
