@@ -199,3 +199,21 @@ def test_progress_is_called_after_every_scan(log):
     evaluate_log(scans[:4], [LineCornerDetector()], gaps=(1,),
                  progress=lambda name, done, total: calls.append((name, done, total)))
     assert calls == [("line-corner", i, 4) for i in range(5)]
+
+
+def test_revisit_radii_option(log, tmp_path, capsys):
+    path, _ = log
+    out = tmp_path / "r.json"
+    assert main(["evaluate", str(path), "--detectors", "line-corner", "--gaps", "1",
+                 "--revisit-radii", "none", "--json", str(out), "-q"]) == 0
+    assert "revisit" not in capsys.readouterr().out
+    result = json.loads(out.read_text())
+    assert result["protocol"]["revisit"] is None
+    assert "revisit" not in result["detectors"]["line-corner"]
+    assert main(["evaluate", str(path), "--detectors", "line-corner", "--gaps", "1",
+                 "--revisit-radii", "2.5", "--json", str(out), "-q"]) == 0
+    assert "0 within 2.5 m" in capsys.readouterr().out
+    assert json.loads(out.read_text())["detectors"]["line-corner"]["revisit"]["pairs"] == {
+        "2.5": 0}
+    assert main(["evaluate", str(path), "--revisit-radii", "0", "-q"]) == 2
+    assert "--revisit-radii" in capsys.readouterr().err
