@@ -185,6 +185,29 @@ def headline(results: dict) -> list:
     return rows
 
 
+def against_independent(results: dict) -> list:
+    """Markdown lines: this run's figures beside the independent script's, where it has them."""
+    rows = []
+    for (log, name), theirs in INDEPENDENT.items():
+        r = results.get(f"{log}-corrected.log.gz")
+        if r is None or name not in r["detectors"]:
+            continue
+        d = r["detectors"][name]["revisit"]
+        for radius, (rep, lift) in theirs.items():
+            k = f"{radius:g}"
+            ours_rep, ours_lift = d["repeatability"][k]["0.3"], d["lift"][k]["0.3"]
+            rows.append(f"| {log} | {name} | {radius:g} | {_opt(ours_rep, '.3f')} "
+                        f"({rep:.3f}) | {_opt(ours_lift, '.2f')} ({_opt(lift, '.2f')}) |")
+    if not rows:
+        return []
+    return ["The same figures measured by an independent script with the same definitions "
+            "(in brackets; `-` where it gave none). The peers' keypoints are fixed files; "
+            "this detector gained its return-spacing stage after the independent figures "
+            "were measured.", "",
+            "| log | detector | radius (m) | rev (independent) | lift (independent) |",
+            "|---|---|---:|---:|---:|", *rows, ""]
+
+
 def section(results: dict, args, seconds: float) -> list:
     """The markdown lines of the revisit section."""
     radii = " and ".join(f"{r:g} m" for r in REVISIT_RADII)
@@ -206,7 +229,7 @@ def section(results: dict, args, seconds: float) -> list:
              "a 180 degree scanner then shares only the edges of its field of view with the "
              "other scan, mostly side walls, where random returns repeat easily and corners "
              "are seen from their other side, so lift can fall to 1 or below.", "",
-             *headline(results), ""]
+             *headline(results), "", *against_independent(results)]
     for name, r in results.items():
         where = f" (the first of {r['log_scans']})" if r["scans"] < r["log_scans"] else ""
         lines += [f"### {name}", "", f"{r['scans']} scans{where}.", "",
