@@ -90,7 +90,7 @@ def _variant_pairs(poses, radius, directions, partners):
 
 
 def check(data: Path, peers: Path) -> list:
-    """Markdown lines: the variants' figures for the peers' keypoints against the independent ones."""
+    """Markdown lines: the variants' figures on the peers' keypoints beside the independent ones."""
     lines = ["| log | detector | variant | " + " | ".join(
         f"rev {r:g} (independent) | lift {r:g} (independent)" for r in REVISIT_RADII) + " |",
         "|---|---|---|" + "---:|---:|" * len(REVISIT_RADII)]
@@ -216,7 +216,8 @@ def section(results: dict, args, seconds: float) -> list:
              + ("from the JSON files of the run that measured the detectors, `--from-json`"
                 if args.from_json else
                 f"{args.workers} workers, in {seconds / 60:.1f} minutes")
-             + f"), lidarfeat {lidarfeat.__version__}. Pairs of scans at least {MIN_GAP} apart in the log whose "
+             + f"), lidarfeat {lidarfeat.__version__}. Pairs of scans at least {MIN_GAP} "
+             "apart in the log whose "
              f"reference poses lie within {radii} (each scan with at most its {MAX_PARTNERS} "
              "nearest partners, features mapped both ways), otherwise the protocol of the "
              "tables above at epsilon = 0.3 m: `rev R` repeatability over the pairs within "

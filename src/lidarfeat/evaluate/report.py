@@ -16,7 +16,8 @@ from ..writers import atomic_file, json_ready
 from .repeatability import epsilon_key
 
 __all__ = ["map_axes", "write_json", "write_text", "figure_format", "save_figure", "format_table",
-           "format_revisit_table", "plot_repeatability", "plot_scan", "plot_report", "busiest_scan", "to_world", "concat_features",
+           "format_revisit_table", "plot_repeatability", "plot_scan", "plot_report",
+           "busiest_scan", "to_world", "concat_features",
            "feature_extent", "draw_features", "ellipse_magnification", "KIND_COLOURS",
            "HEADLINE_EPSILON"]
 
