@@ -61,12 +61,13 @@ class Repeatability:
 
     Attributes
     ----------
-    gaps : tuple of int
-        Scan gaps ``k`` of the pairs ``(i, i + k)``.
+    gaps : tuple
+        Scan gaps ``k`` of the pairs ``(i, i + k)``, or the labels of the
+        sets of pairs given to :func:`repeatability` (``pairs=``).
     epsilons : tuple of float
         Match radii in metres, increasing.
     pairs : ndarray of int, shape (G,)
-        Number of scan pairs per gap.
+        Number of scan pairs per gap (or per set of pairs).
     visible : ndarray of int, shape (G,)
         Features of the first scan of each pair predicted visible in the
         second, summed over pairs.
@@ -121,7 +122,7 @@ class Repeatability:
         NaN becomes ``None`` so the result is valid JSON.
         """
         values = self.rate if values is None else np.asarray(values)
-        return {str(k): {epsilon_key(e): _finite_or_none(values[g, j])
+        return {_label_key(k): {epsilon_key(e): _finite_or_none(values[g, j])
                          for j, e in enumerate(self.epsilons)}
                 for g, k in enumerate(self.gaps)}
 
@@ -139,47 +140,52 @@ def relative_pose(pose_from, pose_to) -> np.ndarray:
 
     Both are world poses ``(x, y, theta)``; a point ``p`` in the first frame
     is at ``R(theta) p + (x, y)`` in the second, with the returned values.
+    Arrays of poses, shape (..., 3), give one relative pose per row.
 
     Examples
     --------
     >>> np.round(relative_pose([1.0, 0.0, 0.0], [0.0, 0.0, np.pi / 2]), 6).tolist()
     [0.0, -1.0, -1.570796]
+    >>> relative_pose([[1.0, 0.0, 0.0], [0.0, 2.0, 0.0]], [0.0, 0.0, 0.0]).tolist()
+    [[1.0, 0.0, 0.0], [0.0, 2.0, 0.0]]
     """
-    xi, yi, ti = (float(v) for v in pose_from)
-    xj, yj, tj = (float(v) for v in pose_to)
-    c, s = np.cos(tj), np.sin(tj)
-    dx, dy = xi - xj, yi - yj
-    dth = np.arctan2(np.sin(ti - tj), np.cos(ti - tj))
-    return np.array([c * dx + s * dy, -s * dx + c * dy, dth])
+    a = np.asarray(pose_from, dtype=np.float64)
+    b = np.asarray(pose_to, dtype=np.float64)
+    c, s = np.cos(b[..., 2]), np.sin(b[..., 2])
+    dx, dy = a[..., 0] - b[..., 0], a[..., 1] - b[..., 1]
+    dth = np.arctan2(np.sin(a[..., 2] - b[..., 2]), np.cos(a[..., 2] - b[..., 2]))
+    return np.stack((c * dx + s * dy, -s * dx + c * dy, dth), axis=-1)
 
 
-def _apply(pose, xy: np.ndarray) -> np.ndarray:
-    x, y, th = pose
-    c, s = np.cos(th), np.sin(th)
-    return np.column_stack((c * xy[:, 0] - s * xy[:, 1] + x, s * xy[:, 0] + c * xy[:, 1] + y))
+class _Sweeps:
+    """The sweeps of many scans (no-returns as +inf), for bearing lookups of many points at once."""
 
+    def __init__(self, scans):
+        self.angle_min = np.array([s.angle_min for s in scans], dtype=np.float64)
+        self.angle_max = np.array([s.angle_max for s in scans], dtype=np.float64)
+        self.increment = np.array([s.angle_increment for s in scans], dtype=np.float64)
+        self.range_max = np.array([s.range_max for s in scans], dtype=np.float64)
+        self.n_beams = np.array([s.n_beams for s in scans], dtype=np.int64)
+        self.first_beam = np.concatenate(([0], np.cumsum(self.n_beams)[:-1])).astype(np.int64)
+        # One more +inf at the end: every lookup index is valid, even into a sweep of no beams.
+        self.ranges = np.full(int(self.n_beams.sum()) + 1, np.inf)
+        for s, first in zip(scans, self.first_beam):
+            self.ranges[first + s.beam] = s.ranges
 
-class _Sweep:
-    """A scan's full sweep (no-returns as +inf), for bearing lookups."""
-
-    __slots__ = ("angle_min", "angle_max", "increment", "ranges", "range_max")
-
-    def __init__(self, scan: Scan):
-        self.angle_min = scan.angle_min
-        self.angle_max = scan.angle_max
-        self.increment = scan.angle_increment
-        self.ranges = np.full(scan.n_beams, np.inf)
-        self.ranges[scan.beam] = scan.ranges
-        self.range_max = scan.range_max
-
-    def visible(self, xy: np.ndarray, occlusion: bool, tolerance: float) -> np.ndarray:
+    def visible(self, xy: np.ndarray, scan: np.ndarray, occlusion: bool,
+                tolerance: float) -> np.ndarray:
+        """Which points `xy` (sensor frame of ``scan[k]`` for point k) that scan could see."""
         rho = np.hypot(xy[:, 0], xy[:, 1])
         bearing = np.arctan2(xy[:, 1], xy[:, 0])
-        ok = (bearing >= self.angle_min) & (bearing <= self.angle_max) & (rho < self.range_max)
-        if occlusion and len(self.ranges) and self.increment > 0:
-            beam = np.rint((bearing - self.angle_min) / self.increment).astype(np.int64)
-            np.clip(beam, 0, len(self.ranges) - 1, out=beam)
-            ok &= rho <= self.ranges[beam] + tolerance
+        lo = self.angle_min[scan]
+        ok = (bearing >= lo) & (bearing <= self.angle_max[scan]) & (rho < self.range_max[scan])
+        if occlusion:
+            inc, n = self.increment[scan], self.n_beams[scan]
+            # Sweeps without evenly spaced beams cannot be looked up: field of view only.
+            lookup = (inc > 0) & (n > 0)
+            beam = np.rint((bearing - lo) / np.where(lookup, inc, 1.0))
+            beam = np.clip(beam, 0, np.maximum(n - 1, 0)).astype(np.int64)
+            ok &= ~lookup | (rho <= self.ranges[self.first_beam[scan] + beam] + tolerance)
         return ok
 
 
@@ -223,7 +229,7 @@ def predicted_visible(xy, scan: Scan, *, occlusion: bool = True,
     [True, True, True, False]
     """
     xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
-    return _Sweep(scan).visible(xy, occlusion, tolerance)
+    return _Sweeps([scan]).visible(xy, np.zeros(len(xy), dtype=np.int64), occlusion, tolerance)
 
 
 def _positions(features, index: int) -> np.ndarray:
@@ -250,20 +256,94 @@ def _check_poses(poses, n: int) -> np.ndarray:
     return p
 
 
-def _check_grid(gaps, epsilons):
+def _check_gaps(gaps) -> tuple:
     gaps = tuple(int(k) for k in gaps)
-    epsilons = tuple(sorted(float(e) for e in epsilons))
     if not gaps or any(k < 1 for k in gaps):
         raise ValueError(f"gaps must be integers >= 1, got {gaps}")
+    return gaps
+
+
+def _check_epsilons(epsilons) -> tuple:
+    epsilons = tuple(sorted(float(e) for e in epsilons))
     if not epsilons or any(not (e > 0 and np.isfinite(e)) for e in epsilons):
         raise ValueError(f"epsilons must be positive distances in metres, got {epsilons}")
-    return gaps, epsilons
+    return epsilons
+
+
+#: Pairs counted at once: bounds the memory of the mapped features.
+_PAIR_CHUNK = 4096
+
+
+class _PairCounter:
+    """Counts visible and matched features over many scan pairs in a few array operations.
+
+    Every scan's features go into one KD-tree of 3-D points ``(x, y, j S)``,
+    ``j`` the scan's index and ``S`` an integer larger than the largest
+    epsilon: a point mapped into scan ``j`` and placed at height ``j S``
+    finds only features of scan ``j`` within epsilon, at its exact 2-D
+    distance (the heights are integers, exact in floating point, and cancel),
+    so one query serves every pair of a chunk.
+    """
+
+    def __init__(self, xy, poses, scans, eps, occlusion, tolerance):
+        self.poses, self.eps = poses, eps
+        self.occlusion, self.tolerance = occlusion, tolerance
+        self.sweeps = _Sweeps(scans)
+        self.counts = np.array([len(p) for p in xy], dtype=np.int64)
+        self.first = np.concatenate(([0], np.cumsum(self.counts)[:-1])).astype(np.int64)
+        self.xy = np.concatenate(xy) if len(xy) else np.empty((0, 2))
+        self.layer = float(np.floor(eps[-1]) + 1.0)
+        owner = np.repeat(np.arange(len(xy)), self.counts)
+        self.tree = cKDTree(np.column_stack((self.xy, owner * self.layer))) \
+            if len(self.xy) else None
+
+    def count(self, pairs: np.ndarray):
+        """(visible, matched per epsilon, summed squared error per epsilon) over `pairs`."""
+        src, dst = pairs[:, 0], pairs[:, 1]
+        n = self.counts[src]
+        total = int(n.sum())
+        zero = (0, np.zeros(len(self.eps), dtype=np.int64), np.zeros(len(self.eps)))
+        if not total:
+            return zero
+        pair = np.repeat(np.arange(len(pairs)), n)
+        row = np.arange(total) - np.repeat(np.cumsum(n) - n, n) + self.first[src][pair]
+        rel = relative_pose(self.poses[src], self.poses[dst])[pair]
+        c, s = np.cos(rel[:, 2]), np.sin(rel[:, 2])
+        f = self.xy[row]
+        q = np.column_stack((c * f[:, 0] - s * f[:, 1] + rel[:, 0],
+                             s * f[:, 0] + c * f[:, 1] + rel[:, 1]))
+        target = dst[pair]
+        keep = self.sweeps.visible(q, target, self.occlusion, self.tolerance)
+        q, target = q[keep], target[keep]
+        if self.tree is None or not len(q):
+            return (len(q),) + zero[1:]
+        d, _ = self.tree.query(np.column_stack((q, target * self.layer)),
+                               distance_upper_bound=float(self.eps[-1]))
+        hit = d[:, None] <= self.eps[None, :]
+        return (len(q), hit.sum(axis=0), np.where(hit, d[:, None] ** 2, 0.0).sum(axis=0))
+
+
+def _gap_pairs(n: int, k: int) -> np.ndarray:
+    first = np.arange(max(n - k, 0))
+    return np.column_stack((first, first + k))
+
+
+def _check_pairs(pairs, n: int) -> dict:
+    out = {}
+    for label, p in pairs.items():
+        p = np.asarray(p, dtype=np.int64).reshape(-1, 2)
+        if p.size and (p.min() < 0 or p.max() >= n):
+            raise ValueError(f"pairs {label}: scan indices must lie in 0..{n - 1}")
+        out[label] = p
+    if not out:
+        raise ValueError("pairs: need at least one set of scan pairs")
+    return out
 
 
 def repeatability(features, poses, scans, gaps=(1, 5, 10), epsilons=(0.1, 0.2, 0.3, 0.5),
                   occlusion: bool = True,
-                  tolerance: float = OCCLUSION_TOLERANCE) -> Repeatability:
-    """Repeatability of features over scan pairs ``(i, i + k)``.
+                  tolerance: float = OCCLUSION_TOLERANCE, *, pairs=None) -> Repeatability:
+    """Repeatability of features over scan pairs ``(i, i + k)``, or over given pairs.
 
     Parameters
     ----------
@@ -284,6 +364,12 @@ def repeatability(features, poses, scans, gaps=(1, 5, 10), epsilons=(0.1, 0.2, 0
         range only.
     tolerance : float, default 0.3
         Occlusion tolerance in metres.
+    pairs : mapping, optional
+        Instead of `gaps`: label -> array_like (P, 2) of scan indices
+        ``(i, j)``, the features of scan ``i`` mapped into scan ``j``. The
+        labels take the place of the gaps in the result (the revisit
+        measure, :func:`lidarfeat.evaluate.revisit.revisit`, labels its
+        pairs by their pose radius).
 
     Returns
     -------
@@ -294,7 +380,8 @@ def repeatability(features, poses, scans, gaps=(1, 5, 10), epsilons=(0.1, 0.2, 0
     ------
     ValueError
         If the lengths of `features`, `poses` and `scans` differ, a pose is
-        missing or not finite, or a feature array has the wrong shape.
+        missing or not finite, a feature array has the wrong shape, or a
+        pair names a scan that does not exist.
 
     Examples
     --------
@@ -310,36 +397,32 @@ def repeatability(features, poses, scans, gaps=(1, 5, 10), epsilons=(0.1, 0.2, 0
     [[1.0, 1.0, 1.0, 1.0], [1.0, 1.0, 1.0, 1.0]]
     >>> r.visible.tolist()
     [14, 7]
+    >>> repeatability(feats, np.zeros((3, 3)), [scan] * 3, epsilons=(0.3,),
+    ...               pairs={"both": [[0, 2], [2, 0]]}).visible.tolist()
+    [14]
     """
-    gaps, epsilons = _check_grid(gaps, epsilons)
     n = len(scans)
+    epsilons = _check_epsilons(epsilons)
+    sets = {k: _gap_pairs(n, k) for k in _check_gaps(gaps)} if pairs is None \
+        else _check_pairs(pairs, n)
     if len(features) != n:
         raise ValueError(f"got features for {len(features)} scans but {n} scans")
     poses = _check_poses(poses, n)
     xy = [_positions(f, i) for i, f in enumerate(features)]
-    sweeps = [_Sweep(s) for s in scans]
-    trees = [cKDTree(p) if len(p) else None for p in xy]
-    eps = np.asarray(epsilons)
-    pairs = np.zeros(len(gaps), dtype=np.int64)
-    visible = np.zeros(len(gaps), dtype=np.int64)
-    matched = np.zeros((len(gaps), len(eps)), dtype=np.int64)
-    sq_error = np.zeros((len(gaps), len(eps)))
-    for g, k in enumerate(gaps):
-        for i in range(n - k):
-            j = i + k
-            pairs[g] += 1
-            if not len(xy[i]):
-                continue
-            q = _apply(relative_pose(poses[i], poses[j]), xy[i])
-            q = q[sweeps[j].visible(q, occlusion, tolerance)]
-            visible[g] += len(q)
-            if trees[j] is None or not len(q):
-                continue
-            d, _ = trees[j].query(q, distance_upper_bound=eps[-1])
-            hit = d[:, None] <= eps[None, :]
-            matched[g] += hit.sum(axis=0)
-            sq_error[g] += np.where(hit, d[:, None] ** 2, 0.0).sum(axis=0)
-    return Repeatability(gaps, epsilons, pairs, visible, matched, sq_error,
+    counter = _PairCounter(xy, poses, scans, np.asarray(epsilons), occlusion, tolerance)
+    g_n = len(sets)
+    counts = np.zeros(g_n, dtype=np.int64)
+    visible = np.zeros(g_n, dtype=np.int64)
+    matched = np.zeros((g_n, len(epsilons)), dtype=np.int64)
+    sq_error = np.zeros((g_n, len(epsilons)))
+    for g, set_pairs in enumerate(sets.values()):
+        counts[g] = len(set_pairs)
+        for start in range(0, len(set_pairs), _PAIR_CHUNK):
+            v, m, e = counter.count(set_pairs[start:start + _PAIR_CHUNK])
+            visible[g] += v
+            matched[g] += m
+            sq_error[g] += e
+    return Repeatability(tuple(sets), epsilons, counts, visible, matched, sq_error,
                          int(sum(len(p) for p in xy)), n)
 
 
@@ -425,7 +508,7 @@ def random_points(scans, counts, rng) -> list:
 
 def chance(counts, poses, scans, gaps=(1, 5, 10), epsilons=(0.1, 0.2, 0.3, 0.5),
            occlusion: bool = True, tolerance: float = OCCLUSION_TOLERANCE,
-           draws: int = 5, seed: int = 0) -> Repeatability:
+           draws: int = 5, seed: int = 0, *, pairs=None) -> Repeatability:
     """Repeatability of random scan points, as many per scan as a detector gave.
 
     This is the figure a detector scores by luck at its feature density: the
@@ -435,7 +518,7 @@ def chance(counts, poses, scans, gaps=(1, 5, 10), epsilons=(0.1, 0.2, 0.3, 0.5),
     ----------
     counts : sequence of int
         Number of points to draw in each scan (a detector's feature counts).
-    poses, scans, gaps, epsilons, occlusion, tolerance
+    poses, scans, gaps, epsilons, occlusion, tolerance, pairs
         As for :func:`repeatability`.
     draws : int, default 5
         Independent draws pooled together, to steady the figure.
@@ -465,9 +548,14 @@ def chance(counts, poses, scans, gaps=(1, 5, 10), epsilons=(0.1, 0.2, 0.3, 0.5),
     total = None
     for _ in range(draws):
         r = repeatability(random_points(scans, counts, rng), poses, scans, gaps, epsilons,
-                          occlusion, tolerance)
+                          occlusion, tolerance, pairs=pairs)
         total = r if total is None else total + r
     return total
+
+
+def _label_key(label) -> str:
+    # Gaps are ints ("5"), revisit radii floats ("1.5", "3"), other labels strings.
+    return label if isinstance(label, str) else epsilon_key(label)
 
 
 def _finite_or_none(value):
