@@ -194,7 +194,8 @@ def isolated_circles(candidates: Candidates, xy, corner, valid, bounds, free, ra
     --------
     Six returns, 2 cm noisy, around a trunk of radius 0.25 m centred at
     (6, 0): their normals favour a junction on the front face, the returns
-    themselves a circle.
+    themselves a circle. Every window holds the whole contour, so the run of
+    equal windows gives two candidates, its ends (suppression keeps one).
 
     >>> import numpy as np
     >>> from lidarfeat import Config
@@ -208,10 +209,10 @@ def isolated_circles(candidates: Candidates, xy, corner, valid, bounds, free, ra
     >>> c = window_candidates(pts, segment_normals(pts), bounds, Config(scales=(0.4,)), free)
     >>> xy, corner, valid = localize(c)
     >>> corner.tolist(), np.round(xy, 1).tolist()
-    ([True], [[5.7, 0.0]])
+    ([True, True], [[5.7, 0.0], [5.7, 0.0]])
     >>> isolated_circles(c, xy, corner, valid, bounds, free, ranges, angles, 0.02)
     >>> corner.tolist(), np.round(xy, 1).tolist()
-    ([False], [[6.0, -0.0]])
+    ([False, False], [[6.0, -0.0], [6.0, -0.0]])
     """
     isolated_kernel(xy, corner, valid, candidates.centre, candidates.scale, candidates.sums,
                     candidates.segments, candidates.contour,
