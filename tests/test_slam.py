@@ -8,7 +8,7 @@ pytest.importorskip("gtsam", reason="SLAM needs the slam extra (gtsam)")
 from lidarfeat import Scan, slam  # noqa: E402
 from lidarfeat.evaluate.trajectory import ate, pose_nees  # noqa: E402
 from lidarfeat.evaluate.truth import match_points  # noqa: E402
-from lidarfeat.slam.association import associate  # noqa: E402
+from lidarfeat.slam.association import AssociationConfig, associate  # noqa: E402
 from lidarfeat.slam.graph import Graph  # noqa: E402
 from lidarfeat.slam.odometry import (OdometryModel, log_odometry, noisy_reference,  # noqa: E402
                                      parse_source)
@@ -85,6 +85,25 @@ def test_corridor_aliasing_gives_no_false_pair():
                   np.diag([1.5, 0.2, 0.02]) ** 2)
     assert not a.aligned
     assert len(a.pairs) == 0 and len(a.new) == 0
+
+
+def test_pairs_no_single_pose_explains_are_dropped_together():
+    """Each pair passes its own gate, but one of them pulls the other way: it goes."""
+    lm = np.array([[3.0, 2.0], [3.0, -2.0], [8.0, 0.0], [1.0, 6.0]])
+    cov = np.tile(np.eye(2) * 1e-4, (4, 1, 1))
+    kinds = np.array(["corner"] * 4)
+    pose = np.array([0.0, 0.0, 0.0])
+    # The first three moved 0.4 m along x by the pose error, the fourth 0.4 m against it.
+    feats = lm - [[0.4, 0.0], [0.4, 0.0], [0.4, 0.0], [-0.4, 0.0]]
+    loose = np.diag([0.5, 0.5, 0.01]) ** 2
+    without = AssociationConfig(align=False, joint=False)
+    with_jc = AssociationConfig(align=False)
+    assert associate(feats, cov, kinds, lm, cov, kinds, pose, loose, without).pairs.tolist() \
+        == [[0, 0], [1, 1], [2, 2], [3, 3]]
+    a = associate(feats, cov, kinds, lm, cov, kinds, pose, loose, with_jc)
+    assert a.pairs.tolist() == [[0, 0], [1, 1], [2, 2]]
+    # The dropped feature starts no landmark either: one lies in its gate.
+    assert len(a.new) == 0
 
 
 @pytest.mark.parametrize("factor", ["point", "bearing-range"])

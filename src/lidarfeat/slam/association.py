@@ -17,6 +17,10 @@ predicted pose:
    their kind inside the chi-square gate (landmark marginal + feature
    covariance + pose covariance) only when the pair is unique both ways: no
    other landmark in the feature's gate, no other feature in the landmark's.
+   Of those pairs, only the largest jointly compatible set is kept
+   (:func:`joint_distance2`): the pose's uncertainty is shared by all of
+   them, so pairs that each fit their own gate but need different poses
+   (features near wrong landmarks in a corridor) cannot all be right.
 4. *New landmarks.* An unpaired feature may start a landmark only when no
    landmark of its kind lies inside its gate or within
    :attr:`~AssociationConfig.clearance`: a feature that could be an existing
@@ -47,7 +51,7 @@ from ..features import Features
 from ..registration import CHI2_2, RegistrationConfig, mahalanobis2, register
 from .odometry import compose
 
-__all__ = ["Association", "AssociationConfig", "associate", "close_loop"]
+__all__ = ["Association", "AssociationConfig", "associate", "close_loop", "joint_distance2"]
 
 
 @dataclass(frozen=True)
@@ -75,6 +79,12 @@ class AssociationConfig:
     loop_min_pairs : int, default 3
         Pairs a loop closure (:func:`close_loop`) needs; the keyframe's own
         alignment to the old landmarks must confirm it as well.
+    joint : bool, default True
+        Keep of the pairs made one by one (step 3) only the largest set
+        that is jointly compatible (:func:`joint_distance2` under the
+        chi-square quantile at 99 % for its degrees of freedom): over Intel,
+        ACES and CSAIL seeds 1-3 it cut the false associations on every log
+        (docs/slam.md, tuning log).
     registration : RegistrationConfig
         Parameters of the registrations.
     """
@@ -86,6 +96,7 @@ class AssociationConfig:
     relocalise: bool = True
     relocalise_min_pairs: int = 4
     loop_min_pairs: int = 3
+    joint: bool = True
     registration: RegistrationConfig = field(default_factory=RegistrationConfig)
 
 
@@ -121,6 +132,108 @@ def _unique_pairs(d2: np.ndarray, gate: float) -> np.ndarray:
     i, j = np.nonzero(inside & (inside.sum(axis=1, keepdims=True) == 1)
                       & (inside.sum(axis=0, keepdims=True) == 1))
     return np.column_stack((i, j)).astype(np.int64)
+
+
+def joint_distance2(feature_xy, feature_cov, landmark_xy, landmark_cov, pose, pose_cov, pairs):
+    """Squared joint Mahalanobis distance of a set of pairs under one shared pose uncertainty.
+
+    The innovations of all `pairs` are stacked and tested together: the
+    pose's covariance correlates them, so a set in which every pair passes
+    its own gate can still be one no single pose explains (a group of
+    features each near a different wrong landmark).
+
+    Parameters
+    ----------
+    feature_xy, feature_cov : ndarray, shapes (N, 2), (N, 2, 2)
+        Features in the robot frame.
+    landmark_xy, landmark_cov : ndarray, shapes (M, 2), (M, 2, 2)
+        Landmarks in the world frame.
+    pose, pose_cov : ndarray, shapes (3,), (3, 3)
+    pairs : ndarray of int, shape (K, 2)
+        ``(feature, landmark)`` indices.
+
+    Returns
+    -------
+    float
+        Chi-square distributed with ``2 K`` degrees of freedom when every pair is right.
+
+    Examples
+    --------
+    Two features, a metre of pose uncertainty: one shift of both fits (a
+    pose explains it), opposite shifts of half a metre do not, though each
+    pair alone is well inside its gate.
+
+    >>> f = np.array([[1.0, 0.0], [0.0, 1.0]])
+    >>> c = np.tile(np.eye(2) * 0.01, (2, 1, 1))
+    >>> loose = np.diag([1.0, 1.0, 0.0])
+    >>> both = np.array([[0, 0], [1, 1]])
+    >>> round(joint_distance2(f, c, f + [0.5, 0.0], c, [0.0, 0.0, 0.0], loose, both), 2)
+    0.25
+    >>> apart = f + [[0.5, 0.0], [-0.5, 0.0]]
+    >>> round(joint_distance2(f, c, apart, c, [0.0, 0.0, 0.0], loose, both), 2)
+    25.0
+    >>> np.diag(mahalanobis2(f, c, apart, c, [0.0, 0.0, 0.0], loose)).round(2).tolist()
+    [0.25, 0.25]
+    """
+    pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+    fxy = np.asarray(feature_xy, dtype=np.float64)[pairs[:, 0]]
+    fcov = np.asarray(feature_cov, dtype=np.float64)[pairs[:, 0]]
+    lxy = np.asarray(landmark_xy, dtype=np.float64)[pairs[:, 1]]
+    lcov = np.asarray(landmark_cov, dtype=np.float64)[pairs[:, 1]]
+    pose = np.asarray(pose, dtype=np.float64)
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    rot = np.array([[c, -s], [s, c]])
+    rp = fxy @ rot.T
+    e = (lxy - rp - pose[:2]).reshape(-1)
+    jac = np.zeros((len(pairs), 2, 3))
+    jac[:, 0, 0] = jac[:, 1, 1] = 1.0
+    jac[:, 0, 2], jac[:, 1, 2] = -rp[:, 1], rp[:, 0]
+    jac = jac.reshape(-1, 3)
+    cov = jac @ np.asarray(pose_cov, dtype=np.float64) @ jac.T
+    k = len(pairs)
+    blocks = rot @ fcov @ rot.T + lcov
+    for i in range(k):
+        cov[2 * i:2 * i + 2, 2 * i:2 * i + 2] += blocks[i]
+    return float(e @ np.linalg.solve(cov, e))
+
+
+def _largest_compatible(pairs, distance2, limit: int = 12) -> np.ndarray:
+    """The largest subset of `pairs` that is jointly compatible (ties: the smaller distance).
+
+    Branch and bound over keeping or dropping each pair (the joint
+    compatibility of Neira and Tardos restricted to one candidate per
+    feature); beyond `limit` pairs, pairs are dropped greedily, the one
+    whose removal lowers the joint distance most first.
+    """
+    from scipy.stats import chi2
+
+    def ok(sub):
+        return not len(sub) or distance2(sub) < chi2.ppf(0.99, 2 * len(sub))
+
+    if ok(pairs):
+        return pairs
+    if len(pairs) > limit:
+        sub = pairs
+        while len(sub) and not ok(sub):
+            drop = min(range(len(sub)), key=lambda i: distance2(np.delete(sub, i, axis=0)))
+            sub = np.delete(sub, drop, axis=0)
+        return sub
+    best = [pairs[:0], np.inf]
+
+    def search(i, kept):
+        if len(kept) + len(pairs) - i < len(best[0]):
+            return
+        if i == len(pairs):
+            d = distance2(pairs[kept]) if kept else 0.0
+            if len(kept) > len(best[0]) or d < best[1]:
+                best[:] = [pairs[kept], d]
+            return
+        if ok(pairs[kept + [i]]):
+            search(i + 1, kept + [i])
+        search(i + 1, kept)
+
+    search(0, [])
+    return best[0]
 
 
 def associate(feature_xy, feature_cov, feature_kind, landmark_xy, landmark_cov, landmark_kind,
@@ -189,6 +302,9 @@ def associate(feature_xy, feature_cov, feature_kind, landmark_xy, landmark_cov, 
     free_f = np.setdiff1d(np.arange(n), pairs[:, 0])
     free_l = np.setdiff1d(np.arange(m), pairs[:, 1])
     extra = _unique_pairs(d2[np.ix_(free_f, free_l)], config.gate_chi2)
+    if config.joint and len(extra) > 1:
+        extra = _largest_compatible(extra, lambda sub: joint_distance2(
+            fxy[free_f], fcov[free_f], lxy[free_l], lcov[free_l], pose, pose_cov, sub))
     pairs = np.concatenate((pairs, np.column_stack((free_f[extra[:, 0]],
                                                     free_l[extra[:, 1]])))).astype(np.int64)
     unpaired = np.setdiff1d(np.arange(n), pairs[:, 0])
