@@ -80,8 +80,14 @@ class SlamConfig:
         bearing-range factor gave the lower mean ATE (docs/slam.md) at a
         quarter of the time: the point factor's error is Python code that
         iSAM2 calls at every relinearisation.
-    robust : {"huber", "cauchy", "none"}, default "huber"
-        Robust kernel of the observation factors.
+    robust : {"huber", "cauchy", "none"}, default "cauchy"
+        Robust kernel of the observation factors. Huber's weight falls off
+        as one over the error and lets a wrong association of a corridor
+        still pull the map; Cauchy's as one over its square. Over seeds 1-3
+        (with joint compatibility) Cauchy took ACES from 6.3 to 1.3 m and
+        CSAIL from 10.6 to 5.5 m mean ATE, below odometry alone on every
+        seed, and the simulated office's pose NEES from 8.0 to 2.5; Intel
+        went from 0.55 to 1.20 m (docs/slam.md, tuning log).
     robust_k : float, default 2.5
         Its threshold in standard deviations.
     isotropic_sigma : float or None, default None
@@ -120,7 +126,7 @@ class SlamConfig:
     recent_keyframes: int = 10
     merge_distance: float = 0.15
     factor: str = "bearing-range"
-    robust: str = "huber"
+    robust: str = "cauchy"
     robust_k: float = 2.5
     isotropic_sigma: float | None = None
     default_sigma: float = 0.05
