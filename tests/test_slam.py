@@ -150,6 +150,15 @@ def test_simulated_office_drive(tmp_path):
     assert lines[0].startswith("landmark,x,y,kind") and len(lines) == len(r.landmarks) + 1
 
 
+def test_office_pose_nees_over_seeds():
+    """Every seed consistent: a wrong pair at the corridor's end leaves the heading far off."""
+    scans, _ = slam.simulated_drive("office", n_scans=100)
+    nees = [pose_nees(r.poses, r.pose_cov, r.reference).mean()
+            for r in (slam.run(scans, odometry=f"noisy-reference:{seed}") for seed in (1, 2, 3))]
+    assert 1.5 <= np.mean(nees) <= 6.0
+    assert max(nees) <= 6.0
+
+
 def test_simulated_park_drive():
     """Round the building among the trees and back to the start."""
     scans, world = slam.simulated_drive("park", n_scans=100)
