@@ -32,6 +32,11 @@ ROBUST = ("huber", "cauchy", "none")
 
 #: The first pose is where the reference (or the origin) says; it only fixes the gauge.
 PRIOR_SIGMAS = np.array([1e-3, 1e-3, 1e-4])
+#: Sigma (metres) of the loose prior that holds each landmark where it was first placed.
+#: A robust kernel that redescends (Cauchy) all but removes observations that are far
+#: off, and a landmark seen only in those would leave the linear system singular; this
+#: weighs about 1e-5 of one observation, too little to move a landmark that is seen.
+LANDMARK_PRIOR_SIGMA = 10.0
 
 
 def _gtsam():
@@ -101,8 +106,11 @@ class Graph:
                 gtsam.noiseModel.Gaussian.Covariance(np.asarray(step_cov, dtype=np.float64))))
 
     def add_landmark(self, j: int, initial) -> None:
-        """Add ``L(j)`` at `initial` (world frame, metres)."""
-        self._values.insert(self.L(j), np.asarray(initial, dtype=np.float64))
+        """Add ``L(j)`` at `initial` (world frame, metres), held there by a loose prior."""
+        initial = np.asarray(initial, dtype=np.float64)
+        self._values.insert(self.L(j), initial)
+        self._graph.add(self.gtsam.PriorFactorPoint2(
+            self.L(j), initial, self.gtsam.noiseModel.Isotropic.Sigma(2, LANDMARK_PRIOR_SIGMA)))
 
     def observe(self, k: int, j: int, xy, cov) -> None:
         """Landmark j seen from keyframe k at `xy` (robot frame) with covariance `cov`."""
