@@ -66,10 +66,15 @@ class AssociationConfig:
         No new landmark within this distance (metres) of one of its kind.
     align : bool, default True
         Register the keyframe to the local map before association (step 1).
-    align_min_pairs : int, default 2
-        Pairs an alignment needs: two fix a planar pose, and the prior's
-        gate guards them; the constellation match keeps the registration's
-        own minimum.
+    align_min_pairs : int, default 3
+        Pairs an alignment needs. Two fix a planar pose, but in a corridor
+        two features near two wrong landmarks fit as well as the right pair
+        (of the false associations on Intel most were made by alignments);
+        a feature left over is still paired one by one, under joint
+        compatibility. With the Cauchy kernel and joint compatibility, 3
+        instead of 2 took Intel's mean ATE over seeds 1-3 from 1.20 to
+        0.93 m and its false associations from 3.0 to 2.4 %, and ACES from
+        1.33 to 2.64 m and CSAIL from 5.54 to 7.49 m (docs/slam.md, tuning log).
     relocalise : bool, default True
         Try a constellation match when the alignment fails (step 2).
     relocalise_min_pairs : int, default 4
@@ -92,7 +97,7 @@ class AssociationConfig:
     gate_chi2: float = CHI2_2
     clearance: float = 0.5
     align: bool = True
-    align_min_pairs: int = 2
+    align_min_pairs: int = 3
     relocalise: bool = True
     relocalise_min_pairs: int = 4
     loop_min_pairs: int = 3
