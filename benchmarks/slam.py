@@ -42,15 +42,33 @@ from lidarfeat.evaluate.repeatability import relative_pose  # noqa: E402
 from lidarfeat.slam.quality import association_quality  # noqa: E402
 
 OUT = REPO / "docs" / "slam.json"
+#: The numbered tuning log, copied into docs/slam.md as its last section.
+TUNING = Path(__file__).with_name("slam_tuning.md")
 FIGURES = REPO / "docs" / "figures"
 #: Isotropic sigma (metres) given to external keypoints.
 KEYPOINT_SIGMA = 0.05
 
 
+#: The shared logs with reference poses, by name; the first three also run the other
+#: front-ends (isotropic covariance, FALKO, the point factor on Intel).
+LOGS = ("intel", "aces", "csail", "freiburg-079", "freiburg-campus", "infinite-corridor",
+        "intel-lab-flirt", "seattle")
+COMPARED = ("intel", "aces", "csail")
+
+
+def _log_file(log, data):
+    name = "intel-lab-flirt.log.gz" if log == "intel-lab-flirt" else f"{log}-corrected.log.gz"
+    return Path(data) / name
+
+
+def _falko(log, peers):
+    return Path(peers) / f"{log}_falko_a0.3_br4.txt.gz"
+
+
 def _scans(log, data):
     if log in ("office", "park"):
         return slam.simulated_drive(log, n_scans=150 if log == "park" else 100)[0]
-    return list(datasets.open(Path(data) / f"{log}-corrected.log.gz"))
+    return list(datasets.open(_log_file(log, data)))
 
 
 def _mean_sigma(scans):
@@ -70,7 +88,7 @@ def _one(job):
     elif front == "point":
         config = slam.SlamConfig(factor="point")
     elif front == "falko":
-        detector = ExternalDetections(Path(peers) / f"{log}_falko_a0.3_br4.txt.gz")
+        detector = ExternalDetections(_falko(log, peers))
         config = slam.SlamConfig(default_sigma=KEYPOINT_SIGMA)
     start = time.perf_counter()
     r = slam.run(scans, odometry=f"noisy-reference:{seed}", detector=detector, config=config)
@@ -112,7 +130,7 @@ def _feature_odometry(job):
     scans = _scans(log, data)
     poses = np.array([s.pose for s in scans])
     if front == "falko":
-        ext = ExternalDetections(Path(peers) / f"{log}_falko_a0.3_br4.txt.gz")
+        ext = ExternalDetections(_falko(log, peers))
         feats = [ext.scans[i] for i in range(len(scans))]
     else:
         det = make_detector("structure-tensor")
@@ -172,14 +190,16 @@ METHOD = """## How the back-end works
   3 % of the turn + 0.002 rad; the 2 % scale and 0.01 rad/m heading biases
   of `noisy-reference` are not in it).
 - Observation factors: each feature with its own 2x2 covariance, plus 3 cm
-  in quadrature (`SlamConfig.min_sigma`), Huber kernel at 2.5 sigma;
+  in quadrature (`SlamConfig.min_sigma`), Cauchy kernel at 2.5 sigma;
   `bearing-range` (`BearingRangeFactor2D`, the covariance through the
   Jacobian of bearing and range) by default, `point` (a `CustomFactor` on
   the point in the robot frame) as an option.
 - Association (`lidarfeat.slam.association`): registration of the keyframe
   to the landmarks near its prediction (Mahalanobis gate under the
   uncertainty relative to the local map, two-point consensus, Gauss-Newton),
-  then pairs unique both ways inside the chi-square gate; a wider
+  then pairs unique both ways inside the chi-square gate, of which only the
+  largest jointly compatible set is kept (joint Mahalanobis distance under
+  the pose covariance they share); a wider
   constellation match (three sigma of the pose marginal, 4 pairs) when the
   alignment fails; new landmarks only where no landmark of the kind is in
   the gate or within 0.5 m; tentative until seen twice.
@@ -192,37 +212,46 @@ METHOD = """## How the back-end works
 
 LIMITS = """## Known limits
 
-- Association is the weak part on the real logs, which show few features
-  per scan (Intel: 0-2 in runs of scans) and long corridors: false
-  associations are 3-7 % and 35-50 % of the landmarks are duplicates of
-  another (mostly the same place mapped again after a loop that was not
-  closed). The ATE moves by a factor of two or more between seeds and with
-  small changes of the thresholds: loop-closure constellations of 20
-  keyframes instead of 10 took Intel from 1.19 to 0.97 m but ACES from 10
-  to 16 m (both with an ambiguity ratio of 0.8); relocalisation on 3 pairs
-  instead of 4 gave Intel seed 1 0.96 m instead of 2.0 m but ACES seed 1
-  25 m instead of 2.3 m (point factor).
-- With one isotropic covariance (the features' mean sigma) the same
-  features do as well on Intel and better on ACES seed 1, and far worse on
-  CSAIL seed 1: through this back-end the detector's covariances do not
-  yet show a consistent gain on real logs. In simulation both reach the
-  centimetre.
+- The runs are chaotic: a change far below any threshold moves them by
+  more than the tuning steps do. A loose prior of 10 m on each landmark
+  (about 1e-5 of one observation's weight; tuning log, step 12) took
+  Intel's mean ATE over seeds 1-3 from 0.93 m (0.88 / 0.17 / 1.74) to
+  2.11 m (0.87 / 2.11 / 3.36); differences between front-ends or settings
+  smaller than the spread over seeds say little.
+- Intel: false associations 2.5 %, but 44 % of the landmarks are
+  duplicates of another (a place mapped again after a loop that was not
+  closed), the mean ATE (2.11 m) is above 1 m, the same features with one
+  isotropic covariance do better on every seed (0.55 / 1.12 / 1.88 m), and
+  FALKO's keypoints do better on seed 2 (0.87 m): through this back-end
+  the detector's covariances show no gain on Intel. On ACES and CSAIL
+  seed 1 its covariances do better than the isotropic one (1.80 against
+  2.07 m, 5.27 against 6.24 m).
+- Every shared log with reference poses ends below odometry alone on every
+  seed, but the outdoor Freiburg campus (94 m against 218 m) and the MIT
+  infinite corridor (105 m against 143 m) are far from usable maps: 5 %
+  false associations, and few keyframes closing a loop (39 of 1814 and 51
+  of 1941).
+- CSAIL keeps 7 % false associations, and seed 3 ends at 12.5 m.
 - Pose NEES in the simulated park is below 1.5 (the covariances are
   conservative there: the detector's trunk covariances are, and the 3 cm
-  floor adds to them); in the simulated office seed 3 has a transient
-  heading error in the corridor that puts its NEES near 20 and its
-  landmark RMSE at 0.14 m.
+  floor adds to them). In the simulated office the mean NEES is 2.37
+  (1.66 / 0.91 / 4.53), but seed 3's map lies 10-20 cm off sideways (its
+  landmark RMSE 12.7 cm against 3.4 and 2.4 cm), within the landmarks'
+  own sigmas across the corridor (7-13 cm, looked at with the settings of
+  tuning step 7): drift the corridor's corners do not observe well
+  enough, not a wrong association.
 - Not run here: Victoria Park with its dead reckoning (and GPS), the
-  tree, line-corner and FLIRT front-ends, and the larger shared logs
-  (freiburg, infinite corridor, intel-lab-flirt, seattle); `features`
-  odometry is measured as registration of consecutive keyframes, not as a
-  whole SLAM run.
+  tree, line-corner and FLIRT front-ends; `features` odometry is
+  measured as registration of consecutive keyframes, not as a whole SLAM
+  run.
 """
 
 
 def render(results, out_md):
     rows = results["slam"]
-    logs = list(dict.fromkeys(r["log"] for r in rows))
+    order = ["office", "park", *LOGS]
+    logs = sorted(dict.fromkeys(r["log"] for r in rows),
+                  key=lambda log: order.index(log) if log in order else len(order))
     lines = ["# Landmark SLAM: every front-end through the same back-end", "",
              "Written by `python benchmarks/slam.py`. Odometry: `noisy-reference` (the "
              "reference increments corrupted by the wheeled-robot model of "
@@ -298,7 +327,7 @@ def render(results, out_md):
                          f"{r['wrong']} | {r['wrong_failed']} ({_fmt(share, '.3f')}) | "
                          f"{r['median_ms']:.2f} |")
         lines.append("")
-    lines += [LIMITS]
+    lines += [LIMITS, TUNING.read_text()]
     out_md.write_text("\n".join(lines))
 
 
@@ -306,7 +335,7 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--data", default=str(REPO.parent / "shared" / "datasets"))
     p.add_argument("--peers", default=str(REPO.parent / "shared" / "peers"))
-    p.add_argument("--logs", default="intel,aces,csail")
+    p.add_argument("--logs", default=",".join(LOGS))
     p.add_argument("--seeds", default="1,2,3")
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--render-only", action="store_true")
@@ -318,8 +347,10 @@ def main(argv=None):
         logs = [s for s in args.logs.split(",") if s]
         jobs = []
         for log in ["office", "park"] + logs:
-            fronts = ["structure-tensor", "isotropic"]
-            if log not in ("office", "park"):
+            fronts = ["structure-tensor"]
+            if log in ("office", "park") + COMPARED:
+                fronts.append("isotropic")
+            if log in COMPARED and _falko(log, args.peers).is_file():
                 fronts.append("falko")
             if log == "intel":
                 fronts.append("point")
@@ -329,10 +360,13 @@ def main(argv=None):
                         continue
                     jobs.append((log, front, seed, args.data, args.peers))
         done = {(r["log"], r["front"], r["seed"]) for r in results["slam"]}
-        jobs = [j for j in jobs if j[:3] not in done]
+        # The longest runs first, so that no worker is left with one at the end.
+        jobs = sorted((j for j in jobs if j[:3] not in done), key=lambda j: 0 if j[0] in (
+            "office", "park") else -_log_file(j[0], args.data).stat().st_size)
         odo_jobs = [(log, f, args.data, args.peers) for log in logs
                     for f in ("structure-tensor", "falko")
-                    if (log, f) not in {(r["log"], r["front"]) for r in results["odometry"]}]
+                    if (f != "falko" or _falko(log, args.peers).is_file())
+                    and (log, f) not in {(r["log"], r["front"]) for r in results["odometry"]}]
         with multiprocessing.Pool(args.workers) as pool:
             for row in pool.imap_unordered(_feature_odometry, odo_jobs):
                 results["odometry"].append(row)
