@@ -56,9 +56,16 @@ def plot_map(result, scans, path, *, title: str = "", max_points: int = 200_000)
         cloud = cloud[:: int(np.ceil(len(cloud) / max_points))]
 
     est = result.poses
-    # Frame the trajectories (odometry included) and what was seen, not the odd far return.
-    paths = np.concatenate((est[:, :2], result.odometry[:, :2].reshape(-1, 2)))
-    lo, hi = paths.min(axis=0) - 1.0, paths.max(axis=0) + 1.0
+    ref = None
+    if result.reference is not None:
+        # The reference laid onto the estimate, so that the two can be compared by eye.
+        ref = apply_transform(align(result.reference, est), result.reference)
+    # Frame the trajectories (odometry and reference included) and what was seen, not the
+    # odd far return; the margin grows with the map, so that no line runs along the frame.
+    paths = np.concatenate([est[:, :2], result.odometry[:, :2].reshape(-1, 2)]
+                           + ([] if ref is None else [ref[:, :2]]))
+    margin = max(1.0, 0.02 * float(np.max(np.ptp(paths, axis=0))))
+    lo, hi = paths.min(axis=0) - margin, paths.max(axis=0) + margin
     if len(cloud):
         lo = np.minimum(lo, np.percentile(cloud, 0.5, axis=0) - 1.0)
         hi = np.maximum(hi, np.percentile(cloud, 99.5, axis=0) + 1.0)
@@ -79,9 +86,7 @@ def plot_map(result, scans, path, *, title: str = "", max_points: int = 200_000)
         ax.plot(result.odometry[:, 0], result.odometry[:, 1], color=_ODO, lw=0.8, ls="--",
                 zorder=2)
         handles.append(Line2D([], [], color=_ODO, lw=1.0, ls="--", label="odometry alone"))
-    if result.reference is not None:
-        # The reference laid onto the estimate, so that the two can be compared by eye.
-        ref = apply_transform(align(result.reference, est), result.reference)
+    if ref is not None:
         ax.plot(ref[:, 0], ref[:, 1], color=_REF, lw=1.0, zorder=3)
         handles.append(Line2D([], [], color=_REF, lw=1.2, label="reference (aligned)"))
     ax.plot(est[:, 0], est[:, 1], color=_EST, lw=1.0, zorder=4)
