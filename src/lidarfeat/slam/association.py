@@ -74,7 +74,9 @@ class AssociationConfig:
         compatibility. With the Cauchy kernel and joint compatibility, 3
         instead of 2 took Intel's mean ATE over seeds 1-3 from 1.20 to
         0.93 m and its false associations from 3.0 to 2.4 %, and ACES from
-        1.33 to 2.64 m and CSAIL from 5.54 to 7.49 m (docs/slam.md, tuning log).
+        1.33 to 2.64 m and CSAIL from 5.54 to 7.49 m (docs/slam.md, tuning
+        log, step 11; the runs move by as much with far smaller changes,
+        step 12).
     relocalise : bool, default True
         Try a constellation match when the alignment fails (step 2).
     relocalise_min_pairs : int, default 4

@@ -87,7 +87,7 @@ class SlamConfig:
         (with joint compatibility) Cauchy took ACES from 6.3 to 1.3 m and
         CSAIL from 10.6 to 5.5 m mean ATE, below odometry alone on every
         seed, and the simulated office's pose NEES from 8.0 to 2.5; Intel
-        went from 0.55 to 1.20 m (docs/slam.md, tuning log).
+        went from 0.55 to 1.20 m (docs/slam.md, tuning log, steps 7 and 9).
     robust_k : float, default 2.5
         Its threshold in standard deviations.
     isotropic_sigma : float or None, default None
