@@ -33,9 +33,9 @@ ROBUST = ("huber", "cauchy", "none")
 #: The first pose is where the reference (or the origin) says; it only fixes the gauge.
 PRIOR_SIGMAS = np.array([1e-3, 1e-3, 1e-4])
 #: Sigma (metres) of the loose prior that holds each landmark where it was first placed.
-#: A robust kernel that redescends (Cauchy) all but removes observations that are far
-#: off, and a landmark seen only in those would leave the linear system singular; this
-#: weighs about 1e-5 of one observation, too little to move a landmark that is seen.
+#: Under the Cauchy kernel, which all but removes observations that are far off, iSAM2
+#: found the infinite-corridor run (odometry seed 1) indeterminate without it; 10 m keeps
+#: that run solvable, 1000 m does not (docs/slam.md, tuning log, step 12).
 LANDMARK_PRIOR_SIGMA = 10.0
 
 
