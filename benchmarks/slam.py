@@ -216,27 +216,30 @@ LIMITS = """## Known limits
   more than the tuning steps do. A loose prior of 10 m on each landmark
   (about 1e-5 of one observation's weight; tuning log, step 12) took
   Intel's mean ATE over seeds 1-3 from 0.93 m (0.88 / 0.17 / 1.74) to
-  2.11 m (0.87 / 2.11 / 3.36); differences between front-ends or settings
-  smaller than the spread over seeds say little.
-- Intel: false associations 2.5 %, but 44 % of the landmarks are
+  2.11 m (0.87 / 2.11 / 3.36); the detector's own changes since (corners
+  kept on their surface, tie-breaks independent of the scan's direction:
+  a few features per hundred scans, moved by millimetres) took it to
+  0.82 m (1.70 / 0.22 / 0.54). Differences between front-ends or
+  settings smaller than the spread over seeds say little.
+- Intel: false associations 2.2 %, but 32 % of the landmarks are
   duplicates of another (a place mapped again after a loop that was not
-  closed), the mean ATE (2.11 m) is above 1 m, the same features with one
-  isotropic covariance do better on every seed (0.55 / 1.12 / 1.88 m), and
-  FALKO's keypoints do better on seed 2 (0.87 m): through this back-end
-  the detector's covariances show no gain on Intel. On ACES and CSAIL
-  seed 1 its covariances do better than the isotropic one (1.80 against
-  2.07 m, 5.27 against 6.24 m).
+  closed). With these features the detector's covariances do better than
+  one isotropic covariance on every seed (1.70 / 0.22 / 0.54 against
+  1.86 / 3.20 / 1.47 m) and than FALKO's keypoints (6.25 / 0.87 / 3.77
+  m); with the features of the run before, the isotropic covariance did
+  better on every seed, so that ordering is not settled. On ACES and
+  CSAIL seed 1 the isotropic covariance does better (1.81 against 2.65 m)
+  or worse (7.18 against 2.80 m).
 - Every shared log with reference poses ends below odometry alone on every
-  seed, but the outdoor Freiburg campus (94 m against 218 m) and the MIT
-  infinite corridor (105 m against 143 m) are far from usable maps: 5 %
-  false associations, and few keyframes closing a loop (39 of 1814 and 51
-  of 1941).
-- CSAIL keeps 7 % false associations, and seed 3 ends at 12.5 m.
+  seed, but the outdoor Freiburg campus (100 m against 218 m) and the MIT
+  infinite corridor (115 m against 143 m) are far from usable maps: 5-6 %
+  false associations, and few keyframes closing a loop.
+- CSAIL keeps 11 % false associations, and seed 3 ends at 13.8 m.
 - Pose NEES in the simulated park is below 1.5 (the covariances are
   conservative there: the detector's trunk covariances are, and the 3 cm
   floor adds to them). In the simulated office the mean NEES is 2.37
   (1.66 / 0.91 / 4.53), but seed 3's map lies 10-20 cm off sideways (its
-  landmark RMSE 12.7 cm against 3.4 and 2.4 cm), within the landmarks'
+  landmark RMSE 12.7 cm against 3.4 and 2.4 cm, 6.2 cm on average), within the landmarks'
   own sigmas across the corridor (7-13 cm, looked at with the settings of
   tuning step 7): drift the corridor's corners do not observe well
   enough, not a wrong association.
