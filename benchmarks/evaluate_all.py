@@ -7,7 +7,9 @@ reckoning, and the share of the tree detector's trunks each detector finds),
 adds the FALKO / FLIRT keypoints of ``../shared/peers`` as external
 detections where they exist, scores every built-in detector against the
 exact truth of the simulated demo world, and writes the tables, a few small
-figures and one JSON file per log.
+figures and one JSON file per log. The revisit section (``benchmarks/revisit.py``)
+is kept as it was, and the frontier section is redrawn by
+``benchmarks/frontier.py`` from the last revisit run's JSON, if there is one.
 
 Usage::
 
@@ -256,12 +258,15 @@ def write_report(out: Path, results: dict, truth: dict, args, seconds: float) ->
                          f"{s['time_per_scan_us']:.0f} |")
         lines.append("")
     lines += ros_stability.section(Path(args.data))
-    # The revisit section has its own script (benchmarks/revisit.py): kept as it was.
+    # The revisit and frontier sections have their own scripts
+    # (benchmarks/revisit.py, benchmarks/frontier.py): kept as they were.
+    import frontier  # noqa: E402  (beside this script)
     import revisit  # noqa: E402  (beside this script; it imports this one)
 
-    kept = ros_stability.section_in(out.read_text(), revisit.BEGIN, revisit.END) \
-        if out.is_file() else None
-    lines += ["", kept] if kept else []
+    page = out.read_text() if out.is_file() else ""
+    for begin, end in ((revisit.BEGIN, revisit.END), (frontier.BEGIN, frontier.END)):
+        kept = ros_stability.section_in(page, begin, end)
+        lines += ["", kept] if kept else []
     report.write_text(out, "\n".join(lines))
 
 
@@ -307,6 +312,16 @@ def main(argv=None) -> int:
     results = {n: results[n] for n in order}
     write_report(Path(args.out), results, truth, args, time.perf_counter() - start)
     print(f"wrote {args.out} in {(time.perf_counter() - start) / 60:.1f} min", file=sys.stderr)
+    # The frontier's curves follow the detector; its points are those of the
+    # last revisit run (benchmarks/revisit.py writes their JSON).
+    import frontier  # noqa: E402  (beside this script)
+
+    revisits = REPO / "out" / "revisit"
+    if any(revisits.glob("*.json")):
+        return frontier.main(["--data", args.data, "--json-dir", str(revisits),
+                              "--figures", args.figures, "--update", args.out])
+    print("no revisit run in out/revisit: the frontier section is left as it was (run "
+          "benchmarks/revisit.py, then benchmarks/frontier.py)", file=sys.stderr)
     return 0
 
 
