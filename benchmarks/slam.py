@@ -50,10 +50,13 @@ KEYPOINT_SIGMA = 0.05
 
 
 #: The shared logs with reference poses, by name; the first three also run the other
-#: front-ends (isotropic covariance, FALKO, the point factor on Intel).
+#: front-ends (isotropic covariance, FALKO, the line-corner and tree baselines, the
+#: point factor on Intel).
 LOGS = ("intel", "aces", "csail", "freiburg-079", "freiburg-campus", "infinite-corridor",
         "intel-lab-flirt", "seattle")
 COMPARED = ("intel", "aces", "csail")
+#: Built-in baselines run as front-ends on the compared logs.
+BASELINES = ("line-corner", "tree")
 
 
 def _log_file(log, data):
@@ -89,6 +92,11 @@ def _one(job):
         config = slam.SlamConfig(factor="point")
     elif front == "falko":
         detector = ExternalDetections(_falko(log, peers))
+        config = slam.SlamConfig(default_sigma=KEYPOINT_SIGMA)
+    elif front in BASELINES:
+        # The line-corner baseline has covariances of its own; the tree
+        # detector's trunks have none and take the keypoints' sigma.
+        detector = make_detector(front)
         config = slam.SlamConfig(default_sigma=KEYPOINT_SIGMA)
     start = time.perf_counter()
     r = slam.run(scans, odometry=f"noisy-reference:{seed}", detector=detector, config=config)
@@ -177,7 +185,9 @@ def _fmt(v, f=".2f"):
 FRONTS = {"structure-tensor": "this detector, its covariances",
           "isotropic": "this detector, isotropic (mean sigma)",
           "point": "this detector, point factor (CustomFactor)",
-          "falko": "FALKO tuned (isotropic 5 cm)"}
+          "falko": "FALKO tuned (isotropic 5 cm)",
+          "line-corner": "line-corner baseline, its covariances",
+          "tree": "tree baseline (isotropic 5 cm)"}
 
 
 METHOD = """## How the back-end works
@@ -243,10 +253,14 @@ LIMITS = """## Known limits
   own sigmas across the corridor (7-13 cm, looked at with the settings of
   tuning step 7): drift the corridor's corners do not observe well
   enough, not a wrong association.
-- Not run here: Victoria Park with its dead reckoning (and GPS), the
-  tree, line-corner and FLIRT front-ends; `features` odometry is
-  measured as registration of consecutive keyframes, not as a whole SLAM
-  run.
+- The tree and line-corner baselines give 1-2 features per scan indoors:
+  through the same back-end Intel ends at 3.92 m (tree) and 8.79 m
+  (line-corner) over seeds 1-3, with 14-20 % false associations, and on
+  ACES seed 1 the line-corner run (10 landmarks) ends worse than odometry
+  alone (20.3 against 7.1 m).
+- Not run here: Victoria Park with its dead reckoning (and GPS), and the
+  FLIRT front-ends; `features` odometry is measured as registration of
+  consecutive keyframes, not as a whole SLAM run.
 """
 
 
@@ -357,6 +371,8 @@ def main(argv=None):
                 fronts.append("falko")
             if log == "intel":
                 fronts.append("point")
+            if log in COMPARED:
+                fronts += BASELINES
             for seed in seeds:
                 for front in fronts:
                     if log != "intel" and front != "structure-tensor" and seed != 1:
