@@ -50,8 +50,8 @@ KEYPOINT_SIGMA = 0.05
 
 
 #: The shared logs with reference poses, by name; the first three also run the other
-#: front-ends (isotropic covariance, FALKO, the line-corner and tree baselines, the
-#: point factor on Intel).
+#: front-ends (isotropic covariance, FALKO and FLIRT keypoints, the line-corner and tree
+#: baselines, the point factor on Intel).
 LOGS = ("intel", "aces", "csail", "freiburg-079", "freiburg-campus", "infinite-corridor",
         "intel-lab-flirt", "seattle")
 COMPARED = ("intel", "aces", "csail")
@@ -64,8 +64,12 @@ def _log_file(log, data):
     return Path(data) / name
 
 
-def _falko(log, peers):
-    return Path(peers) / f"{log}_falko_a0.3_br4.txt.gz"
+#: Keypoints of ../shared/peers run as front-ends: front-end name -> detector in the file name.
+PEERS = {"falko": "falko_a0.3_br4", "flirt": "flirt_edge"}
+
+
+def _peer(log, peers, front="falko"):
+    return Path(peers) / f"{log}_{PEERS[front]}.txt.gz"
 
 
 def _scans(log, data):
@@ -90,8 +94,8 @@ def _one(job):
         config = slam.SlamConfig(isotropic_sigma=_mean_sigma(scans))
     elif front == "point":
         config = slam.SlamConfig(factor="point")
-    elif front == "falko":
-        detector = ExternalDetections(_falko(log, peers))
+    elif front in PEERS:
+        detector = ExternalDetections(_peer(log, peers, front))
         config = slam.SlamConfig(default_sigma=KEYPOINT_SIGMA)
     elif front in BASELINES:
         # The line-corner baseline has covariances of its own; the tree
@@ -138,7 +142,7 @@ def _feature_odometry(job):
     scans = _scans(log, data)
     poses = np.array([s.pose for s in scans])
     if front == "falko":
-        ext = ExternalDetections(_falko(log, peers))
+        ext = ExternalDetections(_peer(log, peers))
         feats = [ext.scans[i] for i in range(len(scans))]
     else:
         det = make_detector("structure-tensor")
@@ -186,6 +190,7 @@ FRONTS = {"structure-tensor": "this detector, its covariances",
           "isotropic": "this detector, isotropic (mean sigma)",
           "point": "this detector, point factor (CustomFactor)",
           "falko": "FALKO tuned (isotropic 5 cm)",
+          "flirt": "FLIRT edge (isotropic 5 cm)",
           "line-corner": "line-corner baseline, its covariances",
           "tree": "tree baseline (isotropic 5 cm)"}
 
@@ -237,7 +242,10 @@ LIMITS = """## Known limits
   one isotropic covariance on every seed (1.70 / 0.22 / 0.54 against
   1.86 / 3.20 / 1.47 m) and than FALKO's keypoints (6.25 / 0.87 / 3.77
   m); with the features of the run before, the isotropic covariance did
-  better on every seed, so that ordering is not settled. On ACES and
+  better on every seed, so that ordering is not settled. FLIRT's edge
+  keypoints (13 per scan, isotropic 5 cm) end at 0.29 / 1.36 / 2.40 m
+  (mean 1.35), better than this detector on seed 1, and on ACES and CSAIL
+  seed 1 (2.06 against 2.65 m, 1.98 against 2.80 m). On ACES and
   CSAIL seed 1 the isotropic covariance does better (1.81 against 2.65 m)
   or worse (7.18 against 2.80 m).
 - Every shared log with reference poses ends below odometry alone on every
@@ -258,9 +266,9 @@ LIMITS = """## Known limits
   (line-corner) over seeds 1-3, with 14-20 % false associations, and on
   ACES seed 1 the line-corner run (10 landmarks) ends worse than odometry
   alone (20.3 against 7.1 m).
-- Not run here: Victoria Park with its dead reckoning (and GPS), and the
-  FLIRT front-ends; `features` odometry is measured as registration of
-  consecutive keyframes, not as a whole SLAM run.
+- Not run here: Victoria Park with its dead reckoning (and GPS);
+  `features` odometry is measured as registration of consecutive
+  keyframes, not as a whole SLAM run.
 """
 
 
@@ -367,8 +375,7 @@ def main(argv=None):
             fronts = ["structure-tensor"]
             if log in ("office", "park") + COMPARED:
                 fronts.append("isotropic")
-            if log in COMPARED and _falko(log, args.peers).is_file():
-                fronts.append("falko")
+            fronts += [f for f in PEERS if log in COMPARED and _peer(log, args.peers, f).is_file()]
             if log == "intel":
                 fronts.append("point")
             if log in COMPARED:
@@ -384,7 +391,7 @@ def main(argv=None):
             "office", "park") else -_log_file(j[0], args.data).stat().st_size)
         odo_jobs = [(log, f, args.data, args.peers) for log in logs
                     for f in ("structure-tensor", "falko")
-                    if (f != "falko" or _falko(log, args.peers).is_file())
+                    if (f != "falko" or _peer(log, args.peers).is_file())
                     and (log, f) not in {(r["log"], r["front"]) for r in results["odometry"]}]
         with multiprocessing.Pool(args.workers) as pool:
             for row in pool.imap_unordered(_feature_odometry, odo_jobs):
