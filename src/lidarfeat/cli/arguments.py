@@ -1,4 +1,5 @@
-"""Argument types shared by the sub-commands (clear errors for bad numbers), and config files."""
+"""Argument types shared by the sub-commands (clear errors for bad numbers), the options of a
+ROS bag input, and config files."""
 
 from __future__ import annotations
 
@@ -7,7 +8,10 @@ import math
 import sys
 
 __all__ = ["positive_int", "finite_float", "positive_float", "non_negative_float",
-           "positive_floats", "read_toml"]
+           "positive_floats", "add_bag_options", "bag_options", "read_toml"]
+
+#: The options of a ROS bag input, as their argparse destinations.
+BAG_OPTIONS = ("topic", "ros_distro", "merge_fragments")
 
 
 def positive_int(text: str) -> int:
@@ -101,6 +105,23 @@ def positive_floats(text: str) -> tuple:
     if not values or any(not (v > 0 and math.isfinite(v)) for v in values):
         raise argparse.ArgumentTypeError(f"need positive numbers, got {text!r}")
     return values
+
+
+def add_bag_options(p: argparse.ArgumentParser) -> None:
+    """Add ``--topic``, ``--merge-fragments`` and ``--ros-distro`` (ROS bag inputs) to `p`."""
+    p.add_argument("--topic", help="LaserScan topic of a ROS bag (default: the only one)")
+    p.add_argument("--merge-fragments", choices=("auto", "off"),
+                   help="ROS bags: merge messages that split one sweep into one scan "
+                   "(default auto) or keep every message a scan (off)")
+    p.add_argument("--ros-distro", metavar="NAME",
+                   help="message definitions for a bag that stores none (default: humble "
+                   "for ROS 2, noetic for ROS 1)")
+
+
+def bag_options(args: argparse.Namespace) -> dict:
+    """The ROS bag options given on the command line, as keywords of
+    :func:`lidarfeat.datasets.open`."""
+    return {k: getattr(args, k) for k in BAG_OPTIONS if getattr(args, k) is not None}
 
 
 def read_toml(path) -> dict:

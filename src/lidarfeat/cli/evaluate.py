@@ -15,7 +15,7 @@ from ..evaluate.revisit import MIN_GAP, REVISIT_RADII
 from ..evaluate.run import EPSILONS, GAPS, POSE_SOURCES, evaluate_log, reference_poses
 from ..evaluate.stability import stability
 from . import fleet
-from .arguments import positive_floats, positive_int
+from .arguments import add_bag_options, bag_options, positive_floats, positive_int
 from .extract import add_config_options, check_not_input, config_from, progress_bar
 
 __all__ = ["add_parser", "run"]
@@ -70,13 +70,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
                    "/odom and /tf), (auto) the poses where every scan has one, else "
                    "odometry; static: a sensor that stands still (also reports how often "
                    "each feature recurs)")
-    p.add_argument("--topic", help="LaserScan topic of a ROS bag (default: the only one)")
-    p.add_argument("--merge-fragments", choices=("auto", "off"),
-                   help="ROS bags: merge messages that split one sweep into one scan "
-                   "(default auto) or keep every message a scan (off)")
-    p.add_argument("--ros-distro", metavar="NAME",
-                   help="message definitions for a bag that stores none (default: humble "
-                   "for ROS 2, noetic for ROS 1)")
+    add_bag_options(p)
     p.add_argument("--max-scans", type=positive_int, metavar="N",
                    help="use only the first N scans")
     p.add_argument("--gaps", type=_int_list, default=GAPS, metavar="K,K",
@@ -209,8 +203,7 @@ def _jobs(args, names) -> list:
 
 def _open(args, path):
     """The log's format and the log, with the ROS bag options given."""
-    options = {k: getattr(args, k) for k in ("topic", "ros_distro", "merge_fragments")
-               if getattr(args, k) is not None}
+    options = bag_options(args)
     fmt = args.format or datasets.guess_format(path)
     if options and fmt != "rosbag":
         raise ValueError("--topic, --ros-distro and --merge-fragments apply to ROS bags only")

@@ -19,8 +19,8 @@ from .. import datasets, writers
 from ..config import Config
 from ..ros import BAG_FORMATS, FeatureBagWriter
 from . import fleet
-from .arguments import (non_negative_float, positive_float, positive_floats, positive_int,
-                        read_toml)
+from .arguments import (add_bag_options, bag_options, non_negative_float, positive_float,
+                        positive_floats, positive_int, read_toml)
 
 __all__ = ["add_parser", "add_config_options", "config_from", "load_config", "progress_bar",
            "check_not_input", "run"]
@@ -125,15 +125,9 @@ def add_parser(sub) -> argparse.ArgumentParser:
                    help="run the logs as tasks on a Dask cluster: the address of a running "
                    "scheduler (tcp://host:8786), or local[:N] for N worker processes here "
                    "(needs lidarfeat[dask])")
-    p.add_argument("--merge-fragments", choices=("auto", "off"),
-                   help="ROS bags: merge messages that split one sweep into one scan "
-                   "(default auto) or keep every message a scan (off)")
-    p.add_argument("--ros-distro", metavar="NAME",
-                   help="message definitions for a bag that stores none (default: humble "
-                   "for ROS 2, noetic for ROS 1)")
     p.add_argument("--format", choices=sorted(datasets.FORMATS),
                    help="input format, if guessing from the file is wrong")
-    p.add_argument("--topic", help="LaserScan topic of a ROS bag (default: the only one)")
+    add_bag_options(p)
     p.add_argument("--frame", choices=("sensor", "world"), default="sensor",
                    help="sensor: positions in each scan's frame (default); world: also "
                    "x_world, y_world and the pose of each scan (the log must have poses)")
@@ -347,10 +341,7 @@ def _extract_log(args, config, path, output, *, workers: int, quiet: bool):
     the detector fails on without ``--skip-bad``.
     """
     bag_format = _bag_format(args, output)
-    options = {"skip_bad": args.skip_bad}
-    for name in ("topic", "ros_distro", "merge_fragments"):
-        if getattr(args, name) is not None:
-            options[name] = getattr(args, name)
+    options = {"skip_bad": args.skip_bad, **bag_options(args)}
     fmt = args.format or datasets.guess_format(path)
     if fmt != "rosbag" and (len(options) > 1 or bag_format):
         raise ValueError("--topic, --ros-distro, --merge-fragments and ROS bag output apply to "
