@@ -40,7 +40,7 @@ import lidarfeat.datasets  # noqa: E402
 from lidarfeat.evaluate.repeatability import repeatability  # noqa: E402
 from lidarfeat.evaluate.revisit import revisit  # noqa: E402
 from lidarfeat.evaluate.run import reference_poses  # noqa: E402
-from ros_stability import update_section  # noqa: E402  (beside this script)
+from ros_stability import publish  # noqa: E402  (beside this script)
 
 #: The values of ``Config.min_isotropy`` swept (the default is 0.05).
 ISOTROPY = (0.005, 0.01, 0.02, 0.03, 0.05, 0.08, 0.12, 0.2, 0.3, 0.45)
@@ -170,11 +170,7 @@ def main(argv=None) -> int:
     lines += [f"![frontier {r.name.split('.')[0]}](figures/frontier_{r.name.split('.')[0]}.png)"
               for r in runs]
     lines += ["", END]
-    text = "\n".join(lines)
-    print(text)
-    if args.update:
-        update_section(args.update, BEGIN, END, text)
-        print(f"updated {args.update}", file=sys.stderr)
+    publish("\n".join(lines), args.update, BEGIN, END)
     return 0
 
 

@@ -285,11 +285,8 @@ def main(argv=None) -> int:
             print(f"{name}: {result['scans']} scans in {secs:.0f} s", file=sys.stderr)
             print(report.format_revisit_table(result, gap=COMPARE_GAP), file=sys.stderr)
     results = {n: results[n] for n, _ in logs}
-    text = "\n".join(section(results, args, time.perf_counter() - start))
-    print(text)
-    if args.update:
-        ros_stability.update_section(args.update, BEGIN, END, text)
-        print(f"updated {args.update}", file=sys.stderr)
+    ros_stability.publish("\n".join(section(results, args, time.perf_counter() - start)),
+                          args.update, BEGIN, END)
     return 0
 
 

@@ -82,12 +82,16 @@ def main(argv=None) -> int:
     if not lines:
         print(f"ros_stability: no bags in {args.data}/ros", file=sys.stderr)
         return 2
-    text = "\n".join(lines)
-    print(text)
-    if args.update:
-        update_section(args.update, BEGIN, END, text)
-        print(f"updated {args.update}", file=sys.stderr)
+    publish("\n".join(lines), args.update, BEGIN, END)
     return 0
+
+
+def publish(text: str, path, begin: str, end: str) -> None:
+    """Print a section of the results page and, if `path` is given, replace it there."""
+    print(text)
+    if path:
+        update_section(path, begin, end, text)
+        print(f"updated {path}", file=sys.stderr)
 
 
 def update_section(path, begin: str, end: str, text: str) -> None:
