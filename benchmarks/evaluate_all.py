@@ -44,6 +44,7 @@ from lidarfeat.baselines import BUILT_IN, ExternalDetections, make_detector  # n
 from lidarfeat.evaluate import report  # noqa: E402
 from lidarfeat.evaluate.run import evaluate_log  # noqa: E402
 from lidarfeat.evaluate.truth import demo_scenes, evaluate_truth  # noqa: E402
+import frontier  # noqa: E402  (beside this script)
 import ros_stability  # noqa: E402  (beside this script)
 
 #: Victoria Park: the slice in the shared data, or the full laser file if present.
@@ -260,7 +261,6 @@ def write_report(out: Path, results: dict, truth: dict, args, seconds: float) ->
     lines += ros_stability.section(Path(args.data))
     # The revisit and frontier sections have their own scripts
     # (benchmarks/revisit.py, benchmarks/frontier.py): kept as they were.
-    import frontier  # noqa: E402  (beside this script)
     import revisit  # noqa: E402  (beside this script; it imports this one)
 
     page = out.read_text() if out.is_file() else ""
@@ -314,8 +314,6 @@ def main(argv=None) -> int:
     print(f"wrote {args.out} in {(time.perf_counter() - start) / 60:.1f} min", file=sys.stderr)
     # The frontier's curves follow the detector; its points are those of the
     # last revisit run (benchmarks/revisit.py writes their JSON).
-    import frontier  # noqa: E402  (beside this script)
-
     revisits = REPO / "out" / "revisit"
     if any(revisits.glob("*.json")):
         return frontier.main(["--data", args.data, "--json-dir", str(revisits),
