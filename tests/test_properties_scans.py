@@ -128,7 +128,7 @@ def check_rotation(raw, turn, skip=assume):
 @settings(SETTINGS, max_examples=150)
 @given(raw_scans(noisy=True), st.floats(-np.pi, np.pi))
 def test_rotating_a_scan_rotates_its_features(raw, turn):
-    # Noise-free shapes symmetric about the sensor fail: see the next test.
+    # Noise-free shapes symmetric about the sensor, whose windows tie, are the next test's.
     check_rotation(raw, turn)
 
 
