@@ -27,7 +27,7 @@ from .scan import MAX_RANGE, Scan
 from .smoothing import smooth_scan
 from .spacing import merge_kernel
 from .sparse import sparse_kernel
-from .suppression import suppress_kernel
+from .suppression import rank_kernel, suppress_kernel
 from .tensor import window_kernel
 
 __all__ = ["extract", "extract_many", "Batch", "StructureTensorDetector"]
@@ -132,7 +132,7 @@ def _detect(ranges, angles, beam, n_beams, fields):
                     ranges, angles, sigma, MAX_OFFSET, count, p.min_window_points)
     surface_kernel(xy, corner, valid, span, ranges, ux, uy, sigma)
     # Most isotropic first; suppression keeps a candidate when no better one is near.
-    order = _ranked(score, scale, centre_xy)
+    order = rank_kernel(score, scale, centre_xy)
     order = order[valid[order]]
     order = order[suppress_kernel(centre_xy[order], xy[order], scale[order])]
     cov = covariance_kernel(centre_xy[order], sums[order], span[order], contour[order],
@@ -146,16 +146,6 @@ def _detect(ranges, angles, beam, n_beams, fields):
         cov = np.concatenate((cov, s_cov))
         corner = np.concatenate((corner, np.zeros(s_scale.shape[0], dtype=np.bool_)))
     return _precise(xy, scale, strength, cov, corner, p.max_position_std)
-
-
-@numba.njit(cache=True)
-def _ranked(score, scale, centre):
-    """Candidates by decreasing score; equal scores (windows that hold the same
-    segments) by increasing scale, then by increasing range of the centre: an order
-    that does not depend on which way the scan turns."""
-    near = np.argsort(centre[:, 0] ** 2 + centre[:, 1] ** 2, kind="mergesort")
-    small = near[np.argsort(scale[near], kind="mergesort")]
-    return small[np.argsort(-score[small], kind="mergesort")]
 
 
 @numba.njit(cache=True)

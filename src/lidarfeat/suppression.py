@@ -1,6 +1,9 @@
 """Suppression: scale-space non-maximum suppression of feature candidates.
 
-Candidates are visited best first. One survives when no better candidate
+Candidates are visited best first (:func:`rank_kernel`: by score; equal
+scores, windows that hold the same segments, by scale and then by the range
+of the window centre, an order that does not depend on which way the scan
+turns). One survives when no better candidate
 that survived, at any scale, has its window centre within ``CENTRE_RADIUS``
 of the candidate's own radius rho, or its feature point within
 ``POINT_RADIUS`` of it. Two windows that found the same trunk or corner from
@@ -21,7 +24,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = ["suppress", "CENTRE_RADIUS", "POINT_RADIUS"]
+__all__ = ["suppress", "rank_kernel", "CENTRE_RADIUS", "POINT_RADIUS"]
 
 #: A better survivor suppresses a candidate whose window centre lies within this
 #: many of the candidate's radii. The paper's rule is 1: then a strong
@@ -40,7 +43,7 @@ POINT_RADIUS = 0.75
 
 def suppress(centre: np.ndarray, position: np.ndarray, scale: np.ndarray,
              score: np.ndarray) -> np.ndarray:
-    """Indices of the candidates that survive, best score first.
+    """Indices of the candidates that survive, best first (see :func:`rank_kernel`).
 
     Parameters
     ----------
@@ -65,10 +68,20 @@ def suppress(centre: np.ndarray, position: np.ndarray, scale: np.ndarray,
     >>> suppress(c, c, np.array([0.2, 0.2, 0.2]), np.array([0.3, 0.5, 0.4])).tolist()
     [1, 2]
     """
-    order = np.argsort(-np.asarray(score, dtype=np.float64), kind="stable")
-    return order[suppress_kernel(np.asarray(centre, dtype=np.float64)[order],
-                                 np.asarray(position, dtype=np.float64)[order],
-                                 np.asarray(scale, dtype=np.float64)[order])]
+    centre = np.asarray(centre, dtype=np.float64)
+    scale = np.asarray(scale, dtype=np.float64)
+    order = rank_kernel(np.asarray(score, dtype=np.float64), scale, centre)
+    return order[suppress_kernel(centre[order], np.asarray(position, dtype=np.float64)[order],
+                                 scale[order])]
+
+
+@numba.njit(cache=True)
+def rank_kernel(score, scale, centre):
+    """Candidates by decreasing score; equal scores by increasing scale, then by increasing
+    range of the window centre."""
+    near = np.argsort(centre[:, 0] ** 2 + centre[:, 1] ** 2, kind="mergesort")
+    small = near[np.argsort(scale[near], kind="mergesort")]
+    return small[np.argsort(-score[small], kind="mergesort")]
 
 
 @numba.njit(cache=True)
