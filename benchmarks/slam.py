@@ -39,6 +39,7 @@ from lidarfeat.baselines import ExternalDetections, make_detector  # noqa: E402
 from lidarfeat.evaluate.trajectory import ate, rpe  # noqa: E402
 from lidarfeat.registration import register  # noqa: E402
 from lidarfeat.evaluate.repeatability import relative_pose  # noqa: E402
+from lidarfeat.slam.figure import plot_map  # noqa: E402
 from lidarfeat.slam.quality import association_quality  # noqa: E402
 
 OUT = REPO / "docs" / "slam.json"
@@ -85,12 +86,23 @@ def _mean_sigma(scans):
     return float(np.mean(np.sqrt((covs[:, 0, 0] + covs[:, 1, 1]) / 2)))
 
 
+#: Front-ends run with ``features`` odometry (no seed: the run is deterministic), each
+#: named after the front-end whose features it registers.
+FEATURES_ODOMETRY = {"features": "structure-tensor", "falko-features": "falko"}
+
+
 def _one(job):
     log, front, seed, data, peers = job
     scans = _scans(log, data)
     config = slam.SlamConfig()
     detector = make_detector("structure-tensor")
-    if front == "isotropic":
+    odometry = f"noisy-reference:{seed}"
+    if front in FEATURES_ODOMETRY:
+        odometry = "features"
+        if FEATURES_ODOMETRY[front] in PEERS:
+            detector = ExternalDetections(_peer(log, peers, FEATURES_ODOMETRY[front]))
+            config = slam.SlamConfig(default_sigma=KEYPOINT_SIGMA)
+    elif front == "isotropic":
         config = slam.SlamConfig(isotropic_sigma=_mean_sigma(scans))
     elif front == "point":
         config = slam.SlamConfig(factor="point")
@@ -103,7 +115,7 @@ def _one(job):
         detector = make_detector(front)
         config = slam.SlamConfig(default_sigma=KEYPOINT_SIGMA)
     start = time.perf_counter()
-    r = slam.run(scans, odometry=f"noisy-reference:{seed}", detector=detector, config=config)
+    r = slam.run(scans, odometry=odometry, detector=detector, config=config)
     seconds = time.perf_counter() - start
     q = association_quality(r)
     row = {"log": log, "front": front, "seed": seed, "seconds": seconds,
@@ -126,14 +138,18 @@ def _one(job):
         row["nees"] = float(pose_nees(r.poses, r.pose_cov, r.reference).mean())
         row["landmark_rmse"] = float(np.sqrt(np.mean(np.sum(
             (r.landmarks[ia] - truth[ib]) ** 2, axis=1))))
-    if front == "structure-tensor" and seed == 1:
-        from lidarfeat.slam.figure import plot_map
-
+    if (front == "structure-tensor" and seed == 1) or front in FEATURES_ODOMETRY:
         FIGURES.mkdir(parents=True, exist_ok=True)
-        plot_map(r, scans, FIGURES / f"slam_{log}.png",
-                 title=f"{log}: structure-tensor features, noisy-reference:1 odometry, "
+        what = (f"{FEATURES_ODOMETRY[front]} features, features odometry" if seed is None
+                else "structure-tensor features, noisy-reference:1 odometry")
+        plot_map(r, scans, FIGURES / _figure_name(log, front),
+                 title=f"{log}: {what}, "
                  f"ATE {row['ate']:.2f} m (odometry alone {row['odometry_ate']:.2f} m)")
     return row
+
+
+def _figure_name(log, front):
+    return f"slam_{log}.png" if front == "structure-tensor" else f"slam_{log}_{front}.png"
 
 
 def _feature_odometry(job):
@@ -171,8 +187,80 @@ def _feature_odometry(job):
             "wrong_failed": wrong_failed, "median_ms": 1e3 * float(np.median(times))}
 
 
+#: Victoria Park front-ends: name -> (label, detector spec, detector Config or None).
+VP_FRONTS = {"structure-tensor": ("this detector", "structure-tensor", None),
+             "sparse": ("this detector, sparse objects (trunks)", "structure-tensor",
+                        {"sparse_objects": True}),
+             "tree": ("tree baseline (isotropic 5 cm)", "tree", None)}
+
+
+def victoria_park(laser, gps, front="sparse", figure=None):
+    """SLAM on Victoria Park with its dead reckoning (``log`` odometry), scored against GPS.
+
+    `laser` is the CSV slice or ``aa3_lsr2.mat`` (with ``aa3_dr.mat`` beside
+    it), `gps` is ``aa3_gpsx.mat``. GPS gives positions only, in a frame of
+    its own: the estimate and the dead reckoning are interpolated at the
+    times of the fixes within the keyframes' span, each laid onto the fixes
+    by its best SE(2) fit of the positions, and scored by the RMS distance.
+    The map figure goes to `figure` with the fixes laid onto the estimate.
+    """
+    import lidarfeat
+    from lidarfeat.datasets.victoria_park import read_gps
+    from lidarfeat.evaluate.trajectory import (align, apply_transform, ate_positions,
+                                               interpolate, path_length)
+
+    label, spec, options = VP_FRONTS[front]
+    scans = list(datasets.open(laser))
+    times, fixes = read_gps(gps)
+    detector = make_detector(spec, None if options is None else lidarfeat.Config(**options))
+    start = time.perf_counter()
+    r = slam.run(scans, odometry="log", detector=detector,
+                 config=slam.SlamConfig(default_sigma=KEYPOINT_SIGMA))
+    seconds = time.perf_counter() - start
+    inside = (times >= r.stamps[0]) & (times <= r.stamps[-1])
+    t, xy = times[inside], fixes[inside]
+    est, dr = interpolate(r.stamps, r.poses, t), interpolate(r.stamps, r.odometry, t)
+    row = {"front": front, "laser": Path(laser).name, "scans": len(scans),
+           "span": [float(r.stamps[0]), float(r.stamps[-1])], "fixes": int(inside.sum()),
+           "fix_span": [float(t[0]), float(t[-1])] if len(t) else None,
+           "keyframes": len(r.poses), "landmarks": len(r.landmarks),
+           "loop_closures": r.loop_closures, "seconds": seconds,
+           "path": float(path_length(r.poses)[-1]),
+           "odometry_path": float(path_length(r.odometry)[-1]),
+           "ate_gps": ate_positions(est, xy), "odometry_ate_gps": ate_positions(dr, xy),
+           "max_from_odometry": float(np.max(np.hypot(*(r.poses[:, :2]
+                                                        - r.odometry[:, :2]).T)))}
+    # The fixes laid onto the dead reckoning: where their residual changes by more than
+    # half a metre from one fix to the next, the GPS jumped (the car cannot).
+    pad = np.zeros((len(xy), 1))
+    residual = apply_transform(align(np.hstack((xy, pad)), np.hstack((dr[:, :2], pad))),
+                               np.hstack((xy, pad)))[:, :2] - dr[:, :2]
+    jump = np.hypot(*np.diff(residual, axis=0).T)
+    row["jumps"] = [[float(t[i + 1]), float(jump[i])] for i in np.flatnonzero(jump > 0.5)]
+    if figure is not None:
+        laid = apply_transform(align(np.hstack((xy, pad)), np.hstack((est[:, :2], pad))),
+                               np.hstack((xy, pad)))[:, :2]
+        plot_map(r, scans, figure, fixes=laid, title=(
+            f"Victoria Park, {len(scans)} scans: {label}, the car's dead reckoning\n"
+            f"ATE against GPS {row['ate_gps']:.2f} m (dead reckoning alone "
+            f"{row['odometry_ate_gps']:.2f} m)"))
+    return row
+
+
+#: The Victoria Park front-end whose map goes into docs/slam.md.
+VP_FIGURE = "sparse"
+
+
+def _victoria_park_job(job):
+    laser, gps, front = job
+    figure = FIGURES / f"slam_victoria-park_{front}.png" if front == VP_FIGURE else None
+    return victoria_park(laser, gps, front, figure)
+
+
 def _load():
-    return json.loads(OUT.read_text()) if OUT.is_file() else {"slam": [], "odometry": []}
+    results = json.loads(OUT.read_text()) if OUT.is_file() else {"slam": [], "odometry": []}
+    results.setdefault("victoria-park", [])
+    return results
 
 
 def _save(results):
@@ -186,13 +274,37 @@ def _fmt(v, f=".2f"):
     return "-" if v is None or (isinstance(v, float) and not np.isfinite(v)) else format(v, f)
 
 
+def _table_row(label, g, sim, odometry=False):
+    """One table row: the mean over the runs `g`, or over their odometry alone."""
+    pre = "odometry_" if odometry else ""
+
+    def m(key, i=None, f=".2f"):
+        return _fmt(float(np.mean([r[key] if i is None else r[key][i] for r in g])), f)
+
+    a = [r[pre + "ate"] for r in g]
+    seeds = ",".join("-" if r["seed"] is None else str(r["seed"]) for r in g)
+    cells = [label, seeds, f"{_fmt(np.mean(a))} ({_fmt(min(a))}-{_fmt(max(a))})",
+             m(pre + "ate_unaligned"), f"{m(pre + 'rpe1', 0, '.3f')} / {m(pre + 'rpe1', 1, '.1f')}",
+             f"{m(pre + 'rpe10', 0)} / {m(pre + 'rpe10', 1, '.1f')}"]
+    if odometry:
+        cells += ["-"] * (8 if sim else 6)
+    else:
+        cells += [m("keyframes", f=".0f"), m("landmarks", f=".0f"), m("loop_closures", f=".0f"),
+                  m("false_rate", f=".3f"), m("duplicate_rate", f=".3f"), m("seconds", f=".1f")]
+        if sim:
+            cells += [m("nees"), m("landmark_rmse", f=".3f")]
+    return "| " + " | ".join(cells) + " |"
+
+
 FRONTS = {"structure-tensor": "this detector, its covariances",
           "isotropic": "this detector, isotropic (mean sigma)",
           "point": "this detector, point factor (CustomFactor)",
           "falko": "FALKO tuned (isotropic 5 cm)",
           "flirt": "FLIRT edge (isotropic 5 cm)",
           "line-corner": "line-corner baseline, its covariances",
-          "tree": "tree baseline (isotropic 5 cm)"}
+          "tree": "tree baseline (isotropic 5 cm)",
+          "features": "this detector, features odometry",
+          "falko-features": "FALKO tuned, features odometry"}
 
 
 METHOD = """## How the back-end works
@@ -272,6 +384,46 @@ LIMITS = """## Known limits
 """
 
 
+VP_TEXT = """The car's own dead reckoning (`odometry="log"`: the wheel speed and steering
+through the Ackermann model of `lidarfeat.datasets.victoria_park.DeadReckoning`,
+wheelbase 2.83 m, encoder 0.76 m left of the centre line, laser at (L + 0.95,
+0.5) m from the rear axle; the odometry factors' covariance from the default
+`OdometryModel`), default `SlamConfig` (features beyond 20 m are not used).
+GPS (`aa3_gpsx.mat`, read by `lidarfeat.datasets.victoria_park.read_gps`) is
+a position in a frame of its own: the estimate and the dead reckoning are
+interpolated at the times of the fixes within the keyframes' span
+(`lidarfeat.evaluate.trajectory.interpolate`), each laid onto the fixes by its
+best SE(2) fit of the positions, and the ATE is the RMS distance left
+(`ate_positions`). Where the antenna sits on the car is not given: the
+laser's position is scored. The same code runs on the whole `aa3_lsr2.mat`
+(`--victoria-park PATH`, with `aa3_dr.mat` and `aa3_gpsx.mat` beside it)."""
+
+
+def _victoria_park_section(rows):
+    if not rows:
+        return []
+    lines = ["## victoria-park", "", VP_TEXT, "",
+             "| front-end | scans | keyframes | landmarks | loop closures | GPS fixes (s) | "
+             "ATE against GPS | dead reckoning alone | farthest from dead reckoning | "
+             "path (m) | time (s) |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for front in VP_FRONTS:
+        for r in (r for r in rows if r["front"] == front):
+            lines.append(
+                f"| {VP_FRONTS[front][0]} | {r['scans']} ({r['laser']}) | {r['keyframes']} | "
+                f"{r['landmarks']} | {r['loop_closures']} | {r['fixes']} "
+                f"({r['fix_span'][0]:.1f}-{r['fix_span'][1]:.1f}) | {r['ate_gps']:.2f} | "
+                f"{r['odometry_ate_gps']:.2f} | {r['max_from_odometry']:.2f} | "
+                f"{r['path']:.1f} | {r['seconds']:.1f} |")
+    jumps = rows[0]["jumps"]
+    lines += ["", "GPS jumps (the fixes' residual against the dead reckoning changing by "
+              "more than 0.5 m from one fix to the next): " + (", ".join(
+                  f"{size:.2f} m at {t:.1f} s" for t, size in jumps) or "none") + ".", ""]
+    fig = FIGURES / f"slam_victoria-park_{VP_FIGURE}.png"
+    if fig.is_file():
+        lines += [f"![victoria-park map](figures/{fig.name})", ""]
+    return lines
+
+
 def render(results, out_md):
     rows = results["slam"]
     order = ["office", "park", *LOGS]
@@ -288,54 +440,34 @@ def render(results, out_md):
              "(`lidarfeat.slam.quality`), time of the whole run on one core of a shared "
              "machine. Mean over seeds, spread (min-max) of the aligned ATE in brackets.", ""]
     for log in logs:
-        mine = sorted((r for r in rows if r["log"] == log), key=lambda r: r["seed"])
+        mine = sorted((r for r in rows if r["log"] == log), key=lambda r: r["seed"] or 0)
+        sim = log in ("office", "park")
         lines += [f"## {log}", "",
                   "| front-end | seeds | ATE aligned | ATE unaligned | RPE 1 m | RPE 10 m | "
                   "keyframes | landmarks | loop closures | false assoc. | duplicates | "
-                  "time (s) |" + (" pose NEES | landmark RMSE (m) |" if log in
-                                  ("office", "park") else ""),
-                  "|---|---|---|---|---|---|---|---|---|---|---|---|" +
-                  ("---|---|" if log in ("office", "park") else "")]
-        odo = {r["seed"]: r for r in mine}
-        lines.append("| odometry alone | " + ",".join(map(str, sorted(odo))) + " | " +
-                     f"{_fmt(np.mean([r['odometry_ate'] for r in odo.values()]))} "
-                     f"({_fmt(min(r['odometry_ate'] for r in odo.values()))}-"
-                     f"{_fmt(max(r['odometry_ate'] for r in odo.values()))}) | "
-                     f"{_fmt(np.mean([r['odometry_ate_unaligned'] for r in odo.values()]))} | "
-                     f"{_fmt(np.mean([r['odometry_rpe1'][0] for r in odo.values()]), '.3f')} / "
-                     f"{_fmt(np.mean([r['odometry_rpe1'][1] for r in odo.values()]), '.1f')} | "
-                     f"{_fmt(np.mean([r['odometry_rpe10'][0] for r in odo.values()]))} / "
-                     f"{_fmt(np.mean([r['odometry_rpe10'][1] for r in odo.values()]), '.1f')} |"
-                     " - | - | - | - | - | - |" + (" - | - |" if log in ("office", "park")
-                                                   else ""))
+                  "time (s) |" + (" pose NEES | landmark RMSE (m) |" if sim else ""),
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|" + ("---|---|" if sim else "")]
+        noisy = list({r["seed"]: r for r in mine if r["seed"] is not None}.values())
+        if noisy:
+            lines.append(_table_row("odometry alone", noisy, sim, odometry=True))
         for front, label in FRONTS.items():
             g = [r for r in mine if r["front"] == front]
-            if not g:
-                continue
-            a = [r["ate"] for r in g]
-
-            def m(key, i=None, f=".2f"):
-                return _fmt(float(np.mean([r[key] if i is None else r[key][i] for r in g])), f)
-
-            lines.append(
-                f"| {label} | {','.join(str(r['seed']) for r in g)} | {np.mean(a):.2f} "
-                f"({min(a):.2f}-{max(a):.2f}) | {m('ate_unaligned')} | "
-                f"{m('rpe1', 0, '.3f')} / {m('rpe1', 1, '.1f')} | {m('rpe10', 0)} / "
-                f"{m('rpe10', 1, '.1f')} | {m('keyframes', f='.0f')} | "
-                f"{m('landmarks', f='.0f')} | {m('loop_closures', f='.0f')} | "
-                f"{m('false_rate', f='.3f')} | {m('duplicate_rate', f='.3f')} | "
-                f"{m('seconds', f='.1f')} |" +
-                (f" {m('nees')} | {m('landmark_rmse', f='.3f')} |" if log in ("office", "park")
-                 else ""))
+            if g and front in FEATURES_ODOMETRY:
+                lines.append(_table_row(f"{label} alone", g, sim, odometry=True))
+            if g:
+                lines.append(_table_row(label, g, sim))
         per_seed = {}
-        for r in mine:
+        for r in (r for r in mine if r["seed"] is not None):
             per_seed.setdefault(r["seed"], {})[r["front"]] = r["ate"]
         lines += ["", "Aligned ATE by seed: " + "; ".join(
             f"seed {s}: " + ", ".join(f"{f} {v:.2f}" for f, v in sorted(d.items()))
             for s, d in sorted(per_seed.items())), ""]
-        fig = FIGURES / f"slam_{log}.png"
-        if fig.is_file():
-            lines += [f"![{log} map](figures/{fig.name})", ""]
+        for front in ("structure-tensor", *FEATURES_ODOMETRY):
+            fig = FIGURES / _figure_name(log, front)
+            if fig.is_file():
+                what = "" if front == "structure-tensor" else f", {FRONTS[front]}"
+                lines += [f"![{log} map{what}](figures/{fig.name})", ""]
+    lines += _victoria_park_section(results["victoria-park"])
     lines += [METHOD, ""]
     if results["odometry"]:
         lines += ["## Feature odometry: registration of consecutive keyframes", "",
@@ -360,9 +492,18 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--data", default=str(REPO.parent / "shared" / "datasets"))
     p.add_argument("--peers", default=str(REPO.parent / "shared" / "peers"))
-    p.add_argument("--logs", default=",".join(LOGS))
+    p.add_argument("--logs", default=",".join(LOGS + ("victoria-park",)),
+                   help="shared logs to run (the simulated drives always run)")
+    p.add_argument("--victoria-park", default=str(REPO.parent / "shared" / "datasets" /
+                                                  "victoria-park" / "vp_first106_scans.csv"),
+                   help="the CSV slice, or aa3_lsr2.mat with aa3_dr.mat beside it")
+    p.add_argument("--gps", default=None,
+                   help="aa3_gpsx.mat (default: beside the Victoria Park file)")
     p.add_argument("--seeds", default="1,2,3")
     p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--front-ends", default="",
+                   help="run only these front-ends (comma-separated names of FRONTS or "
+                   "VP_FRONTS); the other rows of docs/slam.json stay as they are")
     p.add_argument("--render-only", action="store_true")
     p.add_argument("--out", default=str(REPO / "docs" / "slam.md"))
     args = p.parse_args(argv)
@@ -370,6 +511,14 @@ def main(argv=None):
     if not args.render_only:
         seeds = [int(s) for s in args.seeds.split(",")]
         logs = [s for s in args.logs.split(",") if s]
+        vp = "victoria-park" in logs
+        logs = [s for s in logs if s != "victoria-park"]
+        wanted = [f for f in args.front_ends.split(",") if f] or list(
+            dict.fromkeys((*FRONTS, *VP_FRONTS)))
+        unknown = sorted(set(wanted) - set(FRONTS) - set(VP_FRONTS))
+        if unknown:
+            p.error(f"unknown front-end(s) {', '.join(unknown)}: expected "
+                    f"{', '.join(dict.fromkeys((*FRONTS, *VP_FRONTS)))}")
         jobs = []
         for log in ["office", "park"] + logs:
             fronts = ["structure-tensor"]
@@ -385,6 +534,12 @@ def main(argv=None):
                     if log != "intel" and front != "structure-tensor" and seed != 1:
                         continue
                     jobs.append((log, front, seed, args.data, args.peers))
+            # Features odometry once per log: without a seed the run is deterministic.
+            jobs += [(log, front, None, args.data, args.peers)
+                     for front, peer in FEATURES_ODOMETRY.items()
+                     if peer not in PEERS
+                     or (log in COMPARED and _peer(log, args.peers, peer).is_file())]
+        jobs = [j for j in jobs if j[1] in wanted]
         done = {(r["log"], r["front"], r["seed"]) for r in results["slam"]}
         # The longest runs first, so that no worker is left with one at the end.
         jobs = sorted((j for j in jobs if j[:3] not in done), key=lambda j: 0 if j[0] in (
@@ -393,7 +548,17 @@ def main(argv=None):
                     for f in ("structure-tensor", "falko")
                     if (f != "falko" or _peer(log, args.peers).is_file())
                     and (log, f) not in {(r["log"], r["front"]) for r in results["odometry"]}]
+        laser = Path(args.victoria_park)
+        gps = Path(args.gps) if args.gps else laser.with_name("aa3_gpsx.mat")
+        vp_jobs = [(str(laser), str(gps), f) for f in VP_FRONTS if vp and f in wanted
+                   and (laser.name, f) not in {(r["laser"], r["front"])
+                                               for r in results["victoria-park"]}]
         with multiprocessing.Pool(args.workers) as pool:
+            for row in pool.imap_unordered(_victoria_park_job, vp_jobs):
+                results["victoria-park"].append(row)
+                _save(results)
+                print({k: row[k] for k in ("front", "fixes", "ate_gps", "odometry_ate_gps",
+                                           "seconds")}, flush=True)
             for row in pool.imap_unordered(_feature_odometry, odo_jobs):
                 results["odometry"].append(row)
                 _save(results)

@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from lidarfeat.evaluate.trajectory import align, apply_transform, ate, pose_nees, rpe
+from lidarfeat.evaluate.trajectory import (align, apply_transform, ate, ate_positions,
+                                           interpolate, pose_nees, rpe)
 from lidarfeat.tum import read_tum, write_tum
 
 
@@ -70,6 +71,36 @@ def test_pose_nees_is_three_for_consistent_errors():
     est[:, 1] = ref[:, 1] - (s * err[:, 0] + c * err[:, 1])
     nees = pose_nees(est, np.broadcast_to(cov, (len(ref), 3, 3)), ref)
     assert nees.mean() == pytest.approx(3.0, rel=0.05)
+
+
+def test_positions_against_gps_like_reference():
+    truth = _square_loop()
+    rng = np.random.default_rng(5)
+    noise = 0.1 * rng.standard_normal((len(truth), 2))
+    # A reference of positions only, in another frame, noisy: the fit removes the frame,
+    # and what is left is the noise less what a rigid motion of it absorbs.
+    gps = apply_transform([30.0, -12.0, 2.0], truth)[:, :2] + noise
+    err = ate_positions(truth, gps)
+    assert 0.09 < err <= float(np.sqrt(np.mean(np.sum(noise ** 2, axis=1))))
+    assert ate_positions(truth[:, :2], gps) == err  # headings play no part
+    with pytest.raises(ValueError, match="need 2 or more"):
+        ate_positions(truth[:1], gps[:1])
+    with pytest.raises(ValueError, match=r"\(N, 2\)"):
+        ate_positions(truth, truth)
+
+
+def test_interpolate_between_stamps():
+    stamps = np.arange(len(_square_loop())) * 0.5
+    poses = _square_loop()
+    mid = interpolate(stamps, poses, stamps[:-1] + 0.25)
+    np.testing.assert_allclose(mid[:, :2], (poses[:-1, :2] + poses[1:, :2]) / 2, atol=1e-12)
+    at = interpolate(stamps, poses, stamps)
+    np.testing.assert_allclose(at[:, :2], poses[:, :2], atol=1e-12)
+    np.testing.assert_allclose(np.cos(at[:, 2] - poses[:, 2]), 1.0)  # pi and -pi are one heading
+    with pytest.raises(ValueError, match="reach outside"):
+        interpolate(stamps, poses, [stamps[-1] + 0.1])
+    with pytest.raises(ValueError, match="must increase"):
+        interpolate(stamps[::-1], poses, [1.0])
 
 
 def test_bad_shapes_are_named():

@@ -8,7 +8,8 @@ high bits are flags) and where anything above 8000 cm is no return.
 The car has no reference poses; each scan's ``odometry`` is the laser pose
 integrated from the dead reckoning (speed of the rear-left wheel, steering
 angle) through the vehicle model of Guivant & Nebot, see :class:`DeadReckoning`
-and ``docs/datasets.md``.
+and ``docs/datasets.md``. The GPS (``aa3_gpsx.mat``, positions only, in a
+frame of its own) is read by :func:`read_gps`.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ import numpy as np
 from ..scan import Scan
 from .base import Dataset, FormatError, count_lines, parse_numbers, text_lines
 
-__all__ = ["VictoriaPark", "DeadReckoning", "decode_ranges"]
+__all__ = ["VictoriaPark", "DeadReckoning", "decode_ranges", "read_gps"]
 
 N_BEAMS = 361
 ANGLE_MIN = -math.pi / 2
@@ -314,3 +315,52 @@ def _mat_variables(path, names) -> dict:
     if missing:
         raise FormatError(path, None, f"missing MATLAB variable(s) {', '.join(missing)}")
     return data
+
+
+def read_gps(path) -> tuple[np.ndarray, np.ndarray]:
+    """The GPS fixes of ``aa3_gpsx.mat``: times (s) and positions (m, its own frame).
+
+    The file holds ``timeGps`` (ms, the clock of the laser and the dead
+    reckoning) and ``Lo_m``, ``La_m`` (east and north, metres, from an
+    origin of the dataset's). There is no heading, and the fixes have gaps
+    and jumps: the file is returned as it is.
+
+    Parameters
+    ----------
+    path : str or path-like
+
+    Returns
+    -------
+    times : ndarray, shape (N,)
+        Seconds, sorted.
+    xy : ndarray, shape (N, 2)
+        ``(Lo_m, La_m)`` of each fix.
+
+    Raises
+    ------
+    FormatError
+        If the file cannot be read, a variable is missing, the three differ
+        in length, a value is not finite or the times are not sorted.
+
+    Examples
+    --------
+    >>> import os, tempfile, scipy.io
+    >>> p = os.path.join(tempfile.mkdtemp(), "aa3_gpsx.mat")
+    >>> scipy.io.savemat(p, {"timeGps": [[1000], [1200]], "Lo_m": [[-67.6], [-67.4]],
+    ...                      "La_m": [[-41.7], [-41.5]]})
+    >>> times, xy = read_gps(p)
+    >>> times.tolist(), xy.tolist()
+    ([1.0, 1.2], [[-67.6, -41.7], [-67.4, -41.5]])
+    """
+    d = _mat_variables(path, ("timeGps", "Lo_m", "La_m"))
+    t, x, y = (np.asarray(d[k], dtype=np.float64).ravel() for k in ("timeGps", "Lo_m", "La_m"))
+    if not (t.shape == x.shape == y.shape):
+        raise FormatError(path, None, f"timeGps, Lo_m and La_m differ in length "
+                          f"({t.size}, {x.size}, {y.size})")
+    bad = ~(np.isfinite(t) & np.isfinite(x) & np.isfinite(y))
+    if np.any(bad):
+        raise FormatError(path, f"fix {int(np.flatnonzero(bad)[0])}", "non-finite GPS value")
+    if np.any(np.diff(t) < 0):
+        raise FormatError(path, f"fix {int(np.flatnonzero(np.diff(t) < 0)[0]) + 1}",
+                          "timeGps goes back")
+    return t / 1000.0, np.column_stack((x, y))

@@ -29,11 +29,12 @@ from .repeatability import (Repeatability, chance, predicted_visible, random_poi
 from .revisit import revisit, revisit_chance, revisit_pairs
 from .run import (evaluate_detector, evaluate_features, evaluate_log, reference_poses,
                   run_detector)
-from .trajectory import align, apply_transform, ate, pose_nees, rpe
+from .trajectory import (align, apply_transform, ate, ate_positions, interpolate, pose_nees,
+                         rpe)
 from .truth import demo_scenes, evaluate_truth, truth_scores
 
-__all__ = ["Repeatability", "agreement", "align", "apply_transform", "ate", "chance", "demo_scenes", "evaluate_detector",
-           "evaluate_features", "evaluate_log", "evaluate_truth", "pose_nees", "predicted_visible",
+__all__ = ["Repeatability", "agreement", "align", "apply_transform", "ate", "ate_positions", "chance", "demo_scenes", "evaluate_detector",
+           "evaluate_features", "evaluate_log", "evaluate_truth", "interpolate", "pose_nees", "predicted_visible",
            "random_points", "reference_poses", "relative_pose", "repeatability", "revisit",
            "revisit_chance", "revisit_pairs", "rpe",
            "run_detector", "truth_scores"]

@@ -7,13 +7,16 @@ metric says whether it applies it, as in evo: *aligned* ATE removes the
 rigid SE(2) transform that best lays the estimate onto the reference (the
 gauge freedom of SLAM); *unaligned* ATE only moves the estimate so that its
 first pose is the reference's first pose, so drift from the start counts.
+A reference of positions only (GPS) takes :func:`ate_positions`, after
+:func:`interpolate` has put the estimate at the reference's times.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["align", "apply_transform", "ate", "rpe", "pose_nees", "path_length"]
+__all__ = ["align", "apply_transform", "ate", "ate_positions", "interpolate", "rpe",
+           "pose_nees", "path_length"]
 
 
 def _poses(poses, name: str) -> np.ndarray:
@@ -111,6 +114,74 @@ def ate(estimate, reference, *, aligned: bool = True) -> float:
     est, ref = _pair(estimate, reference)
     moved = apply_transform(align(est, ref) if aligned else _start_transform(est, ref), est)
     return float(np.sqrt(np.mean(np.sum((moved[:, :2] - ref[:, :2]) ** 2, axis=1))))
+
+
+def ate_positions(estimate, reference) -> float:
+    """ATE against a reference of positions only (GPS), after the best SE(2) fit, metres.
+
+    The rotation and translation that best lay the estimated positions onto
+    the reference's (:func:`align`) are removed, then the RMS distance is
+    taken; headings, where given, are not used.
+
+    Parameters
+    ----------
+    estimate : array_like, shape (N, 2) or (N, 3)
+    reference : array_like, shape (N, 2)
+        Positions at the same instants; N >= 2.
+
+    Examples
+    --------
+    >>> ref = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]])
+    >>> est = np.array([[5.0, 5.0], [5.0, 6.0], [5.0, 7.0]])  # the same path, rotated and moved
+    >>> round(ate_positions(est, ref), 9)
+    0.0
+    """
+    est, ref = (np.asarray(a, dtype=np.float64) for a in (estimate, reference))
+    if est.ndim != 2 or est.shape[1] not in (2, 3) or ref.ndim != 2 or ref.shape[1] != 2:
+        raise ValueError(f"estimate must have shape (N, 2) or (N, 3) and reference (N, 2), "
+                         f"got {est.shape} and {ref.shape}")
+    if len(est) < 2:
+        raise ValueError(f"positions alone fix no rotation: need 2 or more, got {len(est)}")
+    # Zero headings: with two or more positions align() uses the positions alone.
+    est, ref = (np.column_stack((a[:, :2], np.zeros(len(a)))) for a in (est, ref))
+    return ate(est, ref)
+
+
+def interpolate(stamps, poses, times) -> np.ndarray:
+    """The poses at `times`, linear in position and along the shorter arc in heading.
+
+    Parameters
+    ----------
+    stamps : array_like, shape (K,)
+        Times of `poses`, increasing (seconds).
+    poses : array_like, shape (K, 3)
+    times : array_like, shape (M,)
+        Within ``[stamps[0], stamps[-1]]``.
+
+    Raises
+    ------
+    ValueError
+        If `stamps` do not increase or a time lies outside them.
+
+    Examples
+    --------
+    >>> poses = np.array([[0.0, 0.0, 3.0], [2.0, 0.0, -3.0]])
+    >>> interpolate([0.0, 1.0], poses, [0.5]).round(4).tolist()  # heading through pi
+    [[1.0, 0.0, -3.1416]]
+    """
+    t = np.asarray(stamps, dtype=np.float64).ravel()
+    p = _poses(poses, "poses")
+    at = np.asarray(times, dtype=np.float64).ravel()
+    if len(t) != len(p) or not len(t):
+        raise ValueError(f"{len(t)} stamps for {len(p)} poses")
+    if np.any(np.diff(t) <= 0):
+        raise ValueError("stamps must increase")
+    if len(at) and (at.min() < t[0] or at.max() > t[-1]):
+        raise ValueError(f"times {at.min():g}..{at.max():g} reach outside the stamps "
+                         f"{t[0]:g}..{t[-1]:g}")
+    heading = np.unwrap(p[:, 2])
+    return np.column_stack((np.interp(at, t, p[:, 0]), np.interp(at, t, p[:, 1]),
+                            _wrap(np.interp(at, t, heading))))
 
 
 def path_length(poses) -> np.ndarray:

@@ -1,4 +1,5 @@
-"""The map figure of a SLAM run: trajectories, landmarks with 3-sigma ellipses, the scans."""
+"""The map figure of a SLAM run: trajectories, landmarks with 3-sigma ellipses, the scans
+(and, where there are any, reference positions such as GPS fixes)."""
 
 from __future__ import annotations
 
@@ -9,11 +10,12 @@ from ..features import ellipse_ring
 
 __all__ = ["plot_map"]
 
-_CLOUD, _EST, _REF, _ODO = "#b8c2cf", "#1f4e9c", "#2ca02c", "#d98c1a"
+_CLOUD, _EST, _REF, _ODO, _FIX = "#b8c2cf", "#1f4e9c", "#2ca02c", "#d98c1a", "#7b2d8e"
 _KINDS = {"corner": "#d62728", "circle": "#2ca02c"}
 
 
-def plot_map(result, scans, path, *, title: str = "", max_points: int = 200_000) -> None:
+def plot_map(result, scans, path, *, title: str = "", max_points: int = 200_000,
+             fixes=None, fixes_label: str = "GPS fixes (aligned)") -> None:
     """Draw `result` over the scans placed at the estimated poses, and save it to `path`.
 
     Parameters
@@ -26,6 +28,11 @@ def plot_map(result, scans, path, *, title: str = "", max_points: int = 200_000)
     title : str, optional
     max_points : int, default 200000
         Scan points drawn at most (evenly thinned).
+    fixes : array_like, shape (N, 2), optional
+        Reference positions in the map's frame (GPS fixes already aligned
+        onto the estimate), drawn as points.
+    fixes_label : str, default "GPS fixes (aligned)"
+        Their legend entry.
 
     Examples
     --------
@@ -62,8 +69,10 @@ def plot_map(result, scans, path, *, title: str = "", max_points: int = 200_000)
         ref = apply_transform(align(result.reference, est), result.reference)
     # Frame the trajectories (odometry and reference included) and what was seen, not the
     # odd far return; the margin grows with the map, so that no line runs along the frame.
+    fixes = None if fixes is None else np.asarray(fixes, dtype=np.float64).reshape(-1, 2)
     paths = np.concatenate([est[:, :2], result.odometry[:, :2].reshape(-1, 2)]
-                           + ([] if ref is None else [ref[:, :2]]))
+                           + ([] if ref is None else [ref[:, :2]])
+                           + ([] if fixes is None else [fixes]))
     margin = max(1.0, 0.02 * float(np.max(np.ptp(paths, axis=0))))
     lo, hi = paths.min(axis=0) - margin, paths.max(axis=0) + margin
     if len(cloud):
@@ -89,6 +98,10 @@ def plot_map(result, scans, path, *, title: str = "", max_points: int = 200_000)
     if ref is not None:
         ax.plot(ref[:, 0], ref[:, 1], color=_REF, lw=1.0, zorder=3)
         handles.append(Line2D([], [], color=_REF, lw=1.2, label="reference (aligned)"))
+    if fixes is not None and len(fixes):
+        ax.scatter(fixes[:, 0], fixes[:, 1], s=9, marker="x", c=_FIX, linewidths=0.7, zorder=3)
+        handles.append(Line2D([], [], marker="x", ls="none", color=_FIX, ms=5,
+                              label=fixes_label))
     ax.plot(est[:, 0], est[:, 1], color=_EST, lw=1.0, zorder=4)
     handles.append(Line2D([], [], color=_EST, lw=1.2, label="estimate"))
     for kind in np.unique(result.landmark_kind):

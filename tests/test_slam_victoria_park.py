@@ -1,0 +1,109 @@
+"""SLAM on Victoria Park scored against GPS: the benchmark's path on MATLAB files of the
+dataset's layout, built from a simulated drive between rows of trunks."""
+
+import importlib.util
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import scipy.io
+
+pytest.importorskip("gtsam", reason="SLAM needs the slam extra (gtsam)")
+
+from lidarfeat import simulate  # noqa: E402
+from lidarfeat.datasets import FormatError  # noqa: E402
+from lidarfeat.datasets.victoria_park import DeadReckoning, read_gps  # noqa: E402
+from lidarfeat.evaluate.trajectory import apply_transform  # noqa: E402
+
+_SPEC = importlib.util.spec_from_file_location(
+    "slam_benchmark", Path(__file__).resolve().parents[1] / "benchmarks" / "slam.py")
+bench = importlib.util.module_from_spec(_SPEC)
+_SPEC.loader.exec_module(bench)
+
+#: Where the dead reckoning's frame lies in the world, and the world in the GPS frame.
+WORLD_FROM_DR = np.array([1.0, 0.0, 0.05])
+GPS_FROM_WORLD = np.array([-67.7, -41.7, 0.66])
+
+
+def _write_drive(folder, rng):
+    """aa3_lsr2.mat, aa3_dr.mat and aa3_gpsx.mat of a 7 s drive, in the dataset's units (ms, cm)."""
+    trunks = [(x, side * rng.uniform(4.0, 9.0), rng.uniform(0.15, 0.35))
+              for x in np.arange(2.0, 40.0, 3.0) for side in (-1, 1)]
+    world = simulate.World(np.empty((0, 2, 2)), np.array(trunks))
+    t_dr = np.arange(0.0, 7.0, 0.025)
+    speed = np.where(t_dr < 1.0, 0.0, 3.0)  # at rest for a second, as the car starts
+    steering = 0.04 * np.sin(t_dr / 2.0)
+    dr = DeadReckoning()
+    t_scan = np.arange(0.1, 7.0, 0.2)
+    laser, k = [], 0
+    for t in t_scan:
+        while k < len(t_dr) and t_dr[k] <= t:
+            dr.update(t_dr[k], speed=speed[k], steering=steering[k])
+            k += 1
+        pose = apply_transform(WORLD_FROM_DR, dr.laser_pose(t)[None])[0]
+        sc = simulate.scan(world, pose, resolution=math.radians(0.5), noise=0.01,
+                           range_max=80.0, rng=rng)
+        words = np.full(361, 8191, dtype=np.uint16)
+        words[sc.beam] = np.round(sc.ranges * 100.0).astype(np.uint16)
+        laser.append(words)
+    scipy.io.savemat(folder / "aa3_lsr2.mat", {
+        "LASER": np.array(laser), "TLsr": np.round(t_scan * 1000.0)[:, None].astype(np.uint32)})
+    scipy.io.savemat(folder / "aa3_dr.mat", {
+        "time": np.round(t_dr * 1000.0)[:, None].astype(np.int32), "speed": speed[:, None],
+        "steering": steering[:, None]})
+    # GPS at 5 Hz from before the first scan to after the last, 3 cm noise, one 1.5 m jump.
+    t_gps = np.arange(0.0, 7.4, 0.2)
+    dr = DeadReckoning()
+    fixes, k = [], 0
+    for t in t_gps:
+        while k < len(t_dr) and t_dr[k] <= t:
+            dr.update(t_dr[k], speed=speed[k], steering=steering[k])
+            k += 1
+        fixes.append(apply_transform(GPS_FROM_WORLD, apply_transform(
+            WORLD_FROM_DR, dr.laser_pose(t)[None]))[0, :2])
+    fixes = np.array(fixes) + 0.03 * rng.standard_normal((len(t_gps), 2))
+    jump = t_gps >= 4.0
+    fixes[jump] += [1.5, 0.0]
+    scipy.io.savemat(folder / "aa3_gpsx.mat", {
+        "timeGps": np.round(t_gps * 1000.0)[:, None].astype(np.int32),
+        "Lo_m": fixes[:, :1], "La_m": fixes[:, 1:]})
+    return t_scan, t_gps
+
+
+def test_victoria_park_benchmark_on_mat_files(tmp_path):
+    t_scan, t_gps = _write_drive(tmp_path, np.random.default_rng(3))
+    row = bench.victoria_park(tmp_path / "aa3_lsr2.mat", tmp_path / "aa3_gpsx.mat", "sparse",
+                              tmp_path / "map.png")
+    assert row["scans"] == len(t_scan)
+    # Only the fixes within the keyframes' span count.
+    inside = (t_gps >= row["span"][0] - 1e-9) & (t_gps <= row["span"][1] + 1e-9)
+    assert row["fixes"] == inside.sum() and row["fixes"] < len(t_gps)
+    assert row["landmarks"] >= 5
+    # The dead reckoning is exact here: what is left against GPS is its noise and the jump,
+    # which the residual shows at the fix where it happened.
+    assert [round(t, 1) for t, _ in row["jumps"]] == [4.0]
+    assert 1.3 < row["jumps"][0][1] < 1.7
+    assert 0.55 < row["odometry_ate_gps"] < 0.8
+    assert abs(row["ate_gps"] - row["odometry_ate_gps"]) < 0.1
+    assert row["max_from_odometry"] < 0.2
+    assert (tmp_path / "map.png").stat().st_size > 10_000
+
+
+def test_read_gps_bad_files(tmp_path):
+    p = tmp_path / "gps.mat"
+    scipy.io.savemat(p, {"timeGps": [[1], [2]], "Lo_m": [[0.0], [1.0]]})
+    with pytest.raises(FormatError, match="missing MATLAB variable.*La_m"):
+        read_gps(p)
+    scipy.io.savemat(p, {"timeGps": [[1], [2]], "Lo_m": [[0.0], [1.0]], "La_m": [[0.0]]})
+    with pytest.raises(FormatError, match="differ in length"):
+        read_gps(p)
+    scipy.io.savemat(p, {"timeGps": [[2], [1]], "Lo_m": [[0.0], [1.0]], "La_m": [[0.0], [0.0]]})
+    with pytest.raises(FormatError, match="fix 1: timeGps goes back"):
+        read_gps(p)
+    scipy.io.savemat(p, {"timeGps": [[1], [2]], "Lo_m": [[0.0], [np.nan]], "La_m": [[0.0], [0.0]]})
+    with pytest.raises(FormatError, match="fix 1: non-finite"):
+        read_gps(p)
+    p.write_text("not a MATLAB file")
+    with pytest.raises(FormatError, match="cannot read as a MATLAB file"):
+        read_gps(p)
