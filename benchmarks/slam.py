@@ -7,17 +7,24 @@ with its covariances, the same features with one isotropic covariance (the
 mean sigma of its features), FALKO keypoints (``../shared/peers``, tuned,
 isotropic 5 cm) and odometry alone; on Intel also the point observation
 factor (a ``CustomFactor``) in place of the default bearing-range one.
-Then feature odometry: the share of consecutive keyframe pairs that
+Whole runs with ``features`` odometry (lidar odometry from the features
+alone, no seed) for this detector on every log and for FALKO's keypoints
+where the peers have them. Victoria Park with the car's dead reckoning
+(``log`` odometry), scored against its GPS. Then feature odometry: the
+share of consecutive keyframe pairs that
 :func:`lidarfeat.registration.register` gets within 5 cm and 1 degree of
 the reference, and how often it reports failure when it is wrong by more
 than 0.5 m. Results go to ``docs/slam.json`` as they come
-(a re-run skips the runs already there), the tables and map figures to
+(a re-run skips the runs already there, so ``--logs`` and ``--front-ends``
+add rows and leave the others as they are), the tables and map figures to
 ``docs/slam.md`` and ``docs/figures/``.
 
 Usage::
 
-    python benchmarks/slam.py [--data DIR] [--peers DIR] [--logs intel,aces,csail]
-                              [--seeds 1,2,3] [--workers 2] [--render-only]
+    python benchmarks/slam.py [--data DIR] [--peers DIR] [--logs intel,aces,victoria-park]
+                              [--front-ends features,sparse] [--seeds 1,2,3]
+                              [--victoria-park aa3_lsr2.mat] [--gps aa3_gpsx.mat]
+                              [--workers 2] [--render-only]
 """
 
 from __future__ import annotations
@@ -127,7 +134,10 @@ def _one(job):
            "odometry_ate_unaligned": ate(r.odometry, r.reference, aligned=False),
            "odometry_rpe1": rpe(r.odometry, r.reference, 1.0),
            "odometry_rpe10": rpe(r.odometry, r.reference, 10.0),
-           "false_rate": q["false_rate"], "duplicate_rate": q["duplicate_rate"]}
+           "false_rate": q["false_rate"], "duplicate_rate": q["duplicate_rate"],
+           "odometry_failures": r.odometry_failures}
+    if front in FEATURES_ODOMETRY:
+        row["off"] = _first_off(r)
     if log in ("office", "park"):
         from lidarfeat.evaluate.trajectory import pose_nees
         from lidarfeat.evaluate.truth import match_points
@@ -138,7 +148,7 @@ def _one(job):
         row["nees"] = float(pose_nees(r.poses, r.pose_cov, r.reference).mean())
         row["landmark_rmse"] = float(np.sqrt(np.mean(np.sum(
             (r.landmarks[ia] - truth[ib]) ** 2, axis=1))))
-    if (front == "structure-tensor" and seed == 1) or front in FEATURES_ODOMETRY:
+    if (front == "structure-tensor" and seed == 1) or front == "features":
         FIGURES.mkdir(parents=True, exist_ok=True)
         what = (f"{FEATURES_ODOMETRY[front]} features, features odometry" if seed is None
                 else "structure-tensor features, noisy-reference:1 odometry")
@@ -146,6 +156,22 @@ def _one(job):
                  title=f"{log}: {what}, "
                  f"ATE {row['ate']:.2f} m (odometry alone {row['odometry_ate']:.2f} m)")
     return row
+
+
+def _first_off(r, distance=1.0):
+    """Where the estimate, started on the reference's first pose, is first `distance` off.
+
+    ``{"keyframe", "scan", "path"}`` (path: metres of reference path up to there), or None.
+    """
+    from lidarfeat.evaluate.trajectory import apply_transform, path_length
+
+    moved = apply_transform(r.reference[0], [relative_pose(p, r.poses[0]) for p in r.poses])
+    off = np.flatnonzero(np.hypot(*(moved[:, :2] - r.reference[:, :2]).T) > distance)
+    if not len(off):
+        return None
+    k = int(off[0])
+    return {"keyframe": k, "scan": int(r.keyframes[k]),
+            "path": float(path_length(r.reference)[k])}
 
 
 def _figure_name(log, front):
@@ -240,11 +266,35 @@ def victoria_park(laser, gps, front="sparse", figure=None):
     if figure is not None:
         laid = apply_transform(align(np.hstack((xy, pad)), np.hstack((est[:, :2], pad))),
                                np.hstack((xy, pad)))[:, :2]
-        plot_map(r, scans, figure, fixes=laid, title=(
-            f"Victoria Park, {len(scans)} scans: {label}, the car's dead reckoning\n"
-            f"ATE against GPS {row['ate_gps']:.2f} m (dead reckoning alone "
-            f"{row['odometry_ate_gps']:.2f} m)"))
+        title = (f"Victoria Park, {len(scans)} scans: {label}, the car's dead reckoning\n"
+                 f"ATE against GPS {row['ate_gps']:.2f} m (dead reckoning alone "
+                 f"{row['odometry_ate_gps']:.2f} m)")
+        plot_map(r, scans, figure, fixes=laid, title=title)
+        _gps_residual_figure(t, np.hypot(*(laid - est[:, :2]).T), np.hypot(*residual.T),
+                             Path(figure).with_name(Path(figure).stem + "_gps.png"), title)
     return row
+
+
+def _gps_residual_figure(t, est_error, dr_error, path, title):
+    """Distance of each GPS fix (after the best fit) from the estimate and the dead reckoning."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    from lidarfeat.evaluate.report import save_figure
+
+    fig = Figure(figsize=(8.0, 3.6), layout="constrained")
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    ax.plot(t, dr_error, color="#d98c1a", ls="--", marker=".", ms=4, lw=0.8,
+            label="dead reckoning alone")
+    ax.plot(t, est_error, color="#1f4e9c", marker=".", ms=4, lw=0.8, label="estimate")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("distance from the GPS fix (m)")
+    ax.set_ylim(0.0, None)
+    ax.grid(alpha=0.3)
+    ax.set_title(title, fontsize=9)
+    fig.legend(loc="outside lower center", ncols=2, fontsize=8, frameon=False)
+    save_figure(fig, path, dpi=130)
 
 
 #: The Victoria Park front-end whose map goes into docs/slam.md.
@@ -378,9 +428,37 @@ LIMITS = """## Known limits
   (line-corner) over seeds 1-3, with 14-20 % false associations, and on
   ACES seed 1 the line-corner run (10 landmarks) ends worse than odometry
   alone (20.3 against 7.1 m).
-- Not run here: Victoria Park with its dead reckoning (and GPS);
-  `features` odometry is measured as registration of consecutive
-  keyframes, not as a whole SLAM run.
+- `features` odometry (no wheel odometry: each keyframe registered to the
+  previous one) diverges on every log and on both simulated drives: aligned
+  ATE 8-88 m against 0.01-115 m with `noisy-reference` odometry, 10-54 %
+  false associations on the real logs. Registration fails on 56-83 % of the
+  real logs' keyframes (Seattle: 68 of 240 ambiguous, 53 with too few
+  features or supporting pairs, 14 with too few candidates consistent with
+  the prediction; CSAIL: 102 of 405 with fewer than three features), and
+  each such keyframe is placed on the previous step, as
+  `SlamConfig.features_odometry_sigma` says: where the robot turns or stops,
+  the repeated step draws the circles of the dashed line in the figures
+  (Intel, Freiburg 079), and the association starts from a prediction
+  metres off. In the simulated park registration fails only at the drive's
+  three 90-degree turns made between two scans (keyframes 41, 75 and 116),
+  which the constant-velocity prediction (0.4 rad wide) cannot reach: the
+  feature odometry goes on straight, the estimate turns only in part, and
+  66 % of the landmarks are trunks mapped a second time. The
+  simulated office shows 2.3 features a scan, too few for a registration in
+  78 of 100 keyframes. FALKO's keypoints do no better (Intel 11.2 m, ACES
+  30.4 m, CSAIL 16.5 m).
+- Victoria Park: the shared slice is 22 s of a 30-minute run, 22 m of
+  nearly straight road (the heading turns by 4 degrees), the car at rest
+  before 24.6 s and after 35.8 s. The GPS fixes jump by about a metre at
+  30.4 s and 32.4 s, one lies 2 m off at 36.0 s after which a second passes
+  without a fix, and between the jumps they drift against the dead
+  reckoning by up to 0.3 m, also while the car stands still. All three
+  front-ends and the dead reckoning alone end at 0.78-0.79 m against GPS:
+  the GPS's error, not theirs. The estimates bend away from the dead
+  reckoning by up to 0.7 m over 7-10 landmarks and no loop; whether that is
+  better or worse, GPS with metre jumps over 22 m cannot tell. What the slice
+  shows is that the loader, the vehicle model and the scoring run end to
+  end; the whole `aa3_lsr2.mat`, with its loops, is what would measure SLAM.
 """
 
 
@@ -418,9 +496,11 @@ def _victoria_park_section(rows):
     lines += ["", "GPS jumps (the fixes' residual against the dead reckoning changing by "
               "more than 0.5 m from one fix to the next): " + (", ".join(
                   f"{size:.2f} m at {t:.1f} s" for t, size in jumps) or "none") + ".", ""]
-    fig = FIGURES / f"slam_victoria-park_{VP_FIGURE}.png"
-    if fig.is_file():
-        lines += [f"![victoria-park map](figures/{fig.name})", ""]
+    for name, what in ((f"slam_victoria-park_{VP_FIGURE}.png", "victoria-park map"),
+                       (f"slam_victoria-park_{VP_FIGURE}_gps.png",
+                        "victoria-park, distance from the GPS fixes")):
+        if (FIGURES / name).is_file():
+            lines += [f"![{what}](figures/{name})", ""]
     return lines
 
 
@@ -462,6 +542,15 @@ def render(results, out_md):
         lines += ["", "Aligned ATE by seed: " + "; ".join(
             f"seed {s}: " + ", ".join(f"{f} {v:.2f}" for f, v in sorted(d.items()))
             for s, d in sorted(per_seed.items())), ""]
+        for r in (r for r in mine if r["front"] in FEATURES_ODOMETRY and "off" in r):
+            off = r["off"]
+            lines += [f"{FRONTS[r['front']][0].upper()}{FRONTS[r['front']][1:]}: registration "
+                      f"failed on {r['odometry_failures']} of {r['keyframes']} keyframes "
+                      "(each then placed on the previous step); started on the reference's "
+                      "first pose, the estimate " + (
+                          "stays within 1 m of it." if off is None else
+                          f"is first 1 m off at keyframe {off['keyframe']} (scan {off['scan']}, "
+                          f"after {off['path']:.1f} m of path)."), ""]
         for front in ("structure-tensor", *FEATURES_ODOMETRY):
             fig = FIGURES / _figure_name(log, front)
             if fig.is_file():

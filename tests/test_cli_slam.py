@@ -2,6 +2,7 @@
 
 import contextlib
 import io
+import re
 
 import pytest
 
@@ -16,6 +17,15 @@ def _run(argv):
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
         status = main(argv)
     return status, out.getvalue(), err.getvalue()
+
+
+def test_features_odometry_says_how_often_registration_failed():
+    status, out, _ = _run(["slam", "-q", "--odometry", "features"])
+    assert status == 0
+    # The office corridor shows two or three features a scan: most registrations fail.
+    failed = re.search(r"odometry features \(registration failed on (\d+) keyframes, placed on "
+                       r"the previous step\)", out)
+    assert failed and 50 < int(failed.group(1)) < 100
 
 
 def test_default_run_writes_trajectory_landmarks_and_map(tmp_path):

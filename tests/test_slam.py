@@ -197,6 +197,8 @@ def test_features_odometry_runs_where_registration_mostly_fails():
     scans, _ = slam.simulated_drive("office", n_scans=40)
     r = slam.run(scans, odometry="features", config=slam.SlamConfig(isotropic_sigma=0.05))
     assert r.odometry_source == "features" and len(r.poses) == 40
+    # Most of the 39 steps: a registration needs three features on both sides.
+    assert 20 < r.odometry_failures < 40
 
 
 def test_needs_two_scans():

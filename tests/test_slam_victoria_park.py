@@ -88,6 +88,7 @@ def test_victoria_park_benchmark_on_mat_files(tmp_path):
     assert abs(row["ate_gps"] - row["odometry_ate_gps"]) < 0.1
     assert row["max_from_odometry"] < 0.2
     assert (tmp_path / "map.png").stat().st_size > 10_000
+    assert (tmp_path / "map_gps.png").stat().st_size > 10_000
 
 
 def test_read_gps_bad_files(tmp_path):

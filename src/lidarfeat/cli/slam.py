@@ -162,6 +162,9 @@ def run(args) -> int:
         return 2
     summary = (f"{name}: {len(result.poses)} keyframes, {len(result.landmarks)} landmarks, "
                f"{result.loop_closures} loop closures, odometry {result.odometry_source}")
+    if result.odometry_source == "features":
+        summary += (f" (registration failed on {result.odometry_failures} keyframes, "
+                    "placed on the previous step)")
     if result.reference is not None:
         summary += (f", ATE {ate(result.poses, result.reference):.3f} m "
                     f"(odometry alone {ate(result.odometry, result.reference):.3f} m)")

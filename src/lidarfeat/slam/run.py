@@ -170,6 +170,9 @@ class SlamResult:
     seconds : float
         Wall time of the run.
     odometry_source : str
+    odometry_failures : int
+        ``features`` odometry: keyframes whose registration to the previous
+        keyframe failed, placed on the previous step (0 for the other sources).
     """
 
     stamps: np.ndarray
@@ -187,6 +190,7 @@ class SlamResult:
     relocalisations: int
     seconds: float
     odometry_source: str
+    odometry_failures: int = 0
 
     def to_tum(self, path) -> None:
         """Write the keyframe trajectory as a TUM file (:mod:`lidarfeat.tum`)."""
@@ -359,7 +363,7 @@ def run(scans, *, odometry: str = "auto", detector=None, config: SlamConfig | No
     landmarks: list[_Landmark] = []
     confirmed: list[_Landmark] = []
     keyframes, stamps, dead_reckoning = [], [], []
-    loop_closures = relocalisations = 0
+    loop_closures = relocalisations = odometry_failures = 0
     pose = np.asarray(start_pose, dtype=np.float64)
     pose_cov = np.diag(PRIOR_SIGMAS ** 2)   # marginal of the last pose
     local_cov = pose_cov.copy()             # relative to the local map
@@ -397,6 +401,7 @@ def run(scans, *, odometry: str = "auto", detector=None, config: SlamConfig | No
                     continue
             else:  # motion unknown: a keyframe, on the previous step with a wide covariance
                 step, step_cov = last_step, np.diag(np.square(config.features_odometry_sigma))
+                odometry_failures += 1
         if k:
             pose_cov = _propagate(pose_cov, step, step_cov)
             local_cov = _propagate(local_cov, step, step_cov)
@@ -492,7 +497,8 @@ def run(scans, *, odometry: str = "auto", detector=None, config: SlamConfig | No
         observations=np.array(obs, dtype=np.int64).reshape(-1, 3),
         observation_xy=np.array(obs_xy, dtype=np.float64).reshape(-1, 2),
         loop_closures=int(loop_closures), relocalisations=int(relocalisations),
-        seconds=time.perf_counter() - t0, odometry_source=str(source))
+        seconds=time.perf_counter() - t0, odometry_source=str(source),
+        odometry_failures=int(odometry_failures))
 
 
 def _is_keyframe(step, config: SlamConfig) -> bool:
