@@ -232,8 +232,7 @@ def victoria_park(laser, gps, front="sparse", figure=None):
     """
     import lidarfeat
     from lidarfeat.datasets.victoria_park import read_gps
-    from lidarfeat.evaluate.trajectory import (align, apply_transform, ate_positions,
-                                               interpolate, path_length)
+    from lidarfeat.evaluate.trajectory import ate_positions, interpolate, path_length
 
     label, spec, options = VP_FRONTS[front]
     scans = list(datasets.open(laser))
@@ -244,11 +243,14 @@ def victoria_park(laser, gps, front="sparse", figure=None):
                  config=slam.SlamConfig(default_sigma=KEYPOINT_SIGMA))
     seconds = time.perf_counter() - start
     inside = (times >= r.stamps[0]) & (times <= r.stamps[-1])
+    if inside.sum() < 2:
+        raise ValueError(f"{gps}: {int(inside.sum())} GPS fixes within the keyframes' span "
+                         f"{r.stamps[0]:g}-{r.stamps[-1]:g} s (need 2 or more)")
     t, xy = times[inside], fixes[inside]
     est, dr = interpolate(r.stamps, r.poses, t), interpolate(r.stamps, r.odometry, t)
     row = {"front": front, "laser": Path(laser).name, "scans": len(scans),
            "span": [float(r.stamps[0]), float(r.stamps[-1])], "fixes": int(inside.sum()),
-           "fix_span": [float(t[0]), float(t[-1])] if len(t) else None,
+           "fix_span": [float(t[0]), float(t[-1])],
            "keyframes": len(r.poses), "landmarks": len(r.landmarks),
            "loop_closures": r.loop_closures, "seconds": seconds,
            "path": float(path_length(r.poses)[-1]),
@@ -258,14 +260,11 @@ def victoria_park(laser, gps, front="sparse", figure=None):
                                                         - r.odometry[:, :2]).T)))}
     # The fixes laid onto the dead reckoning: where their residual changes by more than
     # half a metre from one fix to the next, the GPS jumped (the car cannot).
-    pad = np.zeros((len(xy), 1))
-    residual = apply_transform(align(np.hstack((xy, pad)), np.hstack((dr[:, :2], pad))),
-                               np.hstack((xy, pad)))[:, :2] - dr[:, :2]
+    residual = _laid(xy, dr) - dr[:, :2]
     jump = np.hypot(*np.diff(residual, axis=0).T)
     row["jumps"] = [[float(t[i + 1]), float(jump[i])] for i in np.flatnonzero(jump > 0.5)]
     if figure is not None:
-        laid = apply_transform(align(np.hstack((xy, pad)), np.hstack((est[:, :2], pad))),
-                               np.hstack((xy, pad)))[:, :2]
+        laid = _laid(xy, est)
         title = (f"Victoria Park, {len(scans)} scans: {label}, the car's dead reckoning\n"
                  f"ATE against GPS {row['ate_gps']:.2f} m (dead reckoning alone "
                  f"{row['odometry_ate_gps']:.2f} m)")
@@ -273,6 +272,15 @@ def victoria_park(laser, gps, front="sparse", figure=None):
         _gps_residual_figure(t, np.hypot(*(laid - est[:, :2]).T), np.hypot(*residual.T),
                              Path(figure).with_name(Path(figure).stem + "_gps.png"), title)
     return row
+
+
+def _laid(fixes, poses):
+    """The fixes moved by the SE(2) transform that best lays them onto the poses' positions."""
+    from lidarfeat.evaluate.trajectory import align, apply_transform
+
+    pad = np.zeros((len(fixes), 1))
+    as_poses = np.hstack((fixes, pad))
+    return apply_transform(align(as_poses, np.hstack((poses[:, :2], pad))), as_poses)[:, :2]
 
 
 def _gps_residual_figure(t, est_error, dr_error, path, title):
@@ -443,9 +451,10 @@ LIMITS = """## Known limits
   three 90-degree turns made between two scans (keyframes 41, 75 and 116),
   which the constant-velocity prediction (0.4 rad wide) cannot reach: the
   feature odometry goes on straight, the estimate turns only in part, and
-  66 % of the landmarks are trunks mapped a second time. The
-  simulated office shows 2.3 features a scan, too few for a registration in
-  78 of 100 keyframes. FALKO's keypoints do no better (Intel 11.2 m, ACES
+  66 % of the landmarks are trunks mapped a second time. In the simulated
+  office (2.3 features a scan) registration fails on 78 of 100 keyframes,
+  66 of them with fewer than three features, the 180-degree turn in place
+  among them: the feature odometry runs on down the corridor. FALKO's keypoints do no better (Intel 11.2 m, ACES
   30.4 m, CSAIL 16.5 m).
 - Victoria Park: the shared slice is 22 s of a 30-minute run, 22 m of
   nearly straight road (the heading turns by 4 degrees), the car at rest
@@ -483,7 +492,7 @@ def _victoria_park_section(rows):
     lines = ["## victoria-park", "", VP_TEXT, "",
              "| front-end | scans | keyframes | landmarks | loop closures | GPS fixes (s) | "
              "ATE against GPS | dead reckoning alone | farthest from dead reckoning | "
-             "path (m) | time (s) |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "path (m), estimate / dead reckoning | time (s) |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     for front in VP_FRONTS:
         for r in (r for r in rows if r["front"] == front):
             lines.append(
@@ -491,7 +500,7 @@ def _victoria_park_section(rows):
                 f"{r['landmarks']} | {r['loop_closures']} | {r['fixes']} "
                 f"({r['fix_span'][0]:.1f}-{r['fix_span'][1]:.1f}) | {r['ate_gps']:.2f} | "
                 f"{r['odometry_ate_gps']:.2f} | {r['max_from_odometry']:.2f} | "
-                f"{r['path']:.1f} | {r['seconds']:.1f} |")
+                f"{r['path']:.1f} / {r['odometry_path']:.1f} | {r['seconds']:.1f} |")
     jumps = rows[0]["jumps"]
     lines += ["", "GPS jumps (the fixes' residual against the dead reckoning changing by "
               "more than 0.5 m from one fix to the next): " + (", ".join(
@@ -512,7 +521,10 @@ def render(results, out_md):
     lines = ["# Landmark SLAM: every front-end through the same back-end", "",
              "Written by `python benchmarks/slam.py`. Odometry: `noisy-reference` (the "
              "reference increments corrupted by the wheeled-robot model of "
-             "`lidarfeat.slam.odometry.OdometryModel`), seeds as listed; the same "
+             "`lidarfeat.slam.odometry.OdometryModel`), seeds as listed; the rows "
+             "*features odometry* use no wheel odometry: each keyframe is registered to the "
+             "previous one (no seed, `-`), and their *alone* row is those registrations "
+             "chained; Victoria Park has the car's own dead reckoning. The same "
              "association and iSAM2 back-end for every front-end (default `SlamConfig`). "
              "ATE in metres (aligned: best SE(2) fit; unaligned: start pose on the "
              "reference's), RPE over 1 m and 10 m of path (translation m / rotation deg), "

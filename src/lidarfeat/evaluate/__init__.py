@@ -33,8 +33,8 @@ from .trajectory import (align, apply_transform, ate, ate_positions, interpolate
                          rpe)
 from .truth import demo_scenes, evaluate_truth, truth_scores
 
-__all__ = ["Repeatability", "agreement", "align", "apply_transform", "ate", "ate_positions", "chance", "demo_scenes", "evaluate_detector",
-           "evaluate_features", "evaluate_log", "evaluate_truth", "interpolate", "pose_nees", "predicted_visible",
-           "random_points", "reference_poses", "relative_pose", "repeatability", "revisit",
-           "revisit_chance", "revisit_pairs", "rpe",
-           "run_detector", "truth_scores"]
+__all__ = ["Repeatability", "agreement", "align", "apply_transform", "ate", "ate_positions",
+           "chance", "demo_scenes", "evaluate_detector", "evaluate_features", "evaluate_log",
+           "evaluate_truth", "interpolate", "pose_nees", "predicted_visible", "random_points",
+           "reference_poses", "relative_pose", "repeatability", "revisit", "revisit_chance",
+           "revisit_pairs", "rpe", "run_detector", "truth_scores"]
