@@ -48,6 +48,7 @@ from lidarfeat.registration import register  # noqa: E402
 from lidarfeat.evaluate.repeatability import relative_pose  # noqa: E402
 from lidarfeat.slam.figure import plot_map  # noqa: E402
 from lidarfeat.slam.quality import association_quality  # noqa: E402
+from lidarfeat.writers import atomic_file  # noqa: E402
 
 OUT = REPO / "docs" / "slam.json"
 #: The numbered tuning log, copied into docs/slam.md as its last section.
@@ -323,9 +324,8 @@ def _load():
 
 def _save(results):
     OUT.parent.mkdir(parents=True, exist_ok=True)
-    tmp = OUT.with_suffix(".part")
-    tmp.write_text(json.dumps(results, indent=1))
-    tmp.replace(OUT)
+    with atomic_file(OUT) as f:
+        f.write(json.dumps(results, indent=1).encode("utf-8"))
 
 
 def _fmt(v, f=".2f"):
@@ -586,7 +586,8 @@ def render(results, out_md):
                          f"{r['median_ms']:.2f} |")
         lines.append("")
     lines += [LIMITS, TUNING.read_text()]
-    out_md.write_text("\n".join(lines))
+    with atomic_file(out_md) as f:
+        f.write("\n".join(lines).encode("utf-8"))
 
 
 def main(argv=None):

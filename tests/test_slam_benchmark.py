@@ -1,5 +1,5 @@
-"""SLAM on Victoria Park scored against GPS: the benchmark's path on MATLAB files of the
-dataset's layout, built from a simulated drive between rows of trunks."""
+"""benchmarks/slam.py: Victoria Park scored against GPS, on MATLAB files of the dataset's
+layout built from a simulated drive between rows of trunks, and the tables' rows."""
 
 import importlib.util
 import math
@@ -108,3 +108,31 @@ def test_read_gps_bad_files(tmp_path):
     p.write_text("not a MATLAB file")
     with pytest.raises(FormatError, match="cannot read as a MATLAB file"):
         read_gps(p)
+
+
+def _row(front, seed, ate, odometry_ate):
+    return {"log": "intel", "front": front, "seed": seed, "seconds": 1.0, "keyframes": 10,
+            "landmarks": 5, "loop_closures": 1, "ate": ate, "ate_unaligned": ate,
+            "rpe1": [0.1, 1.0], "rpe10": [0.5, 5.0], "odometry_ate": odometry_ate,
+            "odometry_ate_unaligned": odometry_ate, "odometry_rpe1": [0.2, 2.0],
+            "odometry_rpe10": [1.0, 10.0], "false_rate": 0.1, "duplicate_rate": 0.2,
+            "odometry_failures": 0 if seed else 7, "off": None}
+
+
+def test_features_odometry_rows_stand_apart_from_the_seeded_ones(tmp_path, monkeypatch):
+    monkeypatch.setattr(bench, "FIGURES", tmp_path)  # no figures: none are linked
+    results = {"slam": [_row("structure-tensor", 1, 0.8, 12.0), _row("features", None, 9.0, 25.0)],
+               "odometry": [], "victoria-park": []}
+    out = tmp_path / "slam.md"
+    bench.render(results, out)
+    lines = out.read_text().splitlines()
+    table = {line.split(" | ")[0]: line for line in lines if line.startswith("| ")}
+    # Odometry alone is the seeded runs' only; the features run has its own.
+    assert table["| odometry alone"].startswith("| odometry alone | 1 | 12.00 (12.00-12.00)")
+    assert table["| this detector, features odometry alone"].startswith(
+        "| this detector, features odometry alone | - | 25.00 (25.00-25.00)")
+    assert table["| this detector, features odometry"].startswith(
+        "| this detector, features odometry | - | 9.00 (9.00-9.00)")
+    assert "Aligned ATE by seed: seed 1: structure-tensor 0.80" in lines
+    assert any("registration failed on 7 of 10 keyframes" in line
+               and "stays within 1 m" in line for line in lines)
