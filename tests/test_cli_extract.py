@@ -28,11 +28,12 @@ def room_ranges(x, y, theta, n=180, half=(4.0, 3.0)):
     return np.minimum(np.abs(tx), np.abs(ty))
 
 
-def room_log(path, n_scans=12, bad_lines=(), gz=False):
+def room_log(path, n_scans=12, bad_lines=(), gz=False, blind=()):
+    """A CARMEN log of a sensor moving in a room; the scans in `blind` see nothing."""
     lines = ["PARAM robot_frontlaser_offset 0.0 nohost 0"]
     for i in range(n_scans):
         x, y, th = 0.1 * i, -0.05 * i, 0.3 + 0.02 * i
-        r = np.round(room_ranges(x, y, th), 3)
+        r = np.zeros(180) if i in blind else np.round(room_ranges(x, y, th), 3)
         pose = f"{x} {y} {th}"
         line = f"FLASER 180 {' '.join(map(str, r))} {pose} {pose} {i * 0.5} host {i * 0.5}"
         lines.append("FLASER 180 1.0 bad" if i in bad_lines else line)
@@ -57,6 +58,26 @@ def expected(path, every=1):
 
 def read_csv(text):
     return list(csv.DictReader(io.StringIO(text)))
+
+
+def fail_on(monkeypatch, is_bad, exc):
+    """Make the detector raise `exc` on the scans `is_bad` picks: lidarfeat.extract on such
+    a scan, and lidarfeat.extract_many on a batch that holds one, as a real failure would."""
+    real_one, real_many = lidarfeat.extract, lidarfeat.extract_many
+
+    def one(scan, config=None):
+        if is_bad(scan):
+            raise exc
+        return real_one(scan, config)
+
+    def many(scans, config=None, **options):
+        scans = list(scans)
+        if any(map(is_bad, scans)):
+            raise exc
+        return real_many(scans, config, **options)
+
+    monkeypatch.setattr(lidarfeat, "extract", one)
+    monkeypatch.setattr(lidarfeat, "extract_many", many)
 
 
 def test_csv_output_matches_the_library(tmp_path, log, capsys):
@@ -160,16 +181,7 @@ def test_truncated_gzip(tmp_path, capsys):
 def test_failure_mid_run_leaves_no_output(tmp_path, log, monkeypatch, capsys):
     out = tmp_path / "f.npz"
     out.write_bytes(b"previous")
-    real = lidarfeat.extract
-    calls = []
-
-    def failing(scan, config=None):
-        calls.append(1)
-        if len(calls) == 3:
-            raise RuntimeError("detector bug")
-        return real(scan, config)
-
-    monkeypatch.setattr(lidarfeat, "extract", failing)
+    fail_on(monkeypatch, lambda scan: scan.stamp == 2 * 0.5, RuntimeError("detector bug"))
     assert main(["extract", str(log), "-o", str(out)]) == 1
     err = capsys.readouterr().err
     assert "scan 2: extract failed: RuntimeError: detector bug" in err and "--skip-bad" in err
@@ -177,10 +189,7 @@ def test_failure_mid_run_leaves_no_output(tmp_path, log, monkeypatch, capsys):
 
 
 def test_interrupt_leaves_no_output(tmp_path, log, monkeypatch, capsys):
-    def interrupted(scan, config=None):
-        raise KeyboardInterrupt
-
-    monkeypatch.setattr(lidarfeat, "extract", interrupted)
+    fail_on(monkeypatch, lambda scan: True, KeyboardInterrupt())
     assert main(["extract", str(log), "-o", str(tmp_path / "f.csv")]) == 130
     assert os.listdir(tmp_path) == [] and "interrupted" in capsys.readouterr().err
 
@@ -271,13 +280,8 @@ def test_an_existing_output_and_its_sidecar_are_replaced(tmp_path, log):
     assert json.loads((tmp_path / "f.csv.meta.json").read_text())["n_scans"] == 12
 
 
-def test_sidecar_has_provenance_and_every_scan_even_without_features(tmp_path, log, monkeypatch):
-    real = lidarfeat.extract
-
-    def none_on_scan_3(scan, config=None):
-        return lidarfeat.Features.empty() if scan.stamp == 1.5 else real(scan, config)
-
-    monkeypatch.setattr(lidarfeat, "extract", none_on_scan_3)
+def test_sidecar_has_provenance_and_every_scan_even_without_features(tmp_path):
+    log = room_log(tmp_path / "room.log", blind={3})
     out = tmp_path / "f.csv"
     assert main(["extract", str(log), "-o", str(out), "-q", "--sparse-objects"]) == 0
     meta = json.loads((tmp_path / "f.csv.meta.json").read_text())
@@ -357,14 +361,8 @@ def test_frame_world_needs_poses(tmp_path, capsys):
 @pytest.mark.parametrize("workers", ["1", "2"])
 def test_skip_bad_skips_a_scan_the_detector_fails_on(tmp_path, monkeypatch, capsys, workers):
     log = room_log(tmp_path / "long.log", n_scans=40)
-    real = lidarfeat.extract
-
-    def failing(scan, config=None):
-        if scan.stamp == 25 * 0.5:
-            raise ZeroDivisionError("float division by zero")
-        return real(scan, config)
-
-    monkeypatch.setattr(lidarfeat, "extract", failing)
+    fail_on(monkeypatch, lambda scan: scan.stamp == 25 * 0.5,
+            ZeroDivisionError("float division by zero"))
     out = tmp_path / "f.csv"
     assert main(["extract", str(log), "-o", str(out), "--workers", workers]) == 1
     assert multiprocessing.active_children() == []  # the pool stopped with the run

@@ -25,9 +25,13 @@ from .arguments import (add_bag_options, bag_options, non_negative_float, positi
 __all__ = ["add_parser", "add_config_options", "config_from", "load_config", "progress_bar",
            "check_not_input", "run"]
 
-#: Scans sent to a worker at a time: enough to amortise the pickling, few
-#: enough that the progress bar moves.
+#: Scans sent to a worker process at a time: enough to amortise the pickling,
+#: few enough that the progress bar moves.
 CHUNK = 16
+#: Scans per call of :func:`lidarfeat.extract_many` in this process: the call's
+#: fixed cost shared by many scans, while memory stays bounded on a long log
+#: and the progress bar moves several times a second.
+BATCH = 256
 
 EXAMPLES = """\
 examples:
@@ -430,17 +434,29 @@ def _init_worker(config) -> None:
 
 
 def _extract_batch(batch, config=None):
-    """(index, stamp, pose, features, None) per (index, scan); an error message for a failure."""
+    """(index, stamp, pose, features, None) per (index, scan); an error message for a failure.
+
+    One call of :func:`lidarfeat.extract_many` for the batch; if it fails, the
+    scans one by one, so that the scan that fails is named and the others kept.
+    """
     import lidarfeat
 
     config = _worker_config if config is None else config
-    out = []
-    for index, scan in batch:
-        try:
-            out.append((index, scan.stamp, scan.pose, lidarfeat.extract(scan, config), None))
-        except Exception as exc:  # reported with the scan index, the pool must not die
-            out.append((index, scan.stamp, scan.pose, None, f"{type(exc).__name__}: {exc}"))
-    return out
+    try:
+        batch_features = lidarfeat.extract_many([scan for _, scan in batch], config).features
+    except Exception:  # one scan of the batch: found below
+        return [_extract_scan(index, scan, config) for index, scan in batch]
+    return [(index, scan.stamp, scan.pose, feats, None)
+            for (index, scan), feats in zip(batch, batch_features)]
+
+
+def _extract_scan(index, scan, config):
+    import lidarfeat
+
+    try:
+        return index, scan.stamp, scan.pose, lidarfeat.extract(scan, config), None
+    except Exception as exc:  # reported with the scan index, the pool must not die
+        return index, scan.stamp, scan.pose, None, f"{type(exc).__name__}: {exc}"
 
 
 def _batches(items, size):
@@ -451,14 +467,16 @@ def _batches(items, size):
 
 def _extract_all(scans, config, workers: int):
     """(index, stamp, pose, features, error) for each (index, scan), in order."""
-    batches = _batches(scans, CHUNK)
+    scans = iter(scans)
     # The first batch runs here in any case: it compiles the detector's numba
     # kernels, which forked workers then inherit instead of compiling each.
-    yield from _extract_batch(next(batches, []), config)
+    # It is small, so that the progress bar moves as soon as they are ready.
+    yield from _extract_batch(list(itertools.islice(scans, CHUNK)), config)
     if workers == 1:
-        for batch in batches:
+        for batch in _batches(scans, BATCH):
             yield from _extract_batch(batch, config)
         return
+    batches = _batches(scans, CHUNK)
     # apply_async with a bounded queue rather than Pool.imap: imap reads its
     # whole input ahead, which would pull a long log into memory.
     with multiprocessing.get_context().Pool(workers, _init_worker, (config,)) as pool:

@@ -99,8 +99,10 @@ def run_detector(detector, scans, log_scans: int | None = None, progress=None):
     -------
     features : list of Features
     seconds : ndarray, shape (n,)
-        Wall-clock time of each ``detect`` call, after one untimed call on
+        Wall-clock time of each scan's detection, after one untimed call on
         the first scan (which pays for JIT compilation and warms caches).
+        The structure-tensor detector runs :data:`BATCH` scans per call of
+        :func:`lidarfeat.extract_many`: each scan's time is its batch's mean.
 
     Examples
     --------
@@ -122,17 +124,36 @@ def run_detector(detector, scans, log_scans: int | None = None, progress=None):
     if len(scans):
         # Untimed warm-up: the first call pays for JIT compilation and caches.
         detector.detect(scans[0])
-    for i, scan in enumerate(scans):
+    detect, size = _detect_batch(detector)
+    for a in range(0, len(scans), size):
+        part = scans[a:a + size]
         t0 = time.perf_counter()
-        f = detector.detect(scan)
-        seconds[i] = time.perf_counter() - t0
-        if not isinstance(f, Features):
-            raise TypeError(f"{detector.name}.detect() returned {type(f).__name__}, "
-                            "not lidarfeat.Features")
-        features.append(f)
+        found = detect(part)
+        seconds[a:a + len(part)] = (time.perf_counter() - t0) / len(part)
+        for f in found:
+            if not isinstance(f, Features):
+                raise TypeError(f"{detector.name}.detect() returned {type(f).__name__}, "
+                                "not lidarfeat.Features")
+        features.extend(found)
         if progress is not None:
-            progress(i + 1)
+            progress(a + len(part))
     return features, seconds
+
+
+#: Scans per :func:`lidarfeat.extract_many` call when the structure-tensor detector is
+#: evaluated: the call's fixed cost shared, the progress still shown several times a second.
+BATCH = 256
+
+
+def _detect_batch(detector):
+    """A function of a list of scans giving their features, and how many scans it takes:
+    one :func:`lidarfeat.extract_many` call for the structure tensor, one ``detect`` each
+    for any other detector."""
+    from ..pipeline import StructureTensorDetector, extract_many
+
+    if type(detector) is StructureTensorDetector:
+        return (lambda part: extract_many(part, detector.config).features), BATCH
+    return (lambda part: [detector.detect(part[0])]), 1
 
 
 def evaluate_features(features, scans, poses=None, *, seconds=None, gaps=GAPS,
