@@ -101,3 +101,48 @@ def test_quiet_means_quiet(tmp_path, logs, capsys):
     assert main(["view", str(logs[0]), "--scan", "1", "-o", str(tmp_path / "v.png"),
                  "-q"]) == 0
     assert capsys.readouterr().err == ""
+
+
+def test_dask_chunks_of_long_logs_give_the_local_outputs(tmp_path, logs):
+    pytest.importorskip("distributed")
+    # Each of 7 scans or fewer is one task; run2 (8 scans) and the long log are split.
+    long = room_log(logs[0].parent / "long.log", n_scans=30, bad_lines=(4, 17))
+    inputs = [*map(str, logs), str(long)]
+    here, there = tmp_path / "here", tmp_path / "there"
+    here.mkdir()
+    there.mkdir()
+    options = ["--skip-bad", "-q", "--start", "1", "--output-ext", "jsonl"]
+    assert main(["extract", *inputs, "-o", str(here), *options]) == 0
+    assert main(["extract", *inputs, "-o", str(there), *options, "--dask", "local:2",
+                 "--chunk-scans", "7"]) == 0
+    assert _outputs(there) == _outputs(here)
+    assert b'"skipped_records": {"count": 2' in (here / "long.jsonl.meta.json").read_bytes()
+
+
+def test_a_failed_chunk_names_its_log_and_scans(tmp_path, logs, monkeypatch, capsys):
+    distributed = pytest.importorskip("distributed")
+    import lidarfeat.cli.extract as cli_extract
+
+    real = cli_extract._extract_batch
+
+    def failing(batch, config=None):
+        if any(index == 9 for index, _ in batch):
+            raise MemoryError("the worker ran out of memory")
+        return real(batch, config)
+
+    # Workers in this process, so that they run the patched function.
+    monkeypatch.setattr(cli_extract, "_extract_batch", failing)
+    long = room_log(logs[0].parent / "long.log", n_scans=20)
+    out = tmp_path / "out"
+    out.mkdir()
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster:
+        status = main(["extract", *map(str, logs), str(long), "-o", str(out), "-q",
+                       "--chunk-scans", "4", "--dask", cluster.scheduler_address])
+    err = capsys.readouterr().err
+    assert status == 1
+    assert err.count("error") == 1 and (f"lidarfeat: error: {long}: scans 8-11: MemoryError: "
+                                        "the worker ran out of memory") in err, err
+    # The other logs' outputs are written, the failed log's is not, nor any part of it.
+    assert sorted(_outputs(out)) == sorted(f"run{i}.csv{m}" for i in range(3)
+                                           for m in ("", ".meta.json"))

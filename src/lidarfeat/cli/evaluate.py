@@ -159,7 +159,9 @@ def run(args) -> int:
     tasks = [(args, config, names, *job) for job in jobs]
     with progress_bar(len(tasks), desc="logs", quiet=args.quiet, unit="log") as bar:
         try:
-            results, failures = fleet.run_tasks(_evaluate_task, tasks, dask=dask, bar=bar)
+            with fleet.cluster(dask) as client:
+                results, failures = fleet.run_tasks(_evaluate_task, tasks, client=client,
+                                                    bar=bar)
         except (ValueError, ImportError, OSError) as exc:
             return _fail(exc)
     for task, text in results:

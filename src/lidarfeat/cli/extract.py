@@ -6,6 +6,7 @@ import argparse
 import collections
 import contextlib
 import dataclasses
+import functools
 import itertools
 import logging
 import multiprocessing
@@ -16,6 +17,7 @@ import time
 from pathlib import Path
 
 from .. import datasets, writers
+from .._extras import require
 from ..config import Config
 from ..ros import BAG_FORMATS, FeatureBagWriter
 from . import fleet
@@ -32,6 +34,11 @@ CHUNK = 16
 #: fixed cost shared by many scans, while memory stays bounded on a long log
 #: and the progress bar moves several times a second.
 BATCH = 256
+#: Default of ``--chunk-scans``: the scans of one task when a long log is split
+#: on a Dask cluster (see :func:`_extract_on`). 1000 scans of 360 beams are
+#: about 9 MB of task data, under the 10 MB from which Dask warns of a large
+#: graph, and about 0.3 s of detection, far above a task's overhead.
+CHUNK_SCANS = 1000
 
 EXAMPLES = """\
 examples:
@@ -49,11 +56,18 @@ examples:
       a ROS 1 bag of the scans and their features (MarkerArray, PointCloud2)
   lidarfeat extract humble_run/ -o features/ --output-format ros2
       the same as a ROS 2 bag folder (ros2-mcap: mcap storage)
+  lidarfeat extract logs/*.log.gz -o features/ --dask local:4
+      one output per log, the logs as tasks on four worker processes here; the
+      scans of a long log in chunks of --chunk-scans, each a task of its own
 """
 
 
 class ExtractError(Exception):
     """The detector failed on one scan (a bug, not bad input)."""
+
+
+class ChunkError(Exception):
+    """A chunk of a log's scans failed as a task on the cluster (e.g. its worker died)."""
 
 
 def add_config_options(p) -> None:
@@ -129,6 +143,10 @@ def add_parser(sub) -> argparse.ArgumentParser:
                    help="run the logs as tasks on a Dask cluster: the address of a running "
                    "scheduler (tcp://host:8786), or local[:N] for N worker processes here "
                    "(needs lidarfeat[dask])")
+    p.add_argument("--chunk-scans", type=positive_int, default=CHUNK_SCANS, metavar="N",
+                   help="with --dask: a log of more than N scans is read by its task, which "
+                   "sends its scans N at a time to tasks of their own and writes their "
+                   f"features in order (default {CHUNK_SCANS}); the output is the same")
     p.add_argument("--format", choices=sorted(datasets.FORMATS),
                    help="input format, if guessing from the file is wrong")
     add_bag_options(p)
@@ -214,14 +232,18 @@ def run(args) -> int:
         return _fail(exc)
     if len(jobs) == 1 and dask is None:
         return _run_one(args, config, *jobs[0])
-    # Many logs (or Dask): one task per log, each writing its own output.
+    # Many logs (or Dask): one task per log, each writing its own output; on Dask,
+    # the chunks of a long log are tasks too (see _extract_on).
     tasks = [(args, config, log, out, dask is not None) for log, out in jobs]
     planned = {out for _, out in jobs}
     writers.PLANNED.update(planned)
     start = time.perf_counter()
-    with progress_bar(len(tasks), desc="logs", quiet=args.quiet, unit="log") as bar:
+    with progress_bar(len(tasks), desc="tasks", quiet=args.quiet, unit="task") as bar:
         try:
-            results, failures = fleet.run_tasks(_log_task, tasks, dask=dask, bar=bar)
+            with fleet.cluster(dask) as client:
+                if client is not None:
+                    client.subscribe_topic(CHUNK_TOPIC, functools.partial(_chunk_event, bar))
+                results, failures = fleet.run_tasks(_log_task, tasks, client=client, bar=bar)
         except (ValueError, ImportError, OSError) as exc:
             return _fail(exc)
         finally:
@@ -289,18 +311,26 @@ def _log_task(task) -> tuple[int, int, list]:
     """One log of many, as a task (maybe on a Dask worker): scans and features written, and
     the library's notes (what a loader inferred), for the caller to print."""
     args, config, log, output, remote = task
+    with _notes() as notes:
+        # On a Dask worker, the cluster runs the logs, and the chunks of a long
+        # one, in parallel: one process each.
+        out, _, _ = _extract_log(args, config, log, output, workers=1 if remote else args.workers,
+                                 quiet=True, chunk=args.chunk_scans if remote else None)
+    return out.n_scans, out.n_features, notes
+
+
+@contextlib.contextmanager
+def _notes():
+    """The library's warnings while the block runs, as a list of text lines, and only there."""
     notes = _Notes()
     package = logging.getLogger("lidarfeat")
     # The notes are the task's alone while it runs (a Dask worker logs its own way).
     saved = package.handlers, package.propagate
     package.handlers, package.propagate = [notes], False
     try:
-        # On a Dask worker, the cluster runs the logs in parallel: one process each.
-        workers = 1 if remote else args.workers
-        out, _, _ = _extract_log(args, config, log, output, workers=workers, quiet=True)
+        yield notes.lines
     finally:
         package.handlers, package.propagate = saved
-    return out.n_scans, out.n_features, notes.lines
 
 
 class _Notes(logging.Handler):
@@ -338,11 +368,17 @@ def _run_one(args, config, log, output) -> int:
     return 0
 
 
-def _extract_log(args, config, path, output, *, workers: int, quiet: bool):
+def _extract_log(args, config, path, output, *, workers: int, quiet: bool,
+                 chunk: int | None = None):
     """Extract one log into `output`; the writer, the log and the scans that failed.
 
+    With `chunk`, in a task on a Dask worker: a log of more than `chunk`
+    scans to use (or of a length not known up front) is extracted in chunks
+    of `chunk` scans, each a task of the cluster (:func:`_extract_on`).
+
     Raises ValueError (FormatError) for bad input, ExtractError for a scan
-    the detector fails on without ``--skip-bad``.
+    the detector fails on without ``--skip-bad``, ChunkError for a chunk's
+    failed task.
     """
     bag_format = _bag_format(args, output)
     options = {"skip_bad": args.skip_bad, **bag_options(args)}
@@ -363,7 +399,10 @@ def _extract_log(args, config, path, output, *, workers: int, quiet: bool):
                        quiet=quiet, unit="scan")
     stop = None if args.max_scans is None else args.start + args.max_scans * args.every
     scans = itertools.islice(enumerate(log), args.start, stop, args.every)
-    results = _extract_all(scans, config, workers)
+    if chunk is not None and (picked is None or len(picked) > chunk):
+        results = _extract_on(scans, config, chunk)
+    else:
+        results = _extract_all(scans, config, workers)
     # closing(): an error raised in the loop must stop the worker pool at
     # once, not whenever the suspended generator happens to be collected.
     with contextlib.closing(results), bar, writers.feature_output(
@@ -487,3 +526,55 @@ def _extract_all(scans, config, workers: int):
                 yield from pending.popleft().get()
         while pending:
             yield from pending.popleft().get()
+
+
+#: The Dask event topic of the chunks' tasks: "planned" as each is submitted, "done" as its
+#: rows are written, for the progress bar of the client that started the run.
+CHUNK_TOPIC = "lidarfeat-extract-chunks"
+
+
+def _chunk_event(bar, event) -> None:
+    """Count a chunk's task on the progress bar (a Dask event of :data:`CHUNK_TOPIC`)."""
+    if event[1] == "planned":
+        bar.total += 1
+        bar.refresh()
+    else:
+        bar.update()
+
+
+def _extract_on(scans, config, size: int):
+    """As :func:`_extract_all`, in a task on a Dask worker, with chunks of `size` scans as
+    tasks of the cluster.
+
+    This task reads the log, once, as a CARMEN log must be read (in order),
+    and sends each chunk's scans to a task of its own; it writes the rows
+    as they come back, in order. A task reading its chunk itself would
+    parse the whole log up to it first, and the survey of the log (its
+    no-return threshold) again. A few chunks per worker are under way at a
+    time, so that memory stays bounded however long the log.
+    """
+    distributed = require("distributed", "dask", "running on a Dask cluster")
+    worker = distributed.get_worker()
+    # worker_client: this task leaves its worker's thread while it waits for
+    # the chunks, so that they can run there too.
+    with distributed.worker_client() as client:
+        ahead = 2 * max(1, sum(client.nthreads().values()))
+        pending = collections.deque()
+
+        def rows(first, last, future):
+            try:
+                done = future.result()
+            except Exception as exc:  # noqa: BLE001: the task's, whatever it was
+                raise ChunkError(f"scans {first}-{last}: {type(exc).__name__}: "
+                                 f"{exc}") from None
+            worker.log_event(CHUNK_TOPIC, "done")
+            return done
+
+        for batch in _batches(scans, size):
+            pending.append((batch[0][0], batch[-1][0],
+                            client.submit(_extract_batch, batch, config, pure=False)))
+            worker.log_event(CHUNK_TOPIC, "planned")
+            if len(pending) >= ahead:
+                yield from rows(*pending.popleft())
+        while pending:
+            yield from rows(*pending.popleft())

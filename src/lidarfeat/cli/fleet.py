@@ -3,10 +3,13 @@
 A fleet of robots records thousands of logs; extracting or evaluating
 them is embarrassingly parallel over logs. :func:`run_tasks` runs a task
 function over a list of jobs, in this process, or on Dask
-(``dask.distributed``, the optional extra ``lidarfeat[dask]``): on a
+(``dask.distributed``, the optional extra ``lidarfeat[dask]``) through the
+client of :func:`cluster`: on a
 running scheduler (``--dask tcp://host:8786``, such as one started by
 dask-jobqueue on a SLURM cluster) or on a :class:`~distributed.LocalCluster`
 of this machine (``--dask local`` or ``local:N`` for N worker processes).
+``lidarfeat extract`` also splits a long log into chunks of scans, each a
+task of its own (:mod:`lidarfeat.cli.extract`).
 Every task writes its own output atomically, so a failed task costs only
 its own log: the others' outputs are kept, and the failures are listed,
 each naming its log. Workers on other machines need lidarfeat installed
@@ -21,7 +24,7 @@ from pathlib import Path
 
 from .._extras import require
 
-__all__ = ["output_name", "parse_dask", "run_tasks"]
+__all__ = ["cluster", "output_name", "parse_dask", "run_tasks"]
 
 #: File name endings that name a log's format, not the log, in output names.
 _LOG_SUFFIXES = (".log.gz", ".clf.gz", ".carmen.gz", ".csv.gz", ".log", ".clf", ".carmen",
@@ -67,7 +70,7 @@ def parse_dask(text: str | None):
     return ("address", text)
 
 
-def run_tasks(task, jobs: list, *, dask=None, bar=None) -> tuple[list, list]:
+def run_tasks(task, jobs: list, *, client=None, bar=None) -> tuple[list, list]:
     """Run ``task(job)`` for every job; the results and the failures, in the jobs' order.
 
     Parameters
@@ -78,8 +81,8 @@ def run_tasks(task, jobs: list, *, dask=None, bar=None) -> tuple[list, list]:
         what failed.
     jobs : list
         One item per log, passed to `task` as it is.
-    dask : tuple, optional
-        :func:`parse_dask`'s value; None runs here, one job after the other.
+    client : distributed.Client, optional
+        From :func:`cluster`; None runs here, one job after the other.
     bar : tqdm bar, optional
         Advanced by one as each task ends.
 
@@ -90,20 +93,19 @@ def run_tasks(task, jobs: list, *, dask=None, bar=None) -> tuple[list, list]:
         The message of each failed task's exception.
     """
     done = {}
-    if dask is None:
+    if client is None:
         for i, job in enumerate(jobs):
             done[i] = _outcome(task, job)
             if bar is not None:
                 bar.update()
     else:
         distributed = require("distributed", "dask", "running on a Dask cluster")
-        with _client(distributed, dask) as client:
-            futures = {client.submit(_outcome, task, job, pure=False): i
-                       for i, job in enumerate(jobs)}
-            for future in distributed.as_completed(futures):
-                done[futures[future]] = future.result()
-                if bar is not None:
-                    bar.update()
+        futures = {client.submit(_outcome, task, job, pure=False): i
+                   for i, job in enumerate(jobs)}
+        for future in distributed.as_completed(futures):
+            done[futures[future]] = future.result()
+            if bar is not None:
+                bar.update()
     results = [(jobs[i], value) for i, (ok, value) in sorted(done.items()) if ok]
     failures = [(jobs[i], value) for i, (ok, value) in sorted(done.items()) if not ok]
     return results, failures
@@ -117,15 +119,22 @@ def _outcome(task, job):
         return False, str(exc) or type(exc).__name__
 
 
-class _client:
-    """A Dask client on the scheduler at an address, or on a LocalCluster made for the run."""
+class cluster:
+    """A Dask client for :func:`parse_dask`'s value, for a ``with`` block; None for None.
 
-    def __init__(self, distributed, dask):
-        self.distributed, (self.kind, self.value) = distributed, dask
-        self.cluster = None
+    On the scheduler at an address, or on a :class:`~distributed.LocalCluster`
+    made for the block (and closed with it).
+    """
+
+    def __init__(self, dask):
+        self.dask = dask
+        self.client = self.cluster = None
 
     def __enter__(self):
-        d = self.distributed
+        if self.dask is None:
+            return None
+        d = require("distributed", "dask", "running on a Dask cluster")
+        self.kind, self.value = self.dask
         try:
             if self.kind == "local":
                 # The worker processes' resource tracker cleans up after an
@@ -135,7 +144,7 @@ class _client:
                 if quiet_tracker not in sys.warnoptions:
                     sys.warnoptions.append(quiet_tracker)
                 # One thread per worker process: the detector's kernels are
-                # single-threaded, and a log is one task.
+                # single-threaded, and a task is a log or a chunk of one.
                 # silence_logs: the workers' own log lines (a cancelled task on Ctrl-C,
                 # which reaches them through the terminal too) are not the user's news.
                 self.cluster = d.LocalCluster(n_workers=self.value, threads_per_worker=1,
@@ -150,6 +159,8 @@ class _client:
         return self.client
 
     def __exit__(self, *exc):
+        if self.client is None:
+            return
         self.client.close()
         if self.cluster is not None:
             self.cluster.close()
