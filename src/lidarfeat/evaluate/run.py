@@ -121,10 +121,11 @@ def run_detector(detector, scans, log_scans: int | None = None, progress=None):
             progress(len(scans))
         return features, np.full(len(scans), np.nan)
     features, seconds = [], np.empty(len(scans))
-    if len(scans):
-        # Untimed warm-up: the first call pays for JIT compilation and caches.
-        detector.detect(scans[0])
     detect, size = _detect_batch(detector)
+    if len(scans):
+        # Untimed warm-up, the way the scans are run: the first call pays for JIT
+        # compilation (or loading the compiled kernels) and warms caches.
+        detect(scans[:1])
     for a in range(0, len(scans), size):
         part = scans[a:a + size]
         t0 = time.perf_counter()
@@ -183,7 +184,8 @@ def evaluate_features(features, scans, poses=None, *, seconds=None, gaps=GAPS,
     -------
     dict
         ``features_per_scan``, ``time_per_scan_us`` (mean) and
-        ``time_median_us`` (``None`` without `seconds`), ``repeatability``,
+        ``time_median_us`` (``None`` without `seconds`; of the batches' means
+        for the structure tensor, see :func:`run_detector`), ``repeatability``,
         ``chance`` and ``lift`` (``{gap: {epsilon: value}}``),
         ``redetection_rms_m`` (``{gap: metres}`` at epsilon 0.3 m, or the
         largest epsilon if 0.3 is not among them), ``redetection_rms_by_epsilon``
