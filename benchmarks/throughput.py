@@ -13,14 +13,24 @@ process and as tasks on a 2-worker Dask ``LocalCluster`` (``--dask
 local:2``; the cluster's start-up is included), and checks that the
 outputs are byte-identical.
 
+``--long-log LOG`` (default freiburg-079-corrected.log.gz; ``none`` skips
+it) then times what one long log costs: the loader's first pass over it
+(its survey), the parsing of its scans, their detection and their CSV,
+per scan; and ``lidarfeat extract`` of that log alone on a 2-worker Dask
+cluster, as one task (``--chunk-scans`` the length of the log) and in chunks
+of the default size, in alternating rounds, checking that the outputs are
+byte-identical.
+
 Run::
 
     python benchmarks/throughput.py [--rounds 7] [--log intel-corrected.log.gz] [--dask-logs 8]
+                                    [--long-log freiburg-079-corrected.log.gz]
 """
 
 from __future__ import annotations
 
 import argparse
+import io
 import os
 import platform
 import shutil
@@ -48,6 +58,8 @@ def main(argv=None) -> int:
                    help="passes over the log per timed round (default 3)")
     p.add_argument("--dask-logs", type=int, default=8,
                    help="copies of the log for the Dask comparison (0: skip it)")
+    p.add_argument("--long-log", default="freiburg-079-corrected.log.gz",
+                   help="log for the chunked-log comparison ('none': skip it)")
     args = p.parse_args(argv)
     path = Path(args.data) / args.log
     if not path.is_file():
@@ -70,9 +82,12 @@ def main(argv=None) -> int:
     print(f"  2 / 1 workers: ratio of medians "
           f"{statistics.median(rates[2]) / statistics.median(rates[1]):.2f}, "
           f"of bests {max(rates[2]) / max(rates[1]):.2f}")
+    status = 0
     if args.dask_logs:
-        return many_logs(path, args.dask_logs, len(scans) // args.repeat)
-    return 0
+        status = many_logs(path, args.dask_logs, len(scans) // args.repeat)
+    if args.long_log != "none":
+        status = long_log(Path(args.data) / args.long_log, args.rounds) or status
+    return status
 
 
 def many_logs(path: Path, n: int, scans_per_log: int) -> int:
@@ -100,6 +115,51 @@ def many_logs(path: Path, n: int, scans_per_log: int) -> int:
         print(f"  {name:>13}: {secs:6.1f} s, {total / secs:6.0f} scans/s")
     print(f"  dask / one process: {seconds['one process'] / seconds['dask local:2']:.2f}x "
           f"the throughput; outputs {'byte-identical' if same else 'DIFFER'}")
+    return 0 if same else 1
+
+
+def long_log(path: Path, rounds: int) -> int:
+    """Per-scan costs of one long log, and ``lidarfeat extract`` of it on Dask in one task
+    and in chunks."""
+    from lidarfeat.writers import CsvWriter
+
+    log = lidarfeat.datasets.open(path)
+    start = time.perf_counter()
+    n = len(log)
+    survey = time.perf_counter() - start
+    scans = list(log)
+    parse = time.perf_counter() - start - survey
+    lidarfeat.extract_many(scans[:20])  # compile
+    start = time.perf_counter()
+    batch = lidarfeat.extract_many(scans)
+    detect = time.perf_counter() - start
+    writer = CsvWriter(io.BytesIO())
+    start = time.perf_counter()
+    for i, (scan, feats) in enumerate(zip(scans, batch.features)):
+        writer.write(i, scan.stamp, feats)
+    writer.close()
+    csv = time.perf_counter() - start
+    print(f"one long log, {path.name} ({n} scans), ms per scan: survey {survey / n * 1e3:.2f}, "
+          f"parse {parse / n * 1e3:.2f}, detect {detect / n * 1e3:.2f}, "
+          f"CSV {csv / n * 1e3:.2f}")
+    seconds = {"one task": [], "chunks": []}
+    chunk = {"one task": ["--chunk-scans", str(n)], "chunks": []}  # the default
+    with tempfile.TemporaryDirectory() as tmp:
+        for _ in range(max(1, rounds // 2)):
+            for name in seconds:
+                start = time.perf_counter()
+                subprocess.run([sys.executable, "-m", "lidarfeat", "extract", str(path), "-o",
+                                f"{tmp}/{name.replace(' ', '_')}.csv", "-q", "--dask", "local:2",
+                                *chunk[name]],
+                               check=True)
+                seconds[name].append(time.perf_counter() - start)
+        same = all(Path(tmp, f"chunks{end}").read_bytes() == Path(tmp, f"one_task{end}").read_bytes()
+                   for end in (".csv", ".csv.meta.json"))
+    print(f"lidarfeat extract {path.name} --dask local:2 (cluster start-up included), "
+          f"load average {os.getloadavg()[0]:.1f}")
+    for name, secs in seconds.items():
+        print(f"  {name:>9}: median {statistics.median(secs):6.1f} s, best {min(secs):6.1f} s")
+    print(f"  outputs {'byte-identical' if same else 'DIFFER'}")
     return 0 if same else 1
 
 

@@ -103,18 +103,18 @@ def test_quiet_means_quiet(tmp_path, logs, capsys):
     assert capsys.readouterr().err == ""
 
 
-def test_dask_chunks_of_long_logs_give_the_local_outputs(tmp_path, logs):
+def test_dask_chunks_of_a_long_log_give_the_local_output(tmp_path, capsys):
     pytest.importorskip("distributed")
-    # Each of 7 scans or fewer is one task; run2 (8 scans) and the long log are split.
-    long = room_log(logs[0].parent / "long.log", n_scans=30, bad_lines=(4, 17))
-    inputs = [*map(str, logs), str(long)]
+    # One log on two workers: the log alone would leave one idle, so it is split.
+    long = room_log(tmp_path / "long.log", n_scans=30, bad_lines=(4, 17))
     here, there = tmp_path / "here", tmp_path / "there"
     here.mkdir()
     there.mkdir()
-    options = ["--skip-bad", "-q", "--start", "1", "--output-ext", "jsonl"]
-    assert main(["extract", *inputs, "-o", str(here), *options]) == 0
-    assert main(["extract", *inputs, "-o", str(there), *options, "--dask", "local:2",
+    options = ["--skip-bad", "--start", "1", "--output-ext", "jsonl"]
+    assert main(["extract", str(long), "-o", str(here), *options, "-q"]) == 0
+    assert main(["extract", str(long), "-o", str(there), *options, "--dask", "local:2",
                  "--chunk-scans", "7"]) == 0
+    assert "1 of 1 logs (1 in 4 chunks), 27 scans" in capsys.readouterr().err  # 7+7+7+6
     assert _outputs(there) == _outputs(here)
     assert b'"skipped_records": {"count": 2' in (here / "long.jsonl.meta.json").read_bytes()
 
@@ -135,14 +135,14 @@ def test_a_failed_chunk_names_its_log_and_scans(tmp_path, logs, monkeypatch, cap
     long = room_log(logs[0].parent / "long.log", n_scans=20)
     out = tmp_path / "out"
     out.mkdir()
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
+    # Two logs on three workers: both are split.
+    with distributed.LocalCluster(n_workers=3, threads_per_worker=1, processes=False,
                                   dashboard_address=None) as cluster:
-        status = main(["extract", *map(str, logs), str(long), "-o", str(out), "-q",
+        status = main(["extract", str(logs[0]), str(long), "-o", str(out), "-q",
                        "--chunk-scans", "4", "--dask", cluster.scheduler_address])
     err = capsys.readouterr().err
     assert status == 1
     assert err.count("error") == 1 and (f"lidarfeat: error: {long}: scans 8-11: MemoryError: "
                                         "the worker ran out of memory") in err, err
-    # The other logs' outputs are written, the failed log's is not, nor any part of it.
-    assert sorted(_outputs(out)) == sorted(f"run{i}.csv{m}" for i in range(3)
-                                           for m in ("", ".meta.json"))
+    # The other log's output is written, the failed log's is not, nor any part of it.
+    assert sorted(_outputs(out)) == ["run0.csv", "run0.csv.meta.json"]

@@ -143,9 +143,11 @@ def test_while_evaluating(tmp_path, long_log, sig):
     _check(status, err, tmp_path, [])
 
 
-def test_while_a_local_dask_cluster_extracts(tmp_path):
+# Three logs on two workers: a task each; one log: its chunks are tasks too.
+@pytest.mark.parametrize("n_logs", [3, 1])
+def test_while_a_local_dask_cluster_extracts(tmp_path, n_logs):
     pytest.importorskip("distributed")
-    logs = [room_log(tmp_path / f"run{i}.log", n_scans=1500) for i in range(3)]
+    logs = [room_log(tmp_path / f"run{i}.log", n_scans=1500) for i in range(n_logs)]
     out = tmp_path / "out"
     out.mkdir()
     cmd = Command(["-m", "lidarfeat", "extract", *map(str, logs), "-o", str(out), "--dask",
