@@ -501,6 +501,7 @@ def _extract_batch(batch, config=None):
 
 
 def _extract_scan(index, scan, config):
+    """:func:`_extract_batch`'s row of one scan, by :func:`lidarfeat.extract`."""
     import lidarfeat
 
     try:
@@ -566,8 +567,8 @@ def _extract_on(scans, config, size: int):
     """
     distributed = require("distributed", "dask", "running on a Dask cluster")
     worker = distributed.get_worker()
-    # worker_client: this task leaves its worker's thread while it waits for
-    # the chunks, rather than hold a thread slot idle.
+    # worker_client: this task leaves its worker's pool of threads (it secedes),
+    # so that it holds no thread slot that chunks or other logs could use.
     with distributed.worker_client() as client:
         ahead = 2 * max(1, sum(client.nthreads().values()))
         # Not on this worker, unless it is the only one: parsing here holds
