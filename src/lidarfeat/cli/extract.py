@@ -6,6 +6,7 @@ import argparse
 import collections
 import contextlib
 import dataclasses
+import functools
 import itertools
 import logging
 import multiprocessing
@@ -16,6 +17,7 @@ import time
 from pathlib import Path
 
 from .. import datasets, writers
+from .._extras import require
 from ..config import Config
 from ..ros import BAG_FORMATS, FeatureBagWriter
 from . import fleet
@@ -25,9 +27,18 @@ from .arguments import (add_bag_options, bag_options, non_negative_float, positi
 __all__ = ["add_parser", "add_config_options", "config_from", "load_config", "progress_bar",
            "check_not_input", "run"]
 
-#: Scans sent to a worker at a time: enough to amortise the pickling, few
-#: enough that the progress bar moves.
+#: Scans sent to a worker process at a time: enough to amortise the pickling,
+#: few enough that the progress bar moves.
 CHUNK = 16
+#: Scans per call of :func:`lidarfeat.extract_many` in this process: the call's
+#: fixed cost shared by many scans, while memory stays bounded on a long log
+#: and the progress bar moves several times a second.
+BATCH = 256
+#: Default of ``--chunk-scans``: the scans of one task when a long log is split
+#: on a Dask cluster (see :func:`_extract_on`). 1000 scans of 360 beams are
+#: about 9 MB of task data, under the 10 MB from which Dask warns of a large
+#: graph, and about 0.3 s of detection, far above a task's overhead.
+CHUNK_SCANS = 1000
 
 EXAMPLES = """\
 examples:
@@ -45,11 +56,18 @@ examples:
       a ROS 1 bag of the scans and their features (MarkerArray, PointCloud2)
   lidarfeat extract humble_run/ -o features/ --output-format ros2
       the same as a ROS 2 bag folder (ros2-mcap: mcap storage)
+  lidarfeat extract logs/*.log.gz -o features/ --dask local:4
+      one output per log, the logs as tasks on four worker processes here; the
+      scans of a long log in chunks of --chunk-scans, each a task of its own
 """
 
 
 class ExtractError(Exception):
     """The detector failed on one scan (a bug, not bad input)."""
+
+
+class ChunkError(Exception):
+    """A chunk of a log's scans failed as a task on the cluster (e.g. its worker died)."""
 
 
 def add_config_options(p) -> None:
@@ -125,6 +143,11 @@ def add_parser(sub) -> argparse.ArgumentParser:
                    help="run the logs as tasks on a Dask cluster: the address of a running "
                    "scheduler (tcp://host:8786), or local[:N] for N worker processes here "
                    "(needs lidarfeat[dask])")
+    p.add_argument("--chunk-scans", type=positive_int, default=CHUNK_SCANS, metavar="N",
+                   help="with --dask, when the cluster has more worker threads than logs: a "
+                   "log of more than N scans is read by its task, which sends its scans N "
+                   "at a time to tasks of their own and writes their features in order "
+                   f"(default {CHUNK_SCANS}); the output is the same")
     p.add_argument("--format", choices=sorted(datasets.FORMATS),
                    help="input format, if guessing from the file is wrong")
     add_bag_options(p)
@@ -210,28 +233,41 @@ def run(args) -> int:
         return _fail(exc)
     if len(jobs) == 1 and dask is None:
         return _run_one(args, config, *jobs[0])
-    # Many logs (or Dask): one task per log, each writing its own output.
-    tasks = [(args, config, log, out, dask is not None) for log, out in jobs]
+    # Many logs (or Dask): one task per log, each writing its own output; on Dask,
+    # the chunks of a long log may be tasks too (see _extract_on).
     planned = {out for _, out in jobs}
     writers.PLANNED.update(planned)
     start = time.perf_counter()
-    with progress_bar(len(tasks), desc="logs", quiet=args.quiet, unit="log") as bar:
+    with progress_bar(len(jobs), desc="tasks", quiet=args.quiet, unit="task") as bar:
         try:
-            results, failures = fleet.run_tasks(_log_task, tasks, dask=dask, bar=bar)
+            with fleet.cluster(dask) as client:
+                chunk = None
+                if client is not None:
+                    client.subscribe_topic(CHUNK_TOPIC, functools.partial(_chunk_event, bar))
+                    # Long logs are split only when the logs alone leave worker
+                    # threads idle: a chunk's scans cost their transfer, which
+                    # pays only on a thread that would have nothing else to do.
+                    if len(jobs) < sum(client.nthreads().values()):
+                        chunk = args.chunk_scans
+                tasks = [(args, config, log, out, client is not None, chunk)
+                         for log, out in jobs]
+                results, failures = fleet.run_tasks(_log_task, tasks, client=client, bar=bar)
         except (ValueError, ImportError, OSError) as exc:
             return _fail(exc)
         finally:
             writers.PLANNED.difference_update(planned)
-    for _, (_, _, notes) in results if not args.quiet else ():
+    for _, (_, _, notes, _) in results if not args.quiet else ():
         for line in notes:
             print(f"lidarfeat: {line}", file=sys.stderr)
-    for (_, _, log, _, _), message in failures:
+    for (_, _, log, *_), message in failures:
         print(f"lidarfeat: error: {log}: {message}", file=sys.stderr)
     if not args.quiet:
         n_scans = sum(r[0] for _, r in results)
         n_features = sum(r[1] for _, r in results)
-        print(f"lidarfeat: {len(results)} of {len(tasks)} logs, {n_scans} scans, {n_features} "
-              f"features -> {args.output} ({time.perf_counter() - start:.1f} s)",
+        split = [r[3] for _, r in results if r[3]]
+        split = f" ({len(split)} in {sum(split)} chunks)" if split else ""
+        print(f"lidarfeat: {len(results)} of {len(jobs)} logs{split}, {n_scans} scans, "
+              f"{n_features} features -> {args.output} ({time.perf_counter() - start:.1f} s)",
               file=sys.stderr)
     return 1 if failures else 0
 
@@ -281,22 +317,31 @@ def _check_output(args, log, output) -> None:
         raise ValueError("--output-format needs -o: the bag's file or folder")
 
 
-def _log_task(task) -> tuple[int, int, list]:
-    """One log of many, as a task (maybe on a Dask worker): scans and features written, and
-    the library's notes (what a loader inferred), for the caller to print."""
-    args, config, log, output, remote = task
+def _log_task(task) -> tuple[int, int, list, int]:
+    """One log of many, as a task (maybe on a Dask worker): scans and features written, the
+    library's notes (what a loader inferred), for the caller to print, and the chunks it
+    was split into (0: none)."""
+    args, config, log, output, remote, chunk = task
+    with _notes() as notes:
+        # On a Dask worker, the cluster runs the logs, and the chunks of a long
+        # one, in parallel: one process each.
+        out, _, _, chunks = _extract_log(args, config, log, output, quiet=True, chunk=chunk,
+                                         workers=1 if remote else args.workers)
+    return out.n_scans, out.n_features, notes, chunks
+
+
+@contextlib.contextmanager
+def _notes():
+    """The library's warnings while the block runs, as a list of text lines, and only there."""
     notes = _Notes()
     package = logging.getLogger("lidarfeat")
     # The notes are the task's alone while it runs (a Dask worker logs its own way).
     saved = package.handlers, package.propagate
     package.handlers, package.propagate = [notes], False
     try:
-        # On a Dask worker, the cluster runs the logs in parallel: one process each.
-        workers = 1 if remote else args.workers
-        out, _, _ = _extract_log(args, config, log, output, workers=workers, quiet=True)
+        yield notes.lines
     finally:
         package.handlers, package.propagate = saved
-    return out.n_scans, out.n_features, notes.lines
 
 
 class _Notes(logging.Handler):
@@ -314,7 +359,7 @@ def _run_one(args, config, log, output) -> int:
     """One log, with its progress bar and report; the exit status."""
     start = time.perf_counter()
     try:
-        out, source, failed = _extract_log(args, config, log, output, workers=args.workers,
+        out, source, failed, _ = _extract_log(args, config, log, output, workers=args.workers,
                                            quiet=args.quiet)
     except BrokenPipeError:
         # The reader of standard output went away (e.g. ``| head``): stop quietly,
@@ -334,11 +379,18 @@ def _run_one(args, config, log, output) -> int:
     return 0
 
 
-def _extract_log(args, config, path, output, *, workers: int, quiet: bool):
-    """Extract one log into `output`; the writer, the log and the scans that failed.
+def _extract_log(args, config, path, output, *, workers: int, quiet: bool,
+                 chunk: int | None = None):
+    """Extract one log into `output`; the writer, the log, the scans that failed and the
+    chunks it was split into (0: none).
+
+    With `chunk`, in a task on a Dask worker: a log of more than `chunk`
+    scans to use (or of a length not known up front) is extracted in chunks
+    of `chunk` scans, each a task of the cluster (:func:`_extract_on`).
 
     Raises ValueError (FormatError) for bad input, ExtractError for a scan
-    the detector fails on without ``--skip-bad``.
+    the detector fails on without ``--skip-bad``, ChunkError for a chunk's
+    failed task.
     """
     bag_format = _bag_format(args, output)
     options = {"skip_bad": args.skip_bad, **bag_options(args)}
@@ -359,7 +411,8 @@ def _extract_log(args, config, path, output, *, workers: int, quiet: bool):
                        quiet=quiet, unit="scan")
     stop = None if args.max_scans is None else args.start + args.max_scans * args.every
     scans = itertools.islice(enumerate(log), args.start, stop, args.every)
-    results = _extract_all(scans, config, workers)
+    split = chunk is not None and (picked is None or len(picked) > chunk)
+    results = _extract_on(scans, config, chunk) if split else _extract_all(scans, config, workers)
     # closing(): an error raised in the loop must stop the worker pool at
     # once, not whenever the suspended generator happens to be collected.
     with contextlib.closing(results), bar, writers.feature_output(
@@ -380,7 +433,8 @@ def _extract_log(args, config, path, output, *, workers: int, quiet: bool):
             out.write(index, stamp, feats, pose)
         out.provenance["skipped_records"] = {"count": log.n_bad,
                                              "first": [str(e) for e in log.bad]}
-    return out, log, failed
+    # Every scan read is a row of a chunk, written or skipped.
+    return out, log, failed, -(-(out.n_scans + len(out.skipped)) // chunk) if split else 0
 
 
 def _fail(exc) -> int:
@@ -430,17 +484,30 @@ def _init_worker(config) -> None:
 
 
 def _extract_batch(batch, config=None):
-    """(index, stamp, pose, features, None) per (index, scan); an error message for a failure."""
+    """(index, stamp, pose, features, None) per (index, scan); an error message for a failure.
+
+    One call of :func:`lidarfeat.extract_many` for the batch; if it fails, the
+    scans one by one, so that the scan that fails is named and the others kept.
+    """
     import lidarfeat
 
     config = _worker_config if config is None else config
-    out = []
-    for index, scan in batch:
-        try:
-            out.append((index, scan.stamp, scan.pose, lidarfeat.extract(scan, config), None))
-        except Exception as exc:  # reported with the scan index, the pool must not die
-            out.append((index, scan.stamp, scan.pose, None, f"{type(exc).__name__}: {exc}"))
-    return out
+    try:
+        batch_features = lidarfeat.extract_many([scan for _, scan in batch], config).features
+    except Exception:  # one scan of the batch: found below
+        return [_extract_scan(index, scan, config) for index, scan in batch]
+    return [(index, scan.stamp, scan.pose, feats, None)
+            for (index, scan), feats in zip(batch, batch_features)]
+
+
+def _extract_scan(index, scan, config):
+    """:func:`_extract_batch`'s row of one scan, by :func:`lidarfeat.extract`."""
+    import lidarfeat
+
+    try:
+        return index, scan.stamp, scan.pose, lidarfeat.extract(scan, config), None
+    except Exception as exc:  # reported with the scan index, the pool must not die
+        return index, scan.stamp, scan.pose, None, f"{type(exc).__name__}: {exc}"
 
 
 def _batches(items, size):
@@ -451,14 +518,16 @@ def _batches(items, size):
 
 def _extract_all(scans, config, workers: int):
     """(index, stamp, pose, features, error) for each (index, scan), in order."""
-    batches = _batches(scans, CHUNK)
+    scans = iter(scans)
     # The first batch runs here in any case: it compiles the detector's numba
     # kernels, which forked workers then inherit instead of compiling each.
-    yield from _extract_batch(next(batches, []), config)
+    # It is small, so that the progress bar moves as soon as they are ready.
+    yield from _extract_batch(list(itertools.islice(scans, CHUNK)), config)
     if workers == 1:
-        for batch in batches:
+        for batch in _batches(scans, BATCH):
             yield from _extract_batch(batch, config)
         return
+    batches = _batches(scans, CHUNK)
     # apply_async with a bounded queue rather than Pool.imap: imap reads its
     # whole input ahead, which would pull a long log into memory.
     with multiprocessing.get_context().Pool(workers, _init_worker, (config,)) as pool:
@@ -469,3 +538,60 @@ def _extract_all(scans, config, workers: int):
                 yield from pending.popleft().get()
         while pending:
             yield from pending.popleft().get()
+
+
+#: The Dask event topic of the chunks' tasks: "planned" as each is submitted, "done" as its
+#: rows are written, for the progress bar of the client that started the run.
+CHUNK_TOPIC = "lidarfeat-extract-chunks"
+
+
+def _chunk_event(bar, event) -> None:
+    """Count a chunk's task on the progress bar (a Dask event of :data:`CHUNK_TOPIC`)."""
+    if event[1] == "planned":
+        bar.total += 1
+        bar.refresh()
+    else:
+        bar.update()
+
+
+def _extract_on(scans, config, size: int):
+    """As :func:`_extract_all`, in a task on a Dask worker, with chunks of `size` scans as
+    tasks of the cluster.
+
+    This task reads the log, once, as a CARMEN log must be read (in order),
+    and sends each chunk's scans to a task of its own; it writes the rows
+    as they come back, in order. A task reading its chunk itself would
+    parse the whole log up to it first, and the survey of the log (its
+    no-return threshold) again. A few chunks per worker are under way at a
+    time, so that memory stays bounded however long the log.
+    """
+    distributed = require("distributed", "dask", "running on a Dask cluster")
+    worker = distributed.get_worker()
+    # worker_client: this task leaves its worker's pool of threads (it secedes),
+    # so that it holds no thread slot that chunks or other logs could use.
+    with distributed.worker_client() as client:
+        ahead = 2 * max(1, sum(client.nthreads().values()))
+        # Not on this worker, unless it is the only one: parsing here holds
+        # Python's lock, which starves this worker's own transfers and the
+        # chunks' Python parts (measured: 7.3 s instead of 10.4 s for
+        # freiburg-079 on two workers).
+        others = [w for w in client.nthreads() if w != worker.address] or None
+        pending = collections.deque()
+
+        def rows(first, last, future):
+            try:
+                done = future.result()
+            except Exception as exc:  # noqa: BLE001: the task's, whatever it was
+                raise ChunkError(f"scans {first}-{last}: {type(exc).__name__}: "
+                                 f"{exc}") from None
+            worker.log_event(CHUNK_TOPIC, "done")
+            return done
+
+        for batch in _batches(scans, size):
+            future = client.submit(_extract_batch, batch, config, pure=False, workers=others)
+            pending.append((batch[0][0], batch[-1][0], future))
+            worker.log_event(CHUNK_TOPIC, "planned")
+            if len(pending) >= ahead:
+                yield from rows(*pending.popleft())
+        while pending:
+            yield from rows(*pending.popleft())
