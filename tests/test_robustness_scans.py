@@ -109,11 +109,12 @@ def room_error(feats):
 @pytest.mark.parametrize("beams", [90, 360, 1440, 3600, 5000, 10000, 40000, 100_000])
 @pytest.mark.parametrize("noise", [0.0, 0.01])
 def test_a_dense_room_gives_its_four_corners(beams, noise):
-    # At 4 degrees (90 beams) returns lie 30 cm apart at the corners: with
-    # 1 cm noise the junction's error has a median of 2.1 cm, and its own
-    # covariance says 2.6 cm (40 scans; 18 % of corners beyond 3 cm). 3 cm
-    # is beyond what that sampling can give; 5 cm is its 99.9th percentile.
-    tolerance = 0.05 if beams == 90 and noise > 0 else 0.03
+    # At 4 degrees (90 beams) returns lie 30-40 cm apart at the corners, and
+    # no beam hits a vertex: the junction leaves out the chord that cuts it
+    # and places the vertex where the arms meet. Over 40 such scans at 1 cm
+    # noise the error has a median of 1.3 cm and a maximum of 3.0 cm (with
+    # the chord, 2.1 and 4.5 cm).
+    tolerance = 0.03
     for seed in range(2):
         scan = simulate.square_room_scan(resolution=2 * np.pi / beams, noise=noise, rng=seed)
         feats = lidarfeat.extract(scan)

@@ -32,7 +32,7 @@ import numba
 import numpy as np
 
 from .config import Config
-from .localization import solve_window
+from .localization import solve_window, vertex_chords
 from .smoothing import smooth_scan, smoothing_arguments
 from .tensor import Candidates, N_SUMS, add_segment
 
@@ -62,7 +62,9 @@ def covariances(candidates: Candidates, corner: np.ndarray, ranges: np.ndarray,
     candidates : Candidates
         Windows whose features need a covariance.
     corner : ndarray of bool, shape (K,)
-        Which estimate each feature uses (junction or circle centre).
+        Which estimate each feature uses (junction or circle centre); a
+        junction leaves out the chord that cuts its vertex
+        (:func:`lidarfeat.localization.vertex_chords`).
     ranges, angles : ndarray, shape (n,)
         Raw ranges (metres) and bearings (radians) of the scan's returns:
         they are smoothed again here to get the smoothing's normal matrix.
@@ -71,12 +73,13 @@ def covariances(candidates: Candidates, corner: np.ndarray, ranges: np.ndarray,
     config : Config
         The configuration of the smoothing (`sigma_r` set).
     """
+    corner = np.asarray(corner, dtype=np.bool_)
     arguments = smoothing_arguments(ranges, angles, bounds, config)
     r_hat, band, inv = smooth_scan(*arguments)
     _, _, ux, uy, count, bounds, _, noise = arguments
-    return covariance_kernel(candidates.centre, candidates.sums, candidates.segments,
-                             candidates.contour, np.asarray(corner, dtype=np.bool_), r_hat,
-                             ux, uy, count, bounds, band, inv, noise.sigma)
+    return covariance_kernel(candidates.centre, candidates.segments, candidates.contour,
+                             corner, vertex_chords(candidates, corner, noise.sigma), r_hat, ux, uy, count,
+                             bounds, band, inv, noise.sigma)
 
 
 #: Columns of the per-window table of segments that the forward differences
@@ -99,8 +102,9 @@ def _segment(ax, ay, bx, by, ox, oy):
 
 
 @numba.njit(cache=True)
-def _window_segments(px, py, first, last, ox, oy, table, base):
-    """Sums `base` of segments first..last-1 of the points (px, py), origin (ox, oy).
+def _window_segments(px, py, first, last, cut, ox, oy, table, base):
+    """Sums `base` of segments first..last-1 of the points (px, py) but segment `cut`,
+    origin (ox, oy).
 
     Each segment's terms go into its row of `table` (columns ``_DX``..``_MY``),
     so that the forward differences remove it and the chord term reads it
@@ -111,7 +115,7 @@ def _window_segments(px, py, first, last, ox, oy, table, base):
         dx, dy, l, nx, ny, mx, my = _segment(px[k], py[k], px[k + 1], py[k + 1], ox, oy)
         table[k, _DX], table[k, _DY], table[k, _LENGTH] = dx, dy, l
         table[k, _NX], table[k, _NY], table[k, _MX], table[k, _MY] = nx, ny, mx, my
-        if l > 0:
+        if l > 0 and k != cut:
             add_segment(base, l, nx, ny, mx, my)
 
 
@@ -124,7 +128,7 @@ def _add_chord(acc, ax, ay, bx, by, ox, oy):
 
 
 @numba.njit(cache=True)
-def _chamfer(table, first, last, sums):
+def _chamfer(table, first, last, cut, sums):
     """Covariance of a junction from not knowing the surface between returns.
 
     Where the contour turns by theta at an end of a segment of length l, a
@@ -134,7 +138,8 @@ def _chamfer(table, first, last, sums):
     through its right-hand side, adding ``A^-1 (sum l^2 v n n^T) A^-1``. On
     coarsely sampled corners this is what the fit's residual cannot see:
     one chord across the vertex fits a junction exactly. `table` holds the
-    window's segments first..last-1 (see :func:`_window_segments`).
+    window's segments first..last-1 (see :func:`_window_segments`), `sums`
+    their sums but segment `cut`, which the junction leaves out.
     """
     # Both segments at a joint see the same turn (the same products, the
     # cross product's sign aside), so it is taken once per joint.
@@ -148,7 +153,7 @@ def _chamfer(table, first, last, sums):
     sxx = sxy = syy = 0.0
     for k in range(first, last):
         l = table[k, _LENGTH]
-        if l == 0:
+        if l == 0 or k == cut:
             continue
         bend = 0.0
         if k > first and table[k - 1, _LENGTH] > 0:
@@ -203,11 +208,11 @@ def _substitute_pair(band, inv, gx, gy, hx, hy, lead):
 
 
 @numba.njit(cache=True)
-def covariance_kernel(centre, sums, segments, contour, corner, ranges, ux_all, uy_all, count,
+def covariance_kernel(centre, segments, contour, corner, cut, ranges, ux_all, uy_all, count,
                       bounds, band, inv, sigma):
-    """Covariances of the candidates; `ux_all`, `uy_all` are the cosines and sines of the
-    bearings, `band`, `inv` hold each contour's factor of H, `count` the raw returns behind
-    each range."""
+    """Covariances of the candidates; `cut` is the segment each junction leaves out (-1 for
+    none), `ux_all`, `uy_all` are the cosines and sines of the bearings, `band`, `inv` hold
+    each contour's factor of H, `count` the raw returns behind each range."""
     k = centre.shape[0]
     cov = np.full((k, 2, 2), np.nan)
     acc = np.zeros(N_SUMS)
@@ -236,7 +241,8 @@ def covariance_kernel(centre, sums, segments, contour, corner, ranges, ux_all, u
         first = segments[i, 0] - start
         last = segments[i, 1] + 1 - start
         ox, oy = centre[i, 0], centre[i, 1]
-        _window_segments(px, py, first, last, ox, oy, table, base)
+        c = cut[i] - start if corner[i] and cut[i] >= 0 else -1
+        _window_segments(px, py, first, last, c, ox, oy, table, base)
         gx = gx_all[:n]
         gy = gy_all[:n]
         gx[:] = 0.0
@@ -246,17 +252,19 @@ def covariance_kernel(centre, sums, segments, contour, corner, ranges, ux_all, u
         # change, so the window sums are updated rather than recomputed.
         for t in range(first, last + 1):
             acc[:] = base
-            if t > first and table[t - 1, _LENGTH] > 0:
+            before = t > first and t - 1 != c
+            after = t < last and t != c
+            if before and table[t - 1, _LENGTH] > 0:
                 add_segment(acc, -table[t - 1, _LENGTH], table[t - 1, _NX], table[t - 1, _NY],
                             table[t - 1, _MX], table[t - 1, _MY])
-            if t < last and table[t, _LENGTH] > 0:
+            if after and table[t, _LENGTH] > 0:
                 add_segment(acc, -table[t, _LENGTH], table[t, _NX], table[t, _NY],
                             table[t, _MX], table[t, _MY])
             value = r[t] + _STEP
             qx, qy = value * ux[t], value * uy[t]
-            if t > first:
+            if before:
                 _add_chord(acc, px[t - 1], py[t - 1], qx, qy, ox, oy)
-            if t < last:
+            if after:
                 _add_chord(acc, qx, qy, px[t + 1], py[t + 1], ox, oy)
             x, y, _, _ = solve_window(acc, corner[i])
             gx[t] = (x - x0) / _STEP
@@ -275,20 +283,20 @@ def covariance_kernel(centre, sums, segments, contour, corner, ranges, ux_all, u
         sxy *= sigma * sigma
         syy *= sigma * sigma
         if corner[i]:
-            cx, cy, cz = _chamfer(table, first, last, sums[i])
+            cx, cy, cz = _chamfer(table, first, last, c, base)
             sxx += cx
             sxy += cy
             syy += cz
         # Model error: what the fit leaves unexplained (a surface that is
         # not quite a line or a circle) adds the residual-based
         # least-squares covariance.
-        w = sums[i]
+        w = base
         _, _, res, _ = solve_window(w, corner[i])
         arc = w[0]
         ma, mb, md = (w[1], w[2], w[3]) if corner[i] else (arc - w[1], -w[2], arc - w[3])
         det = ma * md - mb * mb
         if det > 0 and arc > 0:
-            f = res / max(last - first, 1) / det
+            f = res / max(last - first - (c >= 0), 1) / det
             sxx += f * md
             sxy -= f * mb
             syy += f * ma

@@ -18,6 +18,18 @@ point lies further than ``MAX_OFFSET`` radii from the window centre, or
 whose system is singular, are not features: their position is not
 determined by the data in the window.
 
+The chord that cuts a vertex no beam hit is left out of the junction
+(:func:`vertex_chords`): its tangent line misses the vertex by a share of
+its length, and pulls the junction toward it with the weight of the
+longest segment of the window, while the arms' lines meet at the vertex.
+The chord is the segment nearest to the junction at whose both ends the
+contour turns the same way by at least ``VERTEX_TURN``; a junction that
+would move by more than the chord's length without it keeps it. On a
+square room seen at 4 degrees the chord had moved the corners 1.9 cm
+inward at the largest scale and 4.5 cm at 0.8 m; without it they lie on
+the vertex. (Replacing the chord by the two segments from its ends to the
+junction has the same fixed point, so no iteration is needed.)
+
 A junction must lie on the surface it was found on (:func:`on_surface`):
 within ``SURFACE_NOISE`` range-noise deviations plus one chord length of
 its window's returns. A large window over a door recess or a niche holds
@@ -43,9 +55,10 @@ import numba
 import numpy as np
 
 from .normals import line_residual
-from .tensor import Candidates
+from .tensor import Candidates, N_SUMS, add_segment
 
-__all__ = ["localize", "isolated_circles", "on_surface", "solve_window", "MAX_OFFSET",
+__all__ = ["localize", "isolated_circles", "on_surface", "solve_window", "vertex_chords",
+           "MAX_OFFSET",
            "CIRCLE_EVIDENCE", "SURFACE_NOISE"]
 
 #: How many times better the circle must fit than the junction for a feature
@@ -70,6 +83,13 @@ PARAMETER_PENALTY = 2.0
 MAX_OFFSET = 1.5
 
 
+#: Least turn (radians) at each end of the segment nearest to a junction, both
+#: the same way, for the segment to be the chord across a vertex that the
+#: junction leaves out. A right-angled corner turns by 45 degrees at each end
+#: of its chord on average; noise on a wall zigzags.
+VERTEX_TURN = np.radians(10.0)
+
+
 #: How many range-noise deviations, beyond the length of the chord nearest to
 #: it, a junction may lie from its window's returns. A vertex that no beam
 #: hit lies within a chord's length of the chord that cuts it (for turns up
@@ -78,12 +98,16 @@ MAX_OFFSET = 1.5
 SURFACE_NOISE = 3.0
 
 
-def localize(candidates: Candidates):
+def localize(candidates: Candidates, sigma_r: float = 0.0):
     """Positions and kinds of `candidates`.
 
     Parameters
     ----------
     candidates : Candidates
+    sigma_r : float, default 0.0
+        Range noise of the returns, metres: a junction leaves out the chord
+        across its vertex where that moves it by more than this noise would
+        (see :func:`vertex_chords`; 0 leaves it out wherever there is one).
 
     Returns
     -------
@@ -108,9 +132,61 @@ def localize(candidates: Candidates):
     >>> np.round(xy[valid], 3).tolist(), corner[valid].tolist()
     ([[3.0, 0.0]], [False])
     """
-    xy, corner, valid = localize_kernel(candidates.centre, candidates.scale, candidates.sums,
-                                  MAX_OFFSET)
+    xy, corner, valid, _ = localize_kernel(candidates.centre, candidates.scale,
+                                           candidates.sums, candidates.segments,
+                                           candidates.contour_points, float(sigma_r),
+                                           MAX_OFFSET)
     return xy, corner, valid
+
+
+def vertex_chords(candidates: Candidates, corner, sigma_r: float = 0.0) -> np.ndarray:
+    """The segment each junction leaves out: the one that cuts its vertex.
+
+    Parameters
+    ----------
+    candidates : Candidates
+    corner : ndarray of bool, shape (K,)
+        Which candidates are junctions.
+    sigma_r : float, default 0.0
+        Range noise of the returns, metres: the chord is left out only where
+        that moves the junction by more than this noise would move the
+        junction of the other segments.
+
+    Returns
+    -------
+    ndarray of int, shape (K,)
+        Index of the chord (the segment joining points k and k+1) each
+        junction leaves out, or -1 where it leaves out none (circles, and
+        junctions with no chord across a vertex, see :func:`localize`).
+
+    Examples
+    --------
+    A right-angled corner at (2, 0) sampled 0.3 m apart on each arm, the
+    vertex between two returns: the chord between them is left out, and
+    the junction lands on the vertex.
+
+    >>> import numpy as np
+    >>> from lidarfeat import Config
+    >>> from lidarfeat.normals import segment_normals
+    >>> from lidarfeat.tensor import window_candidates
+    >>> t = np.arange(0.15, 1.6, 0.3)
+    >>> pts = np.r_[np.c_[2.0 - t[::-1], -t[::-1]], np.c_[2.0 - t, t]]
+    >>> c = window_candidates(pts, segment_normals(pts), np.array([[0, len(pts)]]),
+    ...                       Config(scales=(1.6,), min_isotropy=0.0))
+    >>> xy, corner, valid = localize(c)
+    >>> i = int(np.argmin(np.linalg.norm(c.centre - (1.85, 0.0), axis=1)))
+    >>> int(vertex_chords(c, corner)[i]), (np.round(xy[i], 6) + 0.0).tolist()
+    (4, [2.0, 0.0])
+    """
+    corner = np.asarray(corner, dtype=np.bool_)
+    cut = np.full(corner.shape[0], -1, dtype=np.int64)
+    scratch = np.empty(N_SUMS)
+    for i in np.flatnonzero(corner):
+        cut[i] = _vertex_chord(candidates.sums[i], candidates.segments[i, 0],
+                               candidates.segments[i, 1], candidates.contour_points,
+                               candidates.centre[i, 0], candidates.centre[i, 1],
+                               float(sigma_r), scratch)[0]
+    return cut
 
 
 @numba.njit(cache=True)
@@ -137,26 +213,115 @@ def solve_window(sums, corner):
 
 
 @numba.njit(cache=True)
-def localize_kernel(centre, scale, sums, max_offset):
+def _turns_both_ends(points, k):
+    """Whether the contour turns the same way, by at least ``VERTEX_TURN``, at both ends of
+    segment k (joining points k and k+1): a chord across a vertex, not noise on a wall."""
+    turn = np.sin(VERTEX_TURN)
+    ax, ay = points[k, 0] - points[k - 1, 0], points[k, 1] - points[k - 1, 1]
+    bx, by = points[k + 1, 0] - points[k, 0], points[k + 1, 1] - points[k, 1]
+    cx, cy = points[k + 2, 0] - points[k + 1, 0], points[k + 2, 1] - points[k + 1, 1]
+    la, lb, lc = np.hypot(ax, ay), np.hypot(bx, by), np.hypot(cx, cy)
+    if not (la > 0 and lb > 0 and lc > 0):
+        return False
+    # sin of each turn, or beyond a right angle as 1.
+    t1 = (ax * by - ay * bx) / (la * lb)
+    t2 = (bx * cy - by * cx) / (lb * lc)
+    if ax * bx + ay * by < 0:
+        t1 = np.sign(t1)
+    if bx * cx + by * cy < 0:
+        t2 = np.sign(t2)
+    return t1 * t2 > 0 and abs(t1) >= turn and abs(t2) >= turn
+
+
+@numba.njit(cache=True)
+def _vertex_chord(sums, first, last, points, ox, oy, sigma, scratch):
+    """The window's junction without the chord across its vertex (first..last are the
+    window's segments, `sums` their sums relative to (ox, oy)): ``(segment, x, y, ok)``.
+
+    The chord is the segment nearest to the junction of all segments among those at whose
+    both ends the contour turns (:func:`_turns_both_ends`) and across which the junction
+    lies (its foot on the segment between the returns, not at one). Segment -1 and that junction
+    where there is none, where the others do not place a point within the chord's
+    length, or where leaving it out moves the junction by less than the noise of range
+    deviation `sigma` moves it. The window sums without the chord are left in `scratch`.
+    """
+    x, y, _, ok = solve_window(sums, True)
+    if not ok:
+        return -1, x, y, False
+    best, cut = np.inf, -1
+    # A chord has a segment of the window on either side, and the junction
+    # lies across it: one nearest to a return is a vertex a beam hit (and
+    # the two segments at that return would tie, one or the other chosen by
+    # the direction of the scan).
+    for k in range(first + 1, last):
+        if not _turns_both_ends(points, k):
+            continue
+        ax, ay = points[k, 0] - ox - x, points[k, 1] - oy - y
+        ex, ey = points[k + 1, 0] - points[k, 0], points[k + 1, 1] - points[k, 1]
+        t = -(ax * ex + ay * ey) / (ex * ex + ey * ey)
+        d2 = (ax + t * ex) ** 2 + (ay + t * ey) ** 2
+        if 0.0 < t < 1.0 and d2 < best:
+            best, cut = d2, k
+    if cut < 0:
+        return -1, x, y, True
+    scratch[:] = sums
+    l = np.sqrt((points[cut + 1, 0] - points[cut, 0]) ** 2
+                + (points[cut + 1, 1] - points[cut, 1]) ** 2)
+    add_segment(scratch, -l, -(points[cut + 1, 1] - points[cut, 1]) / l,
+                (points[cut + 1, 0] - points[cut, 0]) / l,
+                0.5 * (points[cut, 0] + points[cut + 1, 0]) - ox,
+                0.5 * (points[cut, 1] + points[cut + 1, 1]) - oy)
+    cx, cy, _, cok = solve_window(scratch, True)
+    if not cok:
+        return -1, x, y, True
+    shift2 = (cx - x) ** 2 + (cy - y) ** 2
+    # A vertex lies within a chord's length of the chord that cuts it: a
+    # junction that moves further is not a vertex between two returns, but a
+    # window whose other segments do not place a point (noise on a wall).
+    # And the chord is left out only where its pull is larger than the
+    # noise of the arms: a line of n returns over a length L is placed to
+    # sigma_r^2 / n = sigma_r^2 s / L (s the spacing), and lambda_min of the
+    # window's tensor is about the shorter arm's L. Far corners of few
+    # returns, where the arms' junction alone moves from scan to scan, keep
+    # the chord (with it, repeatability fell on every shared log, by up to
+    # 0.02; the end of a line is known only to 4 sigma_r^2 / n, but the
+    # noise estimate of coarse scans is high, and with that bound the room
+    # at 4 degrees kept 9 % of its corners beyond 3 cm).
+    half_tr = 0.5 * (scratch[1] + scratch[3])
+    lam = half_tr - np.sqrt(0.25 * (scratch[1] - scratch[3]) ** 2 + scratch[2] ** 2)
+    spacing = scratch[0] / max(last - first, 1)
+    if not (shift2 <= l * l and lam > 0 and shift2 > sigma * sigma * spacing / lam):
+        return -1, x, y, True
+    return cut, cx, cy, True
+
+
+@numba.njit(cache=True)
+def localize_kernel(centre, scale, sums, span, points, sigma, max_offset):
+    """:func:`localize` on arrays, with the segment each junction leaves out (-1 for none)."""
     k = scale.shape[0]
     xy = np.full((k, 2), np.nan)
     corner = np.zeros(k, dtype=np.bool_)
     valid = np.zeros(k, dtype=np.bool_)
+    cut = np.full(k, -1, dtype=np.int64)
+    scratch = np.empty(N_SUMS)
     for i in range(k):
-        cx, cy, cres, cok = solve_window(sums[i], True)
+        _, _, cres, cok = solve_window(sums[i], True)
         ox, oy, ores, ook = solve_window(sums[i], False)
         # A circle's centre lies behind its returns, seen from the sensor; a
         # centre in front of them is the arc that smoothing makes of a
         # concave corner.
         in_front = ox * centre[i, 0] + oy * centre[i, 1] < 0.0
         is_corner = cok and (not ook or cres <= CIRCLE_EVIDENCE * ores or in_front)
-        x, y = (cx, cy) if is_corner else (ox, oy)
+        x, y = ox, oy
+        if is_corner:
+            cut[i], x, y, _ = _vertex_chord(sums[i], span[i, 0], span[i, 1], points,
+                                            centre[i, 0], centre[i, 1], sigma, scratch)
         corner[i] = is_corner
         if (cok or ook) and x * x + y * y < (max_offset * scale[i]) ** 2:
             valid[i] = True
             xy[i, 0] = centre[i, 0] + x
             xy[i, 1] = centre[i, 1] + y
-    return xy, corner, valid
+    return xy, corner, valid, cut
 
 
 def isolated_circles(candidates: Candidates, xy, corner, valid, bounds, free, ranges,
@@ -209,7 +374,7 @@ def isolated_circles(candidates: Candidates, xy, corner, valid, bounds, free, ra
     >>> c = window_candidates(pts, segment_normals(pts), bounds, Config(scales=(0.4,)), free)
     >>> xy, corner, valid = localize(c)
     >>> corner.tolist(), np.round(xy, 1).tolist()
-    ([True, True], [[5.7, 0.0], [5.7, 0.0]])
+    ([True, True], [[5.6, 0.0], [5.6, 0.0]])
     >>> isolated_circles(c, xy, corner, valid, bounds, free, ranges, angles, 0.02)
     >>> corner.tolist(), np.round(xy, 1).tolist()
     ([False, False], [[6.0, -0.0], [6.0, -0.0]])

@@ -127,7 +127,8 @@ def _detect(ranges, angles, beam, n_beams, fields):
         points, normal, seg_length, midpoint, bounds, free & p.allow_free, p)
     centre_xy = points[centre]
     scale = p.scales[scale_index]
-    xy, corner, valid = localize_kernel(centre_xy, scale, sums, MAX_OFFSET)
+    xy, corner, valid, cut = localize_kernel(centre_xy, scale, sums, span, points, sigma,
+                                             MAX_OFFSET)
     isolated_kernel(xy, corner, valid, centre_xy, scale, sums, span, contour, bounds, free,
                     ranges, angles, sigma, MAX_OFFSET, count, p.min_window_points)
     surface_kernel(xy, corner, valid, span, ranges, ux, uy, sigma)
@@ -135,8 +136,8 @@ def _detect(ranges, angles, beam, n_beams, fields):
     order = rank_kernel(score, scale, centre_xy)
     order = order[valid[order]]
     order = order[suppress_kernel(centre_xy[order], xy[order], scale[order])]
-    cov = covariance_kernel(centre_xy[order], sums[order], span[order], contour[order],
-                            corner[order], r_hat, ux, uy, raw, bounds, band, inv, sigma)
+    cov = covariance_kernel(centre_xy[order], span[order], contour[order], corner[order],
+                            cut[order], r_hat, ux, uy, raw, bounds, band, inv, sigma)
     xy, scale, strength, corner = xy[order], scale[order], strength[order], corner[order]
     if p.sparse:
         s_xy, s_scale, s_cov = sparse_kernel(ranges, angles, beam, n_beams, p, noise)

@@ -89,6 +89,9 @@ class Candidates:
         k and k+1).
     contour : ndarray of int, shape (K,)
         Row of the window's contour in the contour bounds.
+    contour_points : ndarray, shape (n, 2)
+        The smoothed contour points the windows lie on, which `segments`
+        index (localization reads the segment at a vertex from them).
     """
 
     centre: np.ndarray
@@ -99,6 +102,7 @@ class Candidates:
     sums: np.ndarray
     segments: np.ndarray
     contour: np.ndarray
+    contour_points: np.ndarray
 
     def __len__(self) -> int:
         return int(self.scale.shape[0])
@@ -150,7 +154,7 @@ def window_candidates(points: np.ndarray, segments: Segments, bounds: np.ndarray
         points, segments.normal, segments.length, segments.midpoint, bounds, free, params)
     return Candidates(centre=points[centre].reshape(-1, 2), scale=scales[scale_index],
                       strength=strength, score=score, points=count, sums=sums, segments=span,
-                      contour=contour)
+                      contour=contour, contour_points=points)
 
 
 @numba.njit(cache=True)

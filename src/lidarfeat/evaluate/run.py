@@ -99,10 +99,8 @@ def run_detector(detector, scans, log_scans: int | None = None, progress=None):
     -------
     features : list of Features
     seconds : ndarray, shape (n,)
-        Wall-clock time of each scan's detection, after one untimed call on
+        Wall-clock time of each ``detect`` call, after one untimed call on
         the first scan (which pays for JIT compilation and warms caches).
-        The structure-tensor detector runs :data:`BATCH` scans per call of
-        :func:`lidarfeat.extract_many`: each scan's time is its batch's mean.
 
     Examples
     --------
@@ -121,40 +119,20 @@ def run_detector(detector, scans, log_scans: int | None = None, progress=None):
             progress(len(scans))
         return features, np.full(len(scans), np.nan)
     features, seconds = [], np.empty(len(scans))
-    detect, size = _detect_batch(detector)
     if len(scans):
-        # Untimed warm-up, the way the scans are run: the first call pays for JIT
-        # compilation (or loading the compiled kernels) and warms caches.
-        detect(scans[:1])
-    for a in range(0, len(scans), size):
-        part = scans[a:a + size]
+        # Untimed warm-up: the first call pays for JIT compilation and caches.
+        detector.detect(scans[0])
+    for i, scan in enumerate(scans):
         t0 = time.perf_counter()
-        found = detect(part)
-        seconds[a:a + len(part)] = (time.perf_counter() - t0) / len(part)
-        for f in found:
-            if not isinstance(f, Features):
-                raise TypeError(f"{detector.name}.detect() returned {type(f).__name__}, "
-                                "not lidarfeat.Features")
-        features.extend(found)
+        f = detector.detect(scan)
+        seconds[i] = time.perf_counter() - t0
+        if not isinstance(f, Features):
+            raise TypeError(f"{detector.name}.detect() returned {type(f).__name__}, "
+                            "not lidarfeat.Features")
+        features.append(f)
         if progress is not None:
-            progress(a + len(part))
+            progress(i + 1)
     return features, seconds
-
-
-#: Scans per :func:`lidarfeat.extract_many` call when the structure-tensor detector is
-#: evaluated: the call's fixed cost shared, the progress still shown several times a second.
-BATCH = 256
-
-
-def _detect_batch(detector):
-    """A function of a list of scans giving their features, and how many scans it takes:
-    one :func:`lidarfeat.extract_many` call for the structure tensor, one ``detect`` each
-    for any other detector."""
-    from ..pipeline import StructureTensorDetector, extract_many
-
-    if type(detector) is StructureTensorDetector:
-        return (lambda part: extract_many(part, detector.config).features), BATCH
-    return (lambda part: [detector.detect(part[0])]), 1
 
 
 def evaluate_features(features, scans, poses=None, *, seconds=None, gaps=GAPS,
@@ -184,8 +162,7 @@ def evaluate_features(features, scans, poses=None, *, seconds=None, gaps=GAPS,
     -------
     dict
         ``features_per_scan``, ``time_per_scan_us`` (mean) and
-        ``time_median_us`` (``None`` without `seconds`; of the batches' means
-        for the structure tensor, see :func:`run_detector`), ``repeatability``,
+        ``time_median_us`` (``None`` without `seconds`), ``repeatability``,
         ``chance`` and ``lift`` (``{gap: {epsilon: value}}``),
         ``redetection_rms_m`` (``{gap: metres}`` at epsilon 0.3 m, or the
         largest epsilon if 0.3 is not among them), ``redetection_rms_by_epsilon``
