@@ -216,21 +216,18 @@ def solve_window(sums, corner):
 def _turns_both_ends(points, k):
     """Whether the contour turns the same way, by at least ``VERTEX_TURN``, at both ends of
     segment k (joining points k and k+1): a chord across a vertex, not noise on a wall."""
-    turn = np.sin(VERTEX_TURN)
     ax, ay = points[k, 0] - points[k - 1, 0], points[k, 1] - points[k - 1, 1]
     bx, by = points[k + 1, 0] - points[k, 0], points[k + 1, 1] - points[k, 1]
     cx, cy = points[k + 2, 0] - points[k + 1, 0], points[k + 2, 1] - points[k + 1, 1]
-    la, lb, lc = np.hypot(ax, ay), np.hypot(bx, by), np.hypot(cx, cy)
-    if not (la > 0 and lb > 0 and lc > 0):
+    first, second = ax * by - ay * bx, bx * cy - by * cx
+    if not first * second > 0:
         return False
-    # sin of each turn, or beyond a right angle as 1.
-    t1 = (ax * by - ay * bx) / (la * lb)
-    t2 = (bx * cy - by * cx) / (lb * lc)
-    if ax * bx + ay * by < 0:
-        t1 = np.sign(t1)
-    if bx * cx + by * cy < 0:
-        t2 = np.sign(t2)
-    return t1 * t2 > 0 and abs(t1) >= turn and abs(t2) >= turn
+    # |sin| of each turn at least sin(VERTEX_TURN), in squares; a turn beyond a
+    # right angle (a negative dot product) always is.
+    least = np.sin(VERTEX_TURN) ** 2
+    lb = bx * bx + by * by
+    return ((ax * bx + ay * by < 0 or first * first >= least * (ax * ax + ay * ay) * lb)
+            and (bx * cx + by * cy < 0 or second * second >= least * lb * (cx * cx + cy * cy)))
 
 
 @numba.njit(cache=True)
@@ -254,13 +251,14 @@ def _vertex_chord(sums, first, last, points, ox, oy, sigma, scratch):
     # the two segments at that return would tie, one or the other chosen by
     # the direction of the scan).
     for k in range(first + 1, last):
-        if not _turns_both_ends(points, k):
-            continue
         ax, ay = points[k, 0] - ox - x, points[k, 1] - oy - y
         ex, ey = points[k + 1, 0] - points[k, 0], points[k + 1, 1] - points[k, 1]
-        t = -(ax * ex + ay * ey) / (ex * ex + ey * ey)
+        chord2 = ex * ex + ey * ey
+        if chord2 == 0.0:
+            continue
+        t = -(ax * ex + ay * ey) / chord2
         d2 = (ax + t * ex) ** 2 + (ay + t * ey) ** 2
-        if 0.0 < t < 1.0 and d2 < best:
+        if 0.0 < t < 1.0 and d2 < best and _turns_both_ends(points, k):
             best, cut = d2, k
     if cut < 0:
         return -1, x, y, True
