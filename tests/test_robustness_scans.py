@@ -113,8 +113,9 @@ def test_a_dense_room_gives_its_four_corners(beams, noise):
     # no beam hits a vertex: the junction leaves out the chord that cuts it
     # and places the vertex where the arms meet. Over 40 such scans at 1 cm
     # noise the error has a median of 1.3 cm and a maximum of 3.0 cm (with
-    # the chord, 2.1 and 4.5 cm).
-    tolerance = 0.03
+    # the chord, 2.1 and 4.5 cm). Without noise they lie on the vertex, from
+    # 90 beams (where the chord had moved them 1.9 cm) to 100,000.
+    tolerance = 0.03 if noise > 0 else 0.002
     for seed in range(2):
         scan = simulate.square_room_scan(resolution=2 * np.pi / beams, noise=noise, rng=seed)
         feats = lidarfeat.extract(scan)
