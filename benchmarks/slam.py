@@ -43,9 +43,10 @@ sys.path.insert(0, str(REPO / "src"))
 
 from lidarfeat import datasets, slam  # noqa: E402
 from lidarfeat.baselines import ExternalDetections, make_detector  # noqa: E402
-from lidarfeat.evaluate.trajectory import ate, rpe  # noqa: E402
-from lidarfeat.registration import register  # noqa: E402
 from lidarfeat.evaluate.repeatability import relative_pose  # noqa: E402
+from lidarfeat.evaluate.trajectory import (  # noqa: E402
+    align, apply_transform, ate, ate_positions, interpolate, path_length, pose_nees, rpe)
+from lidarfeat.registration import register  # noqa: E402
 from lidarfeat.slam.figure import plot_map  # noqa: E402
 from lidarfeat.slam.quality import association_quality  # noqa: E402
 from lidarfeat.writers import atomic_file  # noqa: E402
@@ -140,15 +141,19 @@ def _one(job):
     if front in FEATURES_ODOMETRY:
         row["off"] = _first_off(r)
     if log in ("office", "park"):
-        from lidarfeat.evaluate.trajectory import pose_nees
         from lidarfeat.evaluate.truth import match_points
 
         world = slam.simulated_drive(log, n_scans=2)[1]
         truth = np.concatenate((world.corners(), world.circles[:, :2]))
         ia, ib = match_points(r.landmarks, truth, 0.3)
         row["nees"] = float(pose_nees(r.poses, r.pose_cov, r.reference).mean())
-        row["landmark_rmse"] = float(np.sqrt(np.mean(np.sum(
-            (r.landmarks[ia] - truth[ib]) ** 2, axis=1))))
+        row["landmark_rmse"] = _rmse(r.landmarks[ia], truth[ib])
+        # The map in the frame that lays the trajectory onto the reference
+        # (as the aligned ATE is read): what is left is the map's own error,
+        # not the drift of its whole frame from the first pose.
+        moved = apply_transform(align(r.poses, r.reference),
+                                np.column_stack((r.landmarks, np.zeros(len(r.landmarks)))))
+        row["landmark_rmse_aligned"] = _rmse(moved[ia, :2], truth[ib])
     if (front == "structure-tensor" and seed == 1) or front == "features":
         FIGURES.mkdir(parents=True, exist_ok=True)
         what = (f"{FEATURES_ODOMETRY[front]} features, features odometry" if seed is None
@@ -159,12 +164,16 @@ def _one(job):
     return row
 
 
+def _rmse(xy, truth):
+    """Root mean square distance between matched points (metres)."""
+    return float(np.sqrt(np.mean(np.sum((xy - truth) ** 2, axis=1))))
+
+
 def _first_off(r, distance=1.0):
     """Where the estimate, started on the reference's first pose, is first `distance` off.
 
     ``{"keyframe", "scan", "path"}`` (path: metres of reference path up to there), or None.
     """
-    from lidarfeat.evaluate.trajectory import apply_transform, path_length
 
     moved = apply_transform(r.reference[0], [relative_pose(p, r.poses[0]) for p in r.poses])
     off = np.flatnonzero(np.hypot(*(moved[:, :2] - r.reference[:, :2]).T) > distance)
@@ -233,7 +242,6 @@ def victoria_park(laser, gps, front="sparse", figure=None):
     """
     import lidarfeat
     from lidarfeat.datasets.victoria_park import read_gps
-    from lidarfeat.evaluate.trajectory import ate_positions, interpolate, path_length
 
     label, spec, options = VP_FRONTS[front]
     scans = list(datasets.open(laser))
@@ -277,7 +285,6 @@ def victoria_park(laser, gps, front="sparse", figure=None):
 
 def _laid(fixes, poses):
     """The fixes moved by the SE(2) transform that best lays them onto the poses' positions."""
-    from lidarfeat.evaluate.trajectory import align, apply_transform
 
     pad = np.zeros((len(fixes), 1))
     as_poses = np.hstack((fixes, pad))
@@ -350,7 +357,8 @@ def _table_row(label, g, sim, odometry=False):
         cells += [m("keyframes", f=".0f"), m("landmarks", f=".0f"), m("loop_closures", f=".0f"),
                   m("false_rate", f=".3f"), m("duplicate_rate", f=".3f"), m("seconds", f=".1f")]
         if sim:
-            cells += [m("nees"), m("landmark_rmse", f=".3f")]
+            rmse = f"{m('landmark_rmse', f='.3f')} / {m('landmark_rmse_aligned', f='.3f')}"
+            cells += [m("nees"), rmse]
     return "| " + " | ".join(cells) + " |"
 
 
@@ -537,7 +545,8 @@ def render(results, out_md):
         lines += [f"## {log}", "",
                   "| front-end | seeds | ATE aligned | ATE unaligned | RPE 1 m | RPE 10 m | "
                   "keyframes | landmarks | loop closures | false assoc. | duplicates | "
-                  "time (s) |" + (" pose NEES | landmark RMSE (m) |" if sim else ""),
+                  "time (s) |" + (" pose NEES | landmark RMSE (m), unaligned / aligned |"
+                                  if sim else ""),
                   "|---|---|---|---|---|---|---|---|---|---|---|---|" + ("---|---|" if sim else "")]
         noisy = list({r["seed"]: r for r in mine if r["seed"] is not None}.values())
         if noisy:

@@ -6,8 +6,8 @@ not occluded), the fraction re-detected within 0.3 m. Repeatability means
 little without the density beside it (a detector firing everywhere repeats
 trivially), so both are checked, and the lift over chance beside them.
 
-The detector achieves 0.796 (k=1) and 0.740 (k=5) at 5.39 features per scan,
-lift 2.4 / 2.5 (docs/tuning.md); this file holds it to 0.79 and 0.65 at 5 or
+The detector achieves 0.795 (k=1) and 0.737 (k=5) at 5.39 features per scan,
+lift 2.4 / 2.4 (docs/tuning.md); this file holds it to 0.79 and 0.65 at 5 or
 more features per scan, and a lift of at least 2.
 """
 
@@ -46,7 +46,7 @@ def test_the_whole_log_is_used(intel):
     assert figures["pairs"] == {"1": 909, "5": 905}
 
 
-#: What the detector is held to (it achieves 0.796 / 0.740 at 5.39 features
+#: What the detector is held to (it achieves 0.795 / 0.737 at 5.39 features
 #: per scan).
 GUARD = {"1": 0.79, "5": 0.65, "features_per_scan": 5.0}
 
