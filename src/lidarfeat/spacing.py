@@ -90,6 +90,18 @@ def merge_close_returns(scan: Scan, config: Config) -> tuple[Scan, np.ndarray]:
 
 
 @numba.njit(cache=True)
+def _any_close(r, angles, beam, spacing, slack):
+    """Whether some two neighbouring returns are close enough to start a group, read
+    either way (:func:`_group_starts`); most scans have none, and are left as they are."""
+    for k in range(r.shape[0] - 1):
+        if beam[k + 1] - beam[k] == 1 and abs(r[k + 1] - r[k]) <= slack:
+            gap = abs(angles[k + 1] - angles[k])
+            if r[k] * gap < spacing or r[k + 1] * gap < spacing:
+                return True
+    return False
+
+
+@numba.njit(cache=True)
 def _group_starts(r, angles, beam, spacing, slack, from_first):
     """Where the groups of merged returns start (``out[k]``: a group starts at return k;
     ``out[n]`` is True), growing each group greedily from the first return on, or from
@@ -137,6 +149,8 @@ def merge_kernel(r, angles, beam, n_beams, spacing, slack):
     """Merged ``(ranges, angles, beam, n_beams, count)``; the inputs themselves, with counts
     of one, when no two returns are close."""
     n = r.shape[0]
+    if not _any_close(r, angles, beam, spacing, slack):
+        return r, angles, beam, n_beams, np.ones(n)
     # A run read from its other end can group differently; where the two
     # groupings differ, the one of fewer and more even groups is taken, so
     # that a scan read backwards is merged the same way.
