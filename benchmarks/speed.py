@@ -95,7 +95,7 @@ def fixed_cost(rounds: int = 30, calls: int = 2000) -> dict:
     fields = tuple(params_of(lidarfeat.Config()))
 
     def core():
-        _detect(scan.ranges, scan.angles, scan.beam, scan.n_beams, fields)
+        _detect(scan.ranges, scan.angles, scan.beam, scan.n_beams, fields, None)
 
     def whole():
         lidarfeat.extract(scan)

@@ -88,5 +88,51 @@ def noise_kernel(r, angles, beam, join_angle):
         return NOISE_FALLBACK
     # For independent noise the second difference has variance 6 sigma^2;
     # 1.4826 turns a median absolute value into a Gaussian deviation.
-    sigma = 1.4826 * np.median(np.abs(second[:m])) / np.sqrt(6.0)
+    sigma = 1.4826 * _median(np.abs(second[:m])) / np.sqrt(6.0)
     return max(sigma, NOISE_FLOOR)
+
+
+@numba.njit(cache=True)
+def _median(values):
+    """Median of `values` (not empty), which it reorders: the value of ``np.median``.
+
+    numba's ``np.median`` compiles six library functions, a twentieth of the
+    detector's first-run compile time; this is one quickselect.
+    """
+    n = values.shape[0]
+    half = n // 2
+    upper = _select(values, half)
+    if n % 2:
+        return upper
+    # values[:half] now hold the `half` smallest: the lower middle is their largest.
+    lower = values[0]
+    for i in range(1, half):
+        lower = max(lower, values[i])
+    return (lower + upper) / 2
+
+
+@numba.njit(cache=True)
+def _select(values, k):
+    """The k-th smallest of `values` (from 0), reordering them so that none before index k
+    is larger (Hoare's partition: runs of equal values, common here, split evenly)."""
+    lo, hi = 0, values.shape[0] - 1
+    while lo < hi:
+        pivot = values[(lo + hi) // 2]
+        i, j = lo, hi
+        while i <= j:
+            while values[i] < pivot:
+                i += 1
+            while values[j] > pivot:
+                j -= 1
+            if i <= j:
+                values[i], values[j] = values[j], values[i]
+                i += 1
+                j -= 1
+        # [lo, j] is at most the pivot, [i, hi] at least, and between them the pivot.
+        if k <= j:
+            hi = j
+        elif k >= i:
+            lo = i
+        else:
+            break
+    return values[k]

@@ -43,8 +43,9 @@ class Params(NamedTuple):
 
     `sigma_r` is -1 where the Config's is None (measured on every scan);
     `change` and `huber` stand for ``prior == "curvature-change"`` and
-    ``robust == "huber"``, `allow_free` and `sparse` for `free_ends` and
-    `sparse_objects`; `scales` is a float64 array.
+    ``robust == "huber"``, `allow_free` for `free_ends`; `scales` is a float64
+    array. `sparse_objects` is not a field: :func:`lidarfeat.extract` passes it
+    as a type, so that the kernels of sparse objects compile only for it.
     """
 
     sigma_r: float
@@ -62,7 +63,6 @@ class Params(NamedTuple):
     min_arc: float
     max_position_std: float
     allow_free: bool
-    sparse: bool
 
 
 class Noise(NamedTuple):
@@ -106,8 +106,7 @@ def params_of(config: Config) -> Params:
         float(config.huber_threshold), int(config.smoothing_iterations),
         float(config.join_angle), float(config.join_min), int(config.min_contour_points),
         scales, float(config.min_isotropy), int(config.min_window_points),
-        float(config.min_arc), float(config.max_position_std), bool(config.free_ends),
-        bool(config.sparse_objects))
+        float(config.min_arc), float(config.max_position_std), bool(config.free_ends))
     # A Config is frozen: its Params never change after this.
     object.__setattr__(config, "_params", params)
     return params

@@ -98,7 +98,8 @@ def extract(scan: Scan, config: Config | None = None) -> Features:
         raise TypeError(f"extract() needs a lidarfeat.Config, got {type(config).__name__}")
     # As a plain tuple: numba types one in under a microsecond, a NamedTuple in three.
     xy, scale, strength, cov, corner = _detect(scan.ranges, scan.angles, scan.beam,
-                                               scan.n_beams, tuple(params_of(config)))
+                                               scan.n_beams, tuple(params_of(config)),
+                                               _sparse_flag(config))
     return Features(xy, scale, strength, cov, _KIND_NAMES.take(corner.view(np.uint8)))
 
 
@@ -106,10 +107,22 @@ def extract(scan: Scan, config: Config | None = None) -> Features:
 _KIND_NAMES = np.array(["circle", "corner"])
 
 
+def _sparse_flag(config: Config):
+    """The `sparse` argument of :func:`_detect` for `config`."""
+    return True if config.sparse_objects else None
+
+
 @numba.njit(cache=True)
-def _detect(ranges, angles, beam, n_beams, fields):
+def _detect(ranges, angles, beam, n_beams, fields, sparse):
     """The features of one scan under the :class:`~lidarfeat.params.Params` of `fields`,
-    as arrays: positions, scales, strengths, covariances and corner flags."""
+    as arrays: positions, scales, strengths, covariances and corner flags.
+
+    `sparse` is True to add the sparse objects, None to leave them out
+    (:func:`_sparse_flag`). As None it is a type, not a value: numba then
+    prunes their branch and compiles neither the sparse kernel nor its
+    second instance of the contours, a tenth of the first run's compile
+    time when the option is off (the default).
+    """
     p = Params(*fields)
     noise = scan_noise(p, ranges, angles, beam)
     ranges, angles, beam, n_beams, raw = merge_kernel(ranges, angles, beam, n_beams,
@@ -138,7 +151,7 @@ def _detect(ranges, angles, beam, n_beams, fields):
     cov = covariance_kernel(centre_xy[order], sums[order], span[order], contour[order],
                             corner[order], r_hat, ux, uy, raw, bounds, band, inv, sigma)
     xy, scale, strength, corner = xy[order], scale[order], strength[order], corner[order]
-    if p.sparse:
+    if sparse is not None:
         s_xy, s_scale, s_cov = sparse_kernel(ranges, angles, beam, n_beams, p, noise)
         xy = np.concatenate((xy, s_xy))
         scale = np.concatenate((scale, s_scale))
@@ -250,6 +263,7 @@ def extract_many(scans, config: Config | None = None, *, workers: int = 1,
     else:
         ranges, bearings, beam, start, n_beams = _concatenated(scans)
     fields = tuple(params_of(config))
+    sparse = _sparse_flag(config)
     n = n_beams.shape[0]
     # Shares of about equal returns rather than scans: the work grows with them.
     shares = min(int(workers), max(n, 1))
@@ -260,7 +274,7 @@ def extract_many(scans, config: Config | None = None, *, workers: int = 1,
         first, last = cuts[part], cuts[part + 1]
         a, b = start[first], start[last]
         return _detect_many(ranges[a:b], bearings[a:b], beam[a:b], start[first:last + 1] - a,
-                            n_beams[first:last], fields)
+                            n_beams[first:last], fields, sparse)
 
     if cuts.shape[0] == 2:
         parts = [run(0)]
@@ -319,7 +333,7 @@ def _stacked(ranges, angles, range_min, range_max):
 
 
 @numba.njit(cache=True, nogil=True)
-def _detect_many(ranges, angles, beam, start, n_beams, fields):
+def _detect_many(ranges, angles, beam, start, n_beams, fields, sparse):
     """:func:`_detect` of every scan of returns laid end to end (scan i from ``start[i]``
     to ``start[i + 1]``), as one table and the count of features of each scan."""
     n = n_beams.shape[0]
@@ -327,7 +341,7 @@ def _detect_many(ranges, angles, beam, start, n_beams, fields):
     parts = []
     for i in range(n):
         a, b = start[i], start[i + 1]
-        part = _detect(ranges[a:b], angles[a:b], beam[a:b], n_beams[i], fields)
+        part = _detect(ranges[a:b], angles[a:b], beam[a:b], n_beams[i], fields, sparse)
         counts[i] = part[0].shape[0]
         parts.append(part)
     total = counts.sum()

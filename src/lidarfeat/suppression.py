@@ -78,10 +78,55 @@ def suppress(centre: np.ndarray, position: np.ndarray, scale: np.ndarray,
 @numba.njit(cache=True)
 def rank_kernel(score, scale, centre):
     """Candidates by decreasing score; equal scores by increasing scale, then by increasing
-    range of the window centre."""
-    near = np.argsort(centre[:, 0] ** 2 + centre[:, 1] ** 2, kind="mergesort")
-    small = near[np.argsort(scale[near], kind="mergesort")]
-    return small[np.argsort(-score[small], kind="mergesort")]
+    range of the window centre, then by index.
+
+    One stable merge sort on the three keys at once: the same order as a
+    stable argsort by each key in turn, but numba's own sort cost a twentieth
+    of the first run's compile time.
+    """
+    k = score.shape[0]
+    range2 = centre[:, 0] ** 2 + centre[:, 1] ** 2
+    order = np.empty(k, dtype=np.int64)
+    for i in range(k):
+        order[i] = i
+    spare = np.empty(k, dtype=np.int64)
+    width = 1
+    while width < k:
+        # Merge the sorted runs [lo, mid) and [mid, hi), the left one first on ties.
+        for lo in range(0, k, 2 * width):
+            mid, hi = min(lo + width, k), min(lo + 2 * width, k)
+            i, j = lo, mid
+            for out in range(lo, hi):
+                if j < hi and (i == mid or _ranks_before(order[j], order[i], score, scale,
+                                                         range2)):
+                    spare[out] = order[j]
+                    j += 1
+                else:
+                    spare[out] = order[i]
+                    i += 1
+        order, spare = spare, order
+        width *= 2
+    return order
+
+
+@numba.njit(cache=True)
+def _ranks_before(a, b, score, scale, range2):
+    """Whether candidate `a` ranks strictly before candidate `b` (see :func:`rank_kernel`)."""
+    if _less(-score[a], -score[b]):
+        return True
+    if _less(-score[b], -score[a]):
+        return False
+    if _less(scale[a], scale[b]):
+        return True
+    if _less(scale[b], scale[a]):
+        return False
+    return _less(range2[a], range2[b])
+
+
+@numba.njit(cache=True)
+def _less(x, y):
+    """``x < y`` with NaN after every number, as NumPy sorts."""
+    return x < y or (np.isnan(y) and not np.isnan(x))
 
 
 @numba.njit(cache=True)
