@@ -43,8 +43,7 @@ import numpy as np
 from .config import Config
 from .params import SHORTEST_STEP, noise_terms, params_of, prior_length
 
-__all__ = ["smooth_ranges", "smoothing_length", "prior_length", "smooth_scan", "smooth_kernel",
-           "SHORTEST_STEP"]
+__all__ = ["smooth_ranges", "smoothing_length", "prior_length", "smooth_scan", "SHORTEST_STEP"]
 
 def smoothing_length(config: Config, sigma_r: float) -> float:
     """Length (metres) over which the prior of `config` acts at range noise `sigma_r`.
@@ -109,43 +108,38 @@ def smoothing_arguments(ranges, angles, bounds, config: Config) -> tuple:
 
 
 @numba.njit(cache=True)
-def smooth_scan(ranges, angles, ux, uy, count, bounds, p, noise):
+def smooth_scan(ranges, angles, ux_all, uy_all, count, bounds, p, noise):
     """Smoothed ranges of every contour, and the factor of each contour's normal matrix H.
 
-    `ux` and `uy` are the cosines and sines of the bearings `angles` (the
-    pipeline takes them once per scan for every stage); `count` is the number of raw returns each range stands for (``m_i``);
-    `p` is a :class:`~lidarfeat.params.Params`, `noise` the scan's
+    `ux_all` and `uy_all` are the cosines and sines of the bearings `angles`
+    (the pipeline takes them once per scan for every stage); `count` is the
+    number of raw returns each range stands for (``m_i``); `p` is a
+    :class:`~lidarfeat.params.Params`, `noise` the scan's
     :class:`~lidarfeat.params.Noise` (the prior's weight, length and Huber
-    threshold). Returns ``(r_hat, band, inv)``; with ``beta = 0`` the ranges
-    are unchanged and H = diag(m).
+    threshold). Returns ``(r_hat, band, inv)``: the Cholesky factor of each
+    contour's final H is left in ``band[start:stop]`` and ``inv[start:stop]``
+    (see :func:`factor`), for the covariance; contours too short to smooth,
+    and all of them with ``beta = 0``, keep their ranges and H = diag(m).
     """
+    # One function, not a wrapper around a smoothing kernel: numba compiles
+    # the machine code of everything a compiled function calls once more
+    # for it: the wrapper's own compile was 4 % of the first run.
     r_hat = ranges.copy()
-    band = np.zeros((r_hat.shape[0], 4))
-    band[:, 0] = count
-    inv = 1.0 / np.sqrt(count)
-    if p.beta > 0 and bounds.shape[0] > 0:
-        smooth_kernel(r_hat, angles, ux, uy, count, bounds, noise.weight, noise.length, p.change,
-                      p.huber, noise.threshold, p.iterations, band, inv)
-    return r_hat, band, inv
-
-
-@numba.njit(cache=True)
-def smooth_kernel(r_hat, angles, ux_all, uy_all, count, bounds, lam, length, change, huber,
-                  threshold, iterations, band_out, inv_out):
-    """Smooth every contour of `r_hat` in place (see the module docstring).
-
-    The Cholesky factor of each contour's final normal matrix H is left in
-    ``band_out[start:stop]`` and ``inv_out[start:stop]`` (see :func:`factor`),
-    for the covariance; contours too short to smooth keep H = diag(count).
-    """
-    band_out[:, 0] = count
-    inv_out[:] = 1.0 / np.sqrt(count)
+    n_all = r_hat.shape[0]
+    band_out = np.zeros((n_all, 4))
+    inv_out = np.empty(n_all)
+    for i in range(n_all):
+        band_out[i, 0] = count[i]
+        inv_out[i] = 1.0 / np.sqrt(count[i])
+    if not p.beta > 0:
+        return r_hat, band_out, inv_out
+    lam, length, threshold = noise.weight, noise.length, noise.threshold
+    change, huber, iterations = p.change, p.huber, p.iterations
     width = 4 if change else 3
     shortest = SHORTEST_STEP * length
     # Work arrays for the longest contour, sliced for each: a scan has tens
     # of contours, and allocating per contour and iteration cost a third of
     # the smoothing's time.
-    n_all = r_hat.shape[0]
     half_all = np.empty(n_all, dtype=np.int64)
     rhs_all, r_all, lam_all = np.empty(n_all), np.empty(n_all), np.empty(n_all)
     weight_all = np.empty(n_all)
@@ -179,6 +173,7 @@ def smooth_kernel(r_hat, angles, ux_all, uy_all, count, bounds, lam, length, cha
             factor(rows, lam_w, m, band, inv)
             substitute(band, inv, rhs, r)
         r_hat[start:stop] = r
+    return r_hat, band_out, inv_out
 
 
 @numba.njit(cache=True)

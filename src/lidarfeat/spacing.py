@@ -90,12 +90,11 @@ def merge_close_returns(scan: Scan, config: Config) -> tuple[Scan, np.ndarray]:
 
 
 @numba.njit(cache=True)
-def _group_starts(r, angles, beam, spacing, slack, from_first):
-    """Where the groups of merged returns start (``out[k]``: a group starts at return k;
-    ``out[n]`` is True), growing each group greedily from the first return on, or from
-    the last one back if not `from_first`."""
+def _group_starts(r, angles, beam, spacing, slack, from_first, out):
+    """Mark in `out` (n + 1 values, False) where the groups of merged returns start
+    (``out[k]``: a group starts at return k; ``out[n]`` is True), growing each group
+    greedily from the first return on, or from the last one back if not `from_first`."""
     n = r.shape[0]
-    out = np.zeros(n + 1, dtype=np.bool_)
     out[0] = out[n] = True
     step = 1 if from_first else -1
     i = 0 if from_first else n - 1
@@ -113,7 +112,6 @@ def _group_starts(r, angles, beam, spacing, slack, from_first):
             j += step
         out[i if from_first else j + 1] = True
         i = j
-    return out
 
 
 @numba.njit(cache=True)
@@ -140,8 +138,12 @@ def merge_kernel(r, angles, beam, n_beams, spacing, slack):
     # A run read from its other end can group differently; where the two
     # groupings differ, the one of fewer and more even groups is taken, so
     # that a scan read backwards is merged the same way.
-    forward = _group_starts(r, angles, beam, spacing, slack, True)
-    backward = _group_starts(r, angles, beam, spacing, slack, False)
+    # Both directions in a loop, the direction a run-time flag: called with a
+    # literal True and False, numba compiled _group_starts twice.
+    marks = np.zeros((2, n + 1), dtype=np.bool_)
+    for side in range(2):
+        _group_starts(r, angles, beam, spacing, slack, side == 0, marks[side])
+    forward, backward = marks[0], marks[1]
     starts = np.empty(n + 1, dtype=np.int64)
     g = 0
     p = 0
