@@ -236,7 +236,9 @@ def _add_row(m, v, a, b, c, target):
     v[2] += c * target
 
 
-@numba.njit(cache=True)
+# Inlined into the caller by numba: a compiled function of its own compiles the
+# machine code of all it calls (np.linalg here) once more for itself.
+@numba.njit(cache=True, inline="always")
 def _solve3(m, v):
     """Solution of the symmetric normal equations (upper triangle of `m`), and whether posed."""
     m[1, 0], m[2, 0], m[2, 1] = m[0, 1], m[0, 2], m[1, 2]
@@ -307,7 +309,8 @@ def _two_lines_rss(x, y):
     return best
 
 
-@numba.njit(cache=True)
+# Inlined, as _solve3: it calls both fits.
+@numba.njit(cache=True, inline="always")
 def _round(ranges, angles, start, stop, penalty):
     """Whether the raw returns start..stop-1 are a circle spanning its diameter."""
     # Relative to the first return, for the conditioning of the sums.
