@@ -2,8 +2,21 @@
 
 numba compiles the kernels on their first call and caches them on disk
 (``cache=True``); later processes load them in well under a second. The
-first compile takes about a minute on a small machine, so a user should
-know it is happening, and that it happens once.
+first compile takes about half a minute on a 2-core machine (29-31 s for
+``lidarfeat demo --scans 2``, ``benchmarks/cold_start.py``), so a user
+should know it is happening, and that it happens once.
+
+What keeps it that short: numba compiles every compiled function a kernel
+calls, and every signature it is called with, on its own, and then the
+machine code of all of it again for each caller. So the kernels call no
+thin compiled wrappers (or have them inlined, ``inline="always"``), pass
+no literal constants where a run-time value would do (a literal ``True``
+and ``False`` are two compiles), and use no NumPy function whose numba
+implementation compiles a tree of its own where a few lines do (sorting,
+the median; ``np.linalg`` stays in the circle fit, as the elimination
+written out agreed with LAPACK's solution to the bit on only 3,448 of
+20,000 systems); the sparse objects' kernels compile only for
+``Config(sparse_objects=True)``.
 """
 
 from __future__ import annotations
@@ -14,7 +27,7 @@ from numba.core import event
 
 __all__ = ["MESSAGE"]
 
-MESSAGE = "lidarfeat: compiling the detector kernels, first run only (about a minute)"
+MESSAGE = "lidarfeat: compiling the detector kernels, first run only (about half a minute)"
 
 
 class _Notice(event.Listener):
