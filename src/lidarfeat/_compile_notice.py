@@ -8,15 +8,15 @@ should know it is happening, and that it happens once.
 
 What keeps it that short: numba compiles every compiled function a kernel
 calls, and every signature it is called with, on its own, and then the
-machine code of all of it again for each caller. So the kernels call no
-thin compiled wrappers (or have them inlined, ``inline="always"``), pass
-no literal constants where a run-time value would do (a literal ``True``
-and ``False`` are two compiles), and use no NumPy function whose numba
-implementation compiles a tree of its own where a few lines do (sorting,
-the median; ``np.linalg`` stays in the circle fit, as the elimination
-written out agreed with LAPACK's solution to the bit on only 3,448 of
-20,000 systems); the sparse objects' kernels compile only for
-``Config(sparse_objects=True)``.
+machine code of all of it again for each caller. So ``smooth_scan`` is the
+smoothing loop itself rather than a wrapper around it, the circle fit's
+wrappers are inlined (``inline="always"``), ``_group_starts`` takes its
+direction as a run-time value (a literal ``True`` and ``False`` were two
+compiles), the ranking and the noise median are a few lines each rather
+than numba's sort and median (each a tree of library functions), and the
+sparse objects' kernels compile only for ``Config(sparse_objects=True)``.
+``np.linalg`` stays in the circle fit: the elimination written out agreed
+with LAPACK's solution to the bit on only 3,448 of 20,000 systems.
 """
 
 from __future__ import annotations
