@@ -9,8 +9,10 @@ should know it is happening, and that it happens once.
 What keeps it that short: numba compiles every compiled function a kernel
 calls, and every signature it is called with, on its own, and then the
 machine code of all of it again for each caller. So ``smooth_scan`` is the
-smoothing loop itself rather than a wrapper around it, the circle fit's
-wrappers are inlined (``inline="always"``), ``_group_starts`` takes its
+smoothing loop itself rather than a wrapper around it, helpers with one
+compiled caller and the circle fit's wrappers are inlined into it
+(``inline="always"``; inlined at every call site, the helpers called from
+many places cost more than they saved), ``_group_starts`` takes its
 direction as a run-time value (a literal ``True`` and ``False`` were two
 compiles), the ranking and the noise median are a few lines each rather
 than numba's sort and median (each a tree of library functions), and the

@@ -190,7 +190,8 @@ def _arm(r, angles, first, count):
     return cx, cy, np.cos(theta), np.sin(theta), np.sqrt(line_residual(sxx, sxy, syy) / count)
 
 
-@numba.njit(cache=True)
+# Inlined into its one caller: see lidarfeat._compile_notice.
+@numba.njit(cache=True, inline="always")
 def _corner_gap(r, angles, end, start, sigma):
     """Whether the break between returns `end` and `start` is a corner's unseen vertex."""
     ex, ey = r[end] * np.cos(angles[end]), r[end] * np.sin(angles[end])
@@ -219,7 +220,8 @@ def _corner_gap(r, angles, end, start, sigma):
     return -tol <= ahead_left <= gap + tol and -tol <= ahead_right <= gap + tol
 
 
-@numba.njit(cache=True)
+# Inlined into its one caller: see lidarfeat._compile_notice.
+@numba.njit(cache=True, inline="always")
 def _join_corner_gaps(r, angles, beam, bounds, sigma):
     """`bounds` with beam-adjacent contours merged across corner gaps."""
     if bounds.shape[0] < 2:

@@ -98,7 +98,8 @@ def _segment(ax, ay, bx, by, ox, oy):
     return dx, dy, l, -dy / l, dx / l, ax + 0.5 * dx - ox, ay + 0.5 * dy - oy
 
 
-@numba.njit(cache=True)
+# Inlined into its one caller: see lidarfeat._compile_notice.
+@numba.njit(cache=True, inline="always")
 def _window_segments(px, py, first, last, ox, oy, table, base):
     """Sums `base` of segments first..last-1 of the points (px, py), origin (ox, oy).
 
@@ -123,7 +124,8 @@ def _add_chord(acc, ax, ay, bx, by, ox, oy):
         add_segment(acc, l, nx, ny, mx, my)
 
 
-@numba.njit(cache=True)
+# Inlined into its one caller: see lidarfeat._compile_notice.
+@numba.njit(cache=True, inline="always")
 def _chamfer(table, first, last, sums):
     """Covariance of a junction from not knowing the surface between returns.
 
@@ -170,7 +172,8 @@ def _chamfer(table, first, last, sums):
     return m00 * ia + m01 * ib, m00 * ib + m01 * id_, m10 * ib + m11 * id_
 
 
-@numba.njit(cache=True)
+# Inlined into its one caller: see lidarfeat._compile_notice.
+@numba.njit(cache=True, inline="always")
 def _substitute_pair(band, inv, gx, gy, hx, hy, lead):
     """:func:`lidarfeat.smoothing.substitute` of two right-hand sides in one pass.
 

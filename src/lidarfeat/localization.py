@@ -247,7 +247,8 @@ def _solve3(m, v):
     return np.linalg.solve(m, v), True
 
 
-@numba.njit(cache=True)
+# Inlined into its one caller: see lidarfeat._compile_notice.
+@numba.njit(cache=True, inline="always")
 def _circle_rss(x, y):
     """Geometric circle fit to points (x, y): ``(residual sum of squares, radius, ok)``."""
     n = x.shape[0]
@@ -286,7 +287,8 @@ def _line_rss(s, m):
     return line_residual(s[2] - s[0] * s[0] / m, s[3] - s[0] * s[1] / m, s[4] - s[1] * s[1] / m)
 
 
-@numba.njit(cache=True)
+# Inlined into its one caller: see lidarfeat._compile_notice.
+@numba.njit(cache=True, inline="always")
 def _two_lines_rss(x, y):
     """Smallest residual of two lines fitted to points (x, y), split at (and sharing) one point.
 

@@ -92,7 +92,8 @@ def noise_kernel(r, angles, beam, join_angle):
     return max(sigma, NOISE_FLOOR)
 
 
-@numba.njit(cache=True)
+# Inlined into its one caller: see lidarfeat._compile_notice.
+@numba.njit(cache=True, inline="always")
 def _median(values):
     """Median of `values` (not empty), which it reorders: the value of ``np.median``.
 
@@ -111,7 +112,8 @@ def _median(values):
     return (lower + upper) / 2
 
 
-@numba.njit(cache=True)
+# Inlined into its one caller: see lidarfeat._compile_notice.
+@numba.njit(cache=True, inline="always")
 def _select(values, k):
     """The k-th smallest of `values` (from 0), reordering them so that none before index k
     is larger (Hoare's partition: runs of equal values, common here, split evenly)."""

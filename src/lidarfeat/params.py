@@ -118,7 +118,8 @@ def prior_length(beta, sigma_r, change):
     return (beta * sigma_r**2) ** (1 / 6 if change else 1 / 4)
 
 
-@numba.njit(cache=True)
+# Inlined into its one caller: see lidarfeat._compile_notice.
+@numba.njit(cache=True, inline="always")
 def min_spacing(sigma, beta, change):
     """Spacing (metres) below which returns are merged, for range noise `sigma` and a prior
     of weight `beta` (the curvature change if `change`, else the turning angle).
@@ -147,7 +148,8 @@ def noise_terms(p, sigma):
                  min_spacing(sigma, p.beta, p.change))
 
 
-@numba.njit(cache=True)
+# Inlined into its one caller: see lidarfeat._compile_notice.
+@numba.njit(cache=True, inline="always")
 def scan_noise(p, ranges, angles, beam):
     """The :class:`Noise` of one scan: at ``p.sigma_r``, or as measured on the scan if unset."""
     sigma = p.sigma_r

@@ -176,7 +176,8 @@ def smooth_scan(ranges, angles, ux_all, uy_all, count, bounds, p, noise):
     return r_hat, band_out, inv_out
 
 
-@numba.njit(cache=True)
+# Inlined into its one caller: see lidarfeat._compile_notice.
+@numba.njit(cache=True, inline="always")
 def contour_frame(r0, angles, length, half):
     """Averaging half-widths of one contour, into `half`.
 
@@ -192,7 +193,8 @@ def contour_frame(r0, angles, length, half):
         half[k] = min(k, n - 1 - k, np.ceil(length / max(spacing, 1e-6)))
 
 
-@numba.njit(cache=True)
+# Inlined into its one caller: see lidarfeat._compile_notice.
+@numba.njit(cache=True, inline="always")
 def prior_rows(r, ux, uy, half, change, shortest, rows, work):
     """Fill `rows`: row q holds the prior's coefficients on r[q], r[q+1], ...; distances
     between points count as at least `shortest` metres. `work` has four rows of at least
@@ -221,7 +223,8 @@ def prior_rows(r, ux, uy, half, change, shortest, rows, work):
             rows[q, 0], rows[q, 1], rows[q, 2] = _curvature_row(gx, gy, ux, uy, q + 1, step_to)
 
 
-@numba.njit(cache=True)
+# Inlined into its one caller: see lidarfeat._compile_notice.
+@numba.njit(cache=True, inline="always")
 def huber_weights(rows, r, threshold, weight):
     """IRLS weights of the Huber penalty at the current estimate `r`."""
     for q in range(rows.shape[0]):
@@ -231,7 +234,8 @@ def huber_weights(rows, r, threshold, weight):
         weight[q] = min(1.0, threshold / max(abs(v), 1e-300))
 
 
-@numba.njit(cache=True)
+# Inlined into its one caller: see lidarfeat._compile_notice.
+@numba.njit(cache=True, inline="always")
 def _box_mean(r, ux, uy, half, gx, gy, cx, cy):
     """Mean of the points r*u over k - half[k] .. k + half[k], for every k; `cx` and
     `cy` (at least ``len(r) + 1``) hold the prefix sums."""
@@ -267,7 +271,8 @@ def _curvature_row(gx, gy, ux, uy, j, step_to):
             2.0 / (b * (a + b)) * (nx * ux[j + 1] + ny * uy[j + 1]))
 
 
-@numba.njit(cache=True)
+# Inlined into its one caller: see lidarfeat._compile_notice.
+@numba.njit(cache=True, inline="always")
 def factor(rows, weight, count, band, inv):
     """Banded Cholesky factor of H = diag(count) + G^T diag(weight) G; row q of G starts at q.
 
@@ -298,7 +303,8 @@ def factor(rows, weight, count, band, inv):
         inv[i] = 1.0 / np.sqrt(s)
 
 
-@numba.njit(cache=True)
+# Inlined into its one caller: see lidarfeat._compile_notice.
+@numba.njit(cache=True, inline="always")
 def substitute(band, inv, rhs, out):
     """Solve H x = rhs into `out`, H factored by :func:`factor`."""
     n = rhs.shape[0]

@@ -89,7 +89,8 @@ def merge_close_returns(scan: Scan, config: Config) -> tuple[Scan, np.ndarray]:
     return merged, count
 
 
-@numba.njit(cache=True)
+# Inlined into its one caller: see lidarfeat._compile_notice.
+@numba.njit(cache=True, inline="always")
 def _group_starts(r, angles, beam, spacing, slack, from_first, out):
     """Mark in `out` (n + 1 values, False) where the groups of merged returns start
     (``out[k]``: a group starts at return k; ``out[n]`` is True), growing each group

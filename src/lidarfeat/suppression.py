@@ -109,7 +109,8 @@ def rank_kernel(score, scale, centre):
     return order
 
 
-@numba.njit(cache=True)
+# Inlined into its one caller: see lidarfeat._compile_notice.
+@numba.njit(cache=True, inline="always")
 def _ranks_before(a, b, score, scale, range2):
     """Whether candidate `a` ranks strictly before candidate `b` (see :func:`rank_kernel`)."""
     if _less(-score[a], -score[b]):

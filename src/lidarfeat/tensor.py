@@ -169,7 +169,8 @@ def add_segment(acc, l, nx, ny, mx, my):
     acc[9] += l * (mx * mx + my * my)
 
 
-@numba.njit(cache=True)
+# Inlined into its one caller: see lidarfeat._compile_notice.
+@numba.njit(cache=True, inline="always")
 def _prefix(normal, length, midpoint, start, stop, out, arc_mid):
     """Prefix sums of the window terms of segments start..stop-1, origin at midpoint[start],
     in rows start..stop of `out`, and the arc length to each segment's midpoint in `arc_mid`."""
@@ -185,7 +186,8 @@ def _prefix(normal, length, midpoint, start, stop, out, arc_mid):
         arc_mid[s] = out[s, 0] + 0.5 * length[s]
 
 
-@numba.njit(cache=True)
+# Inlined into its one caller: see lidarfeat._compile_notice.
+@numba.njit(cache=True, inline="always")
 def _shift(raw, dx, dy, out):
     """Window sums moved from the prefix origin to an origin at (dx, dy) from it."""
     l, axx, axy, ayy = raw[0], raw[1], raw[2], raw[3]
