@@ -12,7 +12,9 @@ machine code of all of it again for each caller. So ``smooth_scan`` is the
 smoothing loop itself rather than a wrapper around it, helpers with one
 compiled caller and the circle fit's wrappers are inlined into it
 (``inline="always"``; inlined at every call site, the helpers called from
-many places cost more than they saved), ``_group_starts`` takes its
+many places cost more than they saved, and ``scan_noise``, which the stage
+functions also call from Python, would compile once more for them),
+``_group_starts`` takes its
 direction as a run-time value (a literal ``True`` and ``False`` were two
 compiles), the ranking and the noise median are a few lines each rather
 than numba's sort and median (each a tree of library functions), and the

@@ -148,8 +148,7 @@ def noise_terms(p, sigma):
                  min_spacing(sigma, p.beta, p.change))
 
 
-# Inlined into its one caller: see lidarfeat._compile_notice.
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def scan_noise(p, ranges, angles, beam):
     """The :class:`Noise` of one scan: at ``p.sigma_r``, or as measured on the scan if unset."""
     sigma = p.sigma_r
