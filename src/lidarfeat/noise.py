@@ -97,7 +97,7 @@ def noise_kernel(r, angles, beam, join_angle):
 def _median(values):
     """Median of `values` (not empty), which it reorders: the value of ``np.median``.
 
-    numba's ``np.median`` compiles six library functions, a twentieth of the
+    numba's ``np.median`` compiles six library functions, about 3 % of the
     detector's first-run compile time; this is one quickselect.
     """
     n = values.shape[0]

@@ -120,8 +120,8 @@ def _detect(ranges, angles, beam, n_beams, fields, sparse):
     `sparse` is True to add the sparse objects, None to leave them out
     (:func:`_sparse_flag`). As None it is a type, not a value: numba then
     prunes their branch and compiles neither the sparse kernel nor its
-    second instance of the contours, a tenth of the first run's compile
-    time when the option is off (the default).
+    second instance of the contours, about 6 % of the first run's compile
+    time, when the option is off (the default).
     """
     p = Params(*fields)
     noise = scan_noise(p, ranges, angles, beam)

@@ -81,7 +81,7 @@ def rank_kernel(score, scale, centre):
     range of the window centre, then by index.
 
     One stable merge sort on the three keys at once: the same order as a
-    stable argsort by each key in turn, but numba's own sort cost a twentieth
+    stable argsort by each key in turn, but numba's own sort cost about 4 %
     of the first run's compile time.
     """
     k = score.shape[0]
