@@ -399,7 +399,9 @@ def _add_row(m, v, a, b, c, target):
     v[2] += c * target
 
 
-@numba.njit(cache=True)
+# Inlined into the caller by numba: a compiled function of its own compiles the
+# machine code of all it calls (np.linalg here) once more for itself.
+@numba.njit(cache=True, inline="always")
 def _solve3(m, v):
     """Solution of the symmetric normal equations (upper triangle of `m`), and whether posed."""
     m[1, 0], m[2, 0], m[2, 1] = m[0, 1], m[0, 2], m[1, 2]
@@ -408,7 +410,8 @@ def _solve3(m, v):
     return np.linalg.solve(m, v), True
 
 
-@numba.njit(cache=True)
+# Inlined into its one caller: see lidarfeat._compile_notice.
+@numba.njit(cache=True, inline="always")
 def _circle_rss(x, y):
     """Geometric circle fit to points (x, y): ``(residual sum of squares, radius, ok)``."""
     n = x.shape[0]
@@ -447,7 +450,8 @@ def _line_rss(s, m):
     return line_residual(s[2] - s[0] * s[0] / m, s[3] - s[0] * s[1] / m, s[4] - s[1] * s[1] / m)
 
 
-@numba.njit(cache=True)
+# Inlined into its one caller: see lidarfeat._compile_notice.
+@numba.njit(cache=True, inline="always")
 def _two_lines_rss(x, y):
     """Smallest residual of two lines fitted to points (x, y), split at (and sharing) one point.
 
@@ -470,7 +474,8 @@ def _two_lines_rss(x, y):
     return best
 
 
-@numba.njit(cache=True)
+# Inlined, as _solve3: it calls both fits.
+@numba.njit(cache=True, inline="always")
 def _round(ranges, angles, start, stop, penalty):
     """Whether the raw returns start..stop-1 are a circle spanning its diameter."""
     # Relative to the first return, for the conditioning of the sums.

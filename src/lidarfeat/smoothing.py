@@ -43,8 +43,7 @@ import numpy as np
 from .config import Config
 from .params import SHORTEST_STEP, noise_terms, params_of, prior_length
 
-__all__ = ["smooth_ranges", "smoothing_length", "prior_length", "smooth_scan", "smooth_kernel",
-           "SHORTEST_STEP"]
+__all__ = ["smooth_ranges", "smoothing_length", "prior_length", "smooth_scan", "SHORTEST_STEP"]
 
 def smoothing_length(config: Config, sigma_r: float) -> float:
     """Length (metres) over which the prior of `config` acts at range noise `sigma_r`.
@@ -109,43 +108,38 @@ def smoothing_arguments(ranges, angles, bounds, config: Config) -> tuple:
 
 
 @numba.njit(cache=True)
-def smooth_scan(ranges, angles, ux, uy, count, bounds, p, noise):
+def smooth_scan(ranges, angles, ux_all, uy_all, count, bounds, p, noise):
     """Smoothed ranges of every contour, and the factor of each contour's normal matrix H.
 
-    `ux` and `uy` are the cosines and sines of the bearings `angles` (the
-    pipeline takes them once per scan for every stage); `count` is the number of raw returns each range stands for (``m_i``);
-    `p` is a :class:`~lidarfeat.params.Params`, `noise` the scan's
+    `ux_all` and `uy_all` are the cosines and sines of the bearings `angles`
+    (the pipeline takes them once per scan for every stage); `count` is the
+    number of raw returns each range stands for (``m_i``); `p` is a
+    :class:`~lidarfeat.params.Params`, `noise` the scan's
     :class:`~lidarfeat.params.Noise` (the prior's weight, length and Huber
-    threshold). Returns ``(r_hat, band, inv)``; with ``beta = 0`` the ranges
-    are unchanged and H = diag(m).
+    threshold). Returns ``(r_hat, band, inv)``: the Cholesky factor of each
+    contour's final H is left in ``band[start:stop]`` and ``inv[start:stop]``
+    (see :func:`factor`), for the covariance; contours too short to smooth,
+    and all of them with ``beta = 0``, keep their ranges and H = diag(m).
     """
+    # One function, not a wrapper around a smoothing kernel: numba compiles
+    # the machine code of everything a compiled function calls once more
+    # for it: the wrapper's own compile was 4 % of the first run.
     r_hat = ranges.copy()
-    band = np.zeros((r_hat.shape[0], 4))
-    band[:, 0] = count
-    inv = 1.0 / np.sqrt(count)
-    if p.beta > 0 and bounds.shape[0] > 0:
-        smooth_kernel(r_hat, angles, ux, uy, count, bounds, noise.weight, noise.length, p.change,
-                      p.huber, noise.threshold, p.iterations, band, inv)
-    return r_hat, band, inv
-
-
-@numba.njit(cache=True)
-def smooth_kernel(r_hat, angles, ux_all, uy_all, count, bounds, lam, length, change, huber,
-                  threshold, iterations, band_out, inv_out):
-    """Smooth every contour of `r_hat` in place (see the module docstring).
-
-    The Cholesky factor of each contour's final normal matrix H is left in
-    ``band_out[start:stop]`` and ``inv_out[start:stop]`` (see :func:`factor`),
-    for the covariance; contours too short to smooth keep H = diag(count).
-    """
-    band_out[:, 0] = count
-    inv_out[:] = 1.0 / np.sqrt(count)
+    n_all = r_hat.shape[0]
+    band_out = np.zeros((n_all, 4))
+    inv_out = np.empty(n_all)
+    for i in range(n_all):
+        band_out[i, 0] = count[i]
+        inv_out[i] = 1.0 / np.sqrt(count[i])
+    if not p.beta > 0:
+        return r_hat, band_out, inv_out
+    lam, length, threshold = noise.weight, noise.length, noise.threshold
+    change, huber, iterations = p.change, p.huber, p.iterations
     width = 4 if change else 3
     shortest = SHORTEST_STEP * length
     # Work arrays for the longest contour, sliced for each: a scan has tens
     # of contours, and allocating per contour and iteration cost a third of
     # the smoothing's time.
-    n_all = r_hat.shape[0]
     half_all = np.empty(n_all, dtype=np.int64)
     rhs_all, r_all, lam_all = np.empty(n_all), np.empty(n_all), np.empty(n_all)
     weight_all = np.empty(n_all)
@@ -179,9 +173,11 @@ def smooth_kernel(r_hat, angles, ux_all, uy_all, count, bounds, lam, length, cha
             factor(rows, lam_w, m, band, inv)
             substitute(band, inv, rhs, r)
         r_hat[start:stop] = r
+    return r_hat, band_out, inv_out
 
 
-@numba.njit(cache=True)
+# Inlined into its one caller: see lidarfeat._compile_notice.
+@numba.njit(cache=True, inline="always")
 def contour_frame(r0, angles, length, half):
     """Averaging half-widths of one contour, into `half`.
 
@@ -197,7 +193,8 @@ def contour_frame(r0, angles, length, half):
         half[k] = min(k, n - 1 - k, np.ceil(length / max(spacing, 1e-6)))
 
 
-@numba.njit(cache=True)
+# Inlined into its one caller: see lidarfeat._compile_notice.
+@numba.njit(cache=True, inline="always")
 def prior_rows(r, ux, uy, half, change, shortest, rows, work):
     """Fill `rows`: row q holds the prior's coefficients on r[q], r[q+1], ...; distances
     between points count as at least `shortest` metres. `work` has four rows of at least
@@ -226,7 +223,8 @@ def prior_rows(r, ux, uy, half, change, shortest, rows, work):
             rows[q, 0], rows[q, 1], rows[q, 2] = _curvature_row(gx, gy, ux, uy, q + 1, step_to)
 
 
-@numba.njit(cache=True)
+# Inlined into its one caller: see lidarfeat._compile_notice.
+@numba.njit(cache=True, inline="always")
 def huber_weights(rows, r, threshold, weight):
     """IRLS weights of the Huber penalty at the current estimate `r`."""
     for q in range(rows.shape[0]):
@@ -236,7 +234,8 @@ def huber_weights(rows, r, threshold, weight):
         weight[q] = min(1.0, threshold / max(abs(v), 1e-300))
 
 
-@numba.njit(cache=True)
+# Inlined into its one caller: see lidarfeat._compile_notice.
+@numba.njit(cache=True, inline="always")
 def _box_mean(r, ux, uy, half, gx, gy, cx, cy):
     """Mean of the points r*u over k - half[k] .. k + half[k], for every k; `cx` and
     `cy` (at least ``len(r) + 1``) hold the prefix sums."""
@@ -272,7 +271,8 @@ def _curvature_row(gx, gy, ux, uy, j, step_to):
             2.0 / (b * (a + b)) * (nx * ux[j + 1] + ny * uy[j + 1]))
 
 
-@numba.njit(cache=True)
+# Inlined into its one caller: see lidarfeat._compile_notice.
+@numba.njit(cache=True, inline="always")
 def factor(rows, weight, count, band, inv):
     """Banded Cholesky factor of H = diag(count) + G^T diag(weight) G; row q of G starts at q.
 
@@ -303,7 +303,8 @@ def factor(rows, weight, count, band, inv):
         inv[i] = 1.0 / np.sqrt(s)
 
 
-@numba.njit(cache=True)
+# Inlined into its one caller: see lidarfeat._compile_notice.
+@numba.njit(cache=True, inline="always")
 def substitute(band, inv, rhs, out):
     """Solve H x = rhs into `out`, H factored by :func:`factor`."""
     n = rhs.shape[0]
