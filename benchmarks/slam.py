@@ -409,36 +409,42 @@ LIMITS = """## Known limits
   more than the tuning steps do. A loose prior of 10 m on each landmark
   (about 1e-5 of one observation's weight; tuning log, step 12) took
   Intel's mean ATE over seeds 1-3 from 0.93 m (0.88 / 0.17 / 1.74) to
-  2.11 m (0.87 / 2.11 / 3.36); the detector's own changes since (corners
-  kept on their surface, tie-breaks independent of the scan's direction:
-  a few features per hundred scans, moved by millimetres) took it to
-  0.82 m (1.70 / 0.22 / 0.54). Differences between front-ends or
-  settings smaller than the spread over seeds say little.
-- Intel: false associations 2.2 %, but 32 % of the landmarks are
+  2.11 m (0.87 / 2.11 / 3.36); the detector's changes since (corners kept
+  on their surface, tie-breaks independent of the scan's direction) took
+  it to 0.82 m (1.70 / 0.22 / 0.54), and leaving the chord across a vertex
+  out of the junction (docs/tuning.md step 28: 0.4 % of the features move
+  by more than 5 cm, the others by less than a millimetre) to 2.58 m
+  (3.65 / 0.83 / 3.25). Differences between front-ends or settings
+  smaller than the spread over seeds say little.
+- Intel: false associations 2.7 %, but 47 % of the landmarks are
   duplicates of another (a place mapped again after a loop that was not
-  closed). With these features the detector's covariances do better than
-  one isotropic covariance on every seed (1.70 / 0.22 / 0.54 against
-  1.86 / 3.20 / 1.47 m) and than FALKO's keypoints (6.25 / 0.87 / 3.77
-  m); with the features of the run before, the isotropic covariance did
-  better on every seed, so that ordering is not settled. FLIRT's edge
-  keypoints (13 per scan, isotropic 5 cm) end at 0.29 / 1.36 / 2.40 m
-  (mean 1.35), better than this detector on seed 1, and on ACES and CSAIL
-  seed 1 (2.06 against 2.65 m, 1.98 against 2.80 m). On ACES and
-  CSAIL seed 1 the isotropic covariance does better (1.81 against 2.65 m)
-  or worse (7.18 against 2.80 m).
+  closed). With these features one isotropic covariance does better than
+  the detector's own on every seed (1.30 / 0.72 / 0.21 against 3.65 /
+  0.83 / 3.25 m); with the features of the run before, the detector's own
+  did better on every seed (1.70 / 0.22 / 0.54 against 1.86 / 3.20 /
+  1.47), so that ordering is not settled. FALKO's keypoints end at 6.25 /
+  0.87 / 3.77 m, above this detector on every seed; FLIRT's edge keypoints
+  (13 per scan, isotropic 5 cm) at 0.29 / 1.36 / 2.40 m (mean 1.35),
+  better than this detector on seeds 1 and 3, and on CSAIL seed 1 (1.98
+  against 6.56 m).
 - Every shared log with reference poses ends below odometry alone on every
-  seed, but the outdoor Freiburg campus (100 m against 218 m) and the MIT
-  infinite corridor (115 m against 143 m) are far from usable maps: 5-6 %
+  seed, but the outdoor Freiburg campus (116 m against 218 m) and the MIT
+  infinite corridor (110 m against 143 m) are far from usable maps: 6 %
   false associations, and few keyframes closing a loop.
-- CSAIL keeps 11 % false associations, and seed 3 ends at 13.8 m.
-- Pose NEES in the simulated park is below 1.5 (the covariances are
-  conservative there: the detector's trunk covariances are, and the 3 cm
-  floor adds to them). In the simulated office the mean NEES is 2.37
-  (1.66 / 0.91 / 4.53), but seed 3's map lies 10-20 cm off sideways (its
-  landmark RMSE 12.7 cm against 3.4 and 2.4 cm, 6.2 cm on average), within the landmarks'
-  own sigmas across the corridor (7-13 cm, looked at with the settings of
-  tuning step 7): drift the corridor's corners do not observe well
-  enough, not a wrong association.
+- CSAIL keeps 6.7 % false associations and ends at 5.3-8.4 m.
+- Pose NEES in the simulated park is below 1.5 (0.65 / 0.51 / 1.36): the
+  covariances are conservative there. The detector's trunk covariances
+  are (the features' own NEES in this drive is 1.0 where 2 is
+  consistent), and the 3 cm floor (`SlamConfig.min_sigma`) makes them
+  conservative five times over in variance (feature NEES 0.18); without
+  the floor the pose NEES is 1.08 on seed 1, and the error halves (0.7 to
+  0.35 cm). In the simulated office the mean NEES is 2.43 (1.75 / 0.93 /
+  4.61). Seed 3's map lies 10-20 cm off sideways (landmark RMSE 12.7 cm
+  against 3.5 and 2.5 cm, 6.2 cm on average), within the landmarks' own
+  sigmas (7-15 cm: a pose drift the corridor's corners do not observe
+  well enough, not a wrong association). In the frame that lays the
+  trajectory onto the reference, as the aligned ATE is read, the
+  office's landmarks lie within 1.8-2.2 cm RMS and the park's 0.4 cm.
 - The tree and line-corner baselines give 1-2 features per scan indoors:
   through the same back-end Intel ends at 3.92 m (tree) and 8.79 m
   (line-corner) over seeds 1-3, with 14-20 % false associations, and on
@@ -446,7 +452,7 @@ LIMITS = """## Known limits
   alone (20.3 against 7.1 m).
 - `features` odometry (no wheel odometry: each keyframe registered to the
   previous one) diverges on every log and on both simulated drives: aligned
-  ATE 8-88 m against 0.01-115 m with `noisy-reference` odometry, 10-54 %
+  ATE 8-86 m against 0.01-116 m with `noisy-reference` odometry, 10-54 %
   false associations on the real logs. Registration fails on 56-83 % of the
   real logs' keyframes (Seattle: 68 of 240 ambiguous, 53 with too few
   features or supporting pairs, 14 with too few candidates consistent with
