@@ -2,8 +2,9 @@
 
 numba compiles the kernels on their first call and caches them on disk
 (``cache=True``); later processes load them in well under a second. The
-first compile takes about half a minute on a 2-core machine (29-31 s for
-``lidarfeat demo --scans 2``, ``benchmarks/cold_start.py``), so a user
+first compile takes 30-50 s on a 2-core machine (``lidarfeat demo --scans
+2``, ``benchmarks/cold_start.py``: 29-31 s on a quiet machine, 52 s on the
+same machine at another hour), so a user
 should know it is happening, and that it happens once.
 
 What keeps it that short: numba compiles every compiled function a kernel
@@ -31,7 +32,7 @@ from numba.core import event
 
 __all__ = ["MESSAGE"]
 
-MESSAGE = "lidarfeat: compiling the detector kernels, first run only (about half a minute)"
+MESSAGE = "lidarfeat: compiling the detector kernels, first run only (under a minute)"
 
 
 class _Notice(event.Listener):
