@@ -111,10 +111,12 @@ def room_error(feats):
 def test_a_dense_room_gives_its_four_corners(beams, noise):
     # At 4 degrees (90 beams) returns lie 30-40 cm apart at the corners, and
     # no beam hits a vertex: the junction leaves out the chord that cuts it
-    # and places the vertex where the arms meet. Over 40 such scans at 1 cm
-    # noise the error has a median of 1.3 cm and a maximum of 3.0 cm (with
-    # the chord, 2.1 and 4.5 cm). Without noise they lie on the vertex, from
-    # 90 beams (where the chord had moved them 1.9 cm) to 100,000.
+    # and places the vertex where the arms meet. Over 100 such scans at 1 cm
+    # noise the error has a median of 1.2 cm and a 99th percentile of 3.0 cm
+    # (6 of 400 corners beyond 3 cm, the worst 4.1 cm; a junction that kept
+    # the chord: a median of 2.1 cm, 18 % beyond). Without noise the corners
+    # lie on their vertex from 90 beams (the chord would move them 1.9 cm)
+    # to 100,000.
     tolerance = 0.03 if noise > 0 else 0.002
     for seed in range(2):
         scan = simulate.square_room_scan(resolution=2 * np.pi / beams, noise=noise, rng=seed)
