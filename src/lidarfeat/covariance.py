@@ -34,7 +34,7 @@ import numpy as np
 from .config import Config
 from .localization import solve_window, vertex_chords
 from .smoothing import smooth_scan, smoothing_arguments
-from .tensor import Candidates, N_SUMS, add_segment
+from .tensor import Candidates, N_SUMS, add_segment, segment_terms
 
 __all__ = ["covariances"]
 
@@ -89,18 +89,6 @@ def covariances(candidates: Candidates, corner: np.ndarray, ranges: np.ndarray,
 _DX, _DY, _LENGTH, _NX, _NY, _MX, _MY, _TURN = range(8)
 
 
-@numba.njit(cache=True)
-def _segment(ax, ay, bx, by, ox, oy):
-    """Chord, length, normal and midpoint (relative to (ox, oy)) of the segment from point a
-    to point b; normal and midpoint are zero for a segment of length 0, which the window
-    sums leave out."""
-    dx, dy = bx - ax, by - ay
-    l = np.hypot(dx, dy)
-    if not l > 0:
-        return dx, dy, l, 0.0, 0.0, 0.0, 0.0
-    return dx, dy, l, -dy / l, dx / l, ax + 0.5 * dx - ox, ay + 0.5 * dy - oy
-
-
 # Inlined into its one caller: see lidarfeat._compile_notice.
 @numba.njit(cache=True, inline="always")
 def _window_segments(px, py, first, last, cut, ox, oy, table, base):
@@ -113,7 +101,7 @@ def _window_segments(px, py, first, last, cut, ox, oy, table, base):
     """
     base[:] = 0.0
     for k in range(first, last):
-        dx, dy, l, nx, ny, mx, my = _segment(px[k], py[k], px[k + 1], py[k + 1], ox, oy)
+        dx, dy, l, nx, ny, mx, my = segment_terms(px[k], py[k], px[k + 1], py[k + 1], ox, oy)
         table[k, _DX], table[k, _DY], table[k, _LENGTH] = dx, dy, l
         table[k, _NX], table[k, _NY], table[k, _MX], table[k, _MY] = nx, ny, mx, my
         if l > 0 and k != cut:
@@ -123,7 +111,7 @@ def _window_segments(px, py, first, last, cut, ox, oy, table, base):
 @numba.njit(cache=True)
 def _add_chord(acc, ax, ay, bx, by, ox, oy):
     """Add the segment from point a to point b to the window sums `acc`, origin (ox, oy)."""
-    _, _, l, nx, ny, mx, my = _segment(ax, ay, bx, by, ox, oy)
+    _, _, l, nx, ny, mx, my = segment_terms(ax, ay, bx, by, ox, oy)
     if l > 0:
         add_segment(acc, l, nx, ny, mx, my)
 

@@ -55,7 +55,7 @@ import numba
 import numpy as np
 
 from .normals import line_residual
-from .tensor import Candidates, N_SUMS, add_segment
+from .tensor import Candidates, N_SUMS, add_segment, segment_terms
 
 __all__ = ["localize", "isolated_circles", "on_surface", "solve_window", "vertex_chords",
            "MAX_OFFSET",
@@ -182,10 +182,12 @@ def vertex_chords(candidates: Candidates, corner, sigma_r: float = 0.0) -> np.nd
     cut = np.full(corner.shape[0], -1, dtype=np.int64)
     scratch = np.empty(N_SUMS)
     for i in np.flatnonzero(corner):
-        cut[i] = _vertex_chord(candidates.sums[i], candidates.segments[i, 0],
-                               candidates.segments[i, 1], candidates.contour_points,
-                               candidates.centre[i, 0], candidates.centre[i, 1],
-                               float(sigma_r), scratch)[0]
+        x, y, _, ok = solve_window(candidates.sums[i], True)
+        if ok:
+            cut[i] = _vertex_chord(candidates.sums[i], x, y, candidates.segments[i, 0],
+                                   candidates.segments[i, 1], candidates.contour_points,
+                                   candidates.centre[i, 0], candidates.centre[i, 1],
+                                   float(sigma_r), scratch)[0]
     return cut
 
 
@@ -231,9 +233,11 @@ def _turns_both_ends(points, k):
 
 
 @numba.njit(cache=True)
-def _vertex_chord(sums, first, last, points, ox, oy, sigma, scratch):
-    """The window's junction without the chord across its vertex (first..last are the
-    window's segments, `sums` their sums relative to (ox, oy)): ``(segment, x, y, ok)``.
+def _vertex_chord(sums, x, y, first, last, points, ox, oy, sigma, scratch):
+    """The window's junction without the chord across its vertex: ``(segment, x, y)``.
+
+    first..last are the window's segments, `sums` their sums relative to (ox, oy) and
+    (x, y) the junction of all of them, relative to the same origin.
 
     The chord is the segment nearest to the junction of all segments among those at whose
     both ends the contour turns (:func:`_turns_both_ends`) and across which the junction
@@ -242,9 +246,6 @@ def _vertex_chord(sums, first, last, points, ox, oy, sigma, scratch):
     length, or where leaving it out moves the junction by less than the noise of range
     deviation `sigma` moves it. The window sums without the chord are left in `scratch`.
     """
-    x, y, _, ok = solve_window(sums, True)
-    if not ok:
-        return -1, x, y, False
     best, cut = np.inf, -1
     # A chord has a segment of the window on either side, and the junction
     # lies across it: one nearest to a return is a vertex a beam hit (and
@@ -261,17 +262,14 @@ def _vertex_chord(sums, first, last, points, ox, oy, sigma, scratch):
         if 0.0 < t < 1.0 and d2 < best and _turns_both_ends(points, k):
             best, cut = d2, k
     if cut < 0:
-        return -1, x, y, True
+        return -1, x, y
     scratch[:] = sums
-    l = np.sqrt((points[cut + 1, 0] - points[cut, 0]) ** 2
-                + (points[cut + 1, 1] - points[cut, 1]) ** 2)
-    add_segment(scratch, -l, -(points[cut + 1, 1] - points[cut, 1]) / l,
-                (points[cut + 1, 0] - points[cut, 0]) / l,
-                0.5 * (points[cut, 0] + points[cut + 1, 0]) - ox,
-                0.5 * (points[cut, 1] + points[cut + 1, 1]) - oy)
+    _, _, l, nx, ny, mx, my = segment_terms(points[cut, 0], points[cut, 1], points[cut + 1, 0],
+                                            points[cut + 1, 1], ox, oy)
+    add_segment(scratch, -l, nx, ny, mx, my)
     cx, cy, _, cok = solve_window(scratch, True)
     if not cok:
-        return -1, x, y, True
+        return -1, x, y
     shift2 = (cx - x) ** 2 + (cy - y) ** 2
     # A vertex lies within a chord's length of the chord that cuts it: a
     # junction that moves further is not a vertex between two returns, but a
@@ -289,8 +287,8 @@ def _vertex_chord(sums, first, last, points, ox, oy, sigma, scratch):
     lam = half_tr - np.sqrt(0.25 * (scratch[1] - scratch[3]) ** 2 + scratch[2] ** 2)
     spacing = scratch[0] / max(last - first, 1)
     if not (shift2 <= l * l and lam > 0 and shift2 > sigma * sigma * spacing / lam):
-        return -1, x, y, True
-    return cut, cx, cy, True
+        return -1, x, y
+    return cut, cx, cy
 
 
 @numba.njit(cache=True)
@@ -303,7 +301,7 @@ def localize_kernel(centre, scale, sums, span, points, sigma, max_offset):
     cut = np.full(k, -1, dtype=np.int64)
     scratch = np.empty(N_SUMS)
     for i in range(k):
-        _, _, cres, cok = solve_window(sums[i], True)
+        cx, cy, cres, cok = solve_window(sums[i], True)
         ox, oy, ores, ook = solve_window(sums[i], False)
         # A circle's centre lies behind its returns, seen from the sensor; a
         # centre in front of them is the arc that smoothing makes of a
@@ -312,8 +310,8 @@ def localize_kernel(centre, scale, sums, span, points, sigma, max_offset):
         is_corner = cok and (not ook or cres <= CIRCLE_EVIDENCE * ores or in_front)
         x, y = ox, oy
         if is_corner:
-            cut[i], x, y, _ = _vertex_chord(sums[i], span[i, 0], span[i, 1], points,
-                                            centre[i, 0], centre[i, 1], sigma, scratch)
+            cut[i], x, y = _vertex_chord(sums[i], cx, cy, span[i, 0], span[i, 1], points,
+                                         centre[i, 0], centre[i, 1], sigma, scratch)
         corner[i] = is_corner
         if (cok or ook) and x * x + y * y < (max_offset * scale[i]) ** 2:
             valid[i] = True

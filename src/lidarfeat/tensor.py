@@ -49,7 +49,7 @@ from .config import Config
 from .normals import Segments
 from .params import params_of
 
-__all__ = ["Candidates", "window_candidates", "add_segment", "N_SUMS"]
+__all__ = ["Candidates", "window_candidates", "add_segment", "segment_terms", "N_SUMS"]
 
 #: Window sums kept per candidate, in the candidate's own frame (origin at
 #: the window centre): sum l, sum l n n^T (xx, xy, yy), sum l m (x, y),
@@ -155,6 +155,18 @@ def window_candidates(points: np.ndarray, segments: Segments, bounds: np.ndarray
     return Candidates(centre=points[centre].reshape(-1, 2), scale=scales[scale_index],
                       strength=strength, score=score, points=count, sums=sums, segments=span,
                       contour=contour, contour_points=points)
+
+
+@numba.njit(cache=True)
+def segment_terms(ax, ay, bx, by, ox, oy):
+    """Chord, length, normal and midpoint (relative to (ox, oy)) of the segment from point a
+    to point b; normal and midpoint are zero for a segment of length 0, which the window
+    sums leave out."""
+    dx, dy = bx - ax, by - ay
+    l = np.hypot(dx, dy)
+    if not l > 0:
+        return dx, dy, l, 0.0, 0.0, 0.0, 0.0
+    return dx, dy, l, -dy / l, dx / l, ax + 0.5 * dx - ox, ay + 0.5 * dy - oy
 
 
 @numba.njit(cache=True)
