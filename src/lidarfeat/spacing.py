@@ -89,15 +89,24 @@ def merge_close_returns(scan: Scan, config: Config) -> tuple[Scan, np.ndarray]:
     return merged, count
 
 
+@numba.njit(cache=True, inline="always")
+def _joins(r, angles, beam, i, j, offset, spacing, slack):
+    """Whether return j joins the group grown from return i toward it, `offset` the sum of
+    ``r - r[i]`` over the returns the group has taken so far: the next beam, within the
+    slack of the group's mean range, and closer to it than the spacing."""
+    return (beam[max(i, j)] - beam[min(i, j)] == abs(j - i)
+            and abs(r[j] - r[i] - offset / abs(j - i)) <= slack
+            and r[i] * abs(angles[j] - angles[i]) < spacing)
+
+
 @numba.njit(cache=True)
 def _any_close(r, angles, beam, spacing, slack):
     """Whether some two neighbouring returns are close enough to start a group, read
     either way (:func:`_group_starts`); most scans have none, and are left as they are."""
     for k in range(r.shape[0] - 1):
-        if beam[k + 1] - beam[k] == 1 and abs(r[k + 1] - r[k]) <= slack:
-            gap = abs(angles[k + 1] - angles[k])
-            if r[k] * gap < spacing or r[k + 1] * gap < spacing:
-                return True
+        if (_joins(r, angles, beam, k, k + 1, 0.0, spacing, slack)
+                or _joins(r, angles, beam, k + 1, k, 0.0, spacing, slack)):
+            return True
     return False
 
 
@@ -118,9 +127,7 @@ def _group_starts(r, angles, beam, spacing, slack, from_first, out):
         # that weighs less than its merged neighbours and that the Huber prior
         # keeps as a corner.
         offset = 0.0
-        while (0 <= j < n and beam[max(i, j)] - beam[min(i, j)] == abs(j - i)
-               and abs(r[j] - r[i] - offset / abs(j - i)) <= slack
-               and r[i] * abs(angles[j] - angles[i]) < spacing):
+        while 0 <= j < n and _joins(r, angles, beam, i, j, offset, spacing, slack):
             offset += r[j] - r[i]
             j += step
         out[i if from_first else j + 1] = True
