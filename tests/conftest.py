@@ -18,3 +18,13 @@ def data_dir() -> Path:
     if not path.is_dir():
         pytest.skip(f"real datasets not found at {path} (set LIDARFEAT_DATA)")
     return path
+
+
+@pytest.fixture(scope="session")
+def peers_dir(data_dir) -> Path:
+    """Folder of FALKO's and FLIRT's keypoints, ``peers`` beside the datasets; skipped,
+    with the reason, when it is absent."""
+    path = data_dir.parent / "peers"
+    if not path.is_dir():
+        pytest.skip(f"peer keypoints not found at {path}")
+    return path

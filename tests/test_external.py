@@ -93,11 +93,8 @@ def test_missing_file_is_not_a_detector(tmp_path):
         make_detector(str(tmp_path / "absent.txt"))
 
 
-def test_peer_files_parse(data_dir):
-    peers = data_dir.parent / "peers"
-    if not peers.is_dir():
-        pytest.skip(f"peer keypoints not found at {peers}")
+def test_peer_files_parse(peers_dir):
     counts = {"intel": 910, "csail": 406, "aces": 440}
-    for path in sorted(peers.glob("*.txt.gz")):
+    for path in sorted(peers_dir.glob("*.txt.gz")):
         det = ExternalDetections(path)
         assert len(det) == counts[path.name.split("_")[0]], path.name

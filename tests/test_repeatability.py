@@ -202,17 +202,14 @@ def peer_table(path):
 
 
 @pytest.mark.parametrize("detector", ["falko_a0.3_br4", "flirt_edge"])
-def test_protocol_matches_peer_table_on_intel(data_dir, detector):
+def test_protocol_matches_peer_table_on_intel(data_dir, peers_dir, detector):
     import lidarfeat.datasets
     from lidarfeat.baselines import ExternalDetections
 
-    peers = data_dir.parent / "peers"
-    if not peers.is_dir():
-        pytest.skip(f"peer keypoints not found at {peers}")
     scans = list(lidarfeat.datasets.open(data_dir / "intel-corrected.log.gz"))
-    keypoints = ExternalDetections(peers / f"intel_{detector}.txt.gz").scans
+    keypoints = ExternalDetections(peers_dir / f"intel_{detector}.txt.gz").scans
     poses = [s.pose for s in scans]
-    table = peer_table(peers / "intel_table.tsv")[detector]
+    table = peer_table(peers_dir / "intel_table.tsv")[detector]
     fov = repeatability(keypoints, poses, scans, gaps=(1, 5), epsilons=(0.3,), occlusion=False)
     vis = repeatability(keypoints, poses, scans, gaps=(1, 5), epsilons=(0.3,))
     luck = chance([len(k) for k in keypoints], poses, scans, gaps=(1, 5), epsilons=(0.3,),

@@ -154,15 +154,12 @@ INDEPENDENT_INTEL = {"falko_a0.3_br4": (0.725, 2.54, 0.600), "flirt_edge": (0.75
 
 
 @pytest.mark.parametrize("detector", sorted(INDEPENDENT_INTEL))
-def test_peers_revisit_figures_on_intel_match_independent_ones(data_dir, detector):
+def test_peers_revisit_figures_on_intel_match_independent_ones(data_dir, peers_dir, detector):
     import lidarfeat.datasets
     from lidarfeat.baselines import ExternalDetections
 
-    peers = data_dir.parent / "peers"
-    if not peers.is_dir():
-        pytest.skip(f"peer keypoints not found at {peers}")
     scans = list(lidarfeat.datasets.open(data_dir / "intel-corrected.log.gz"))
-    keypoints = ExternalDetections(peers / f"intel_{detector}.txt.gz").scans
+    keypoints = ExternalDetections(peers_dir / f"intel_{detector}.txt.gz").scans
     poses = np.array([s.pose for s in scans])
     rep = revisit(keypoints, poses, scans, epsilons=(0.3,))
     luck = revisit_chance([len(k) for k in keypoints], poses, scans, radii=(1.5,),
