@@ -392,10 +392,14 @@ METHOD = """## How the back-end works
   uncertainty relative to the local map, two-point consensus, Gauss-Newton),
   then pairs unique both ways inside the chi-square gate, of which only the
   largest jointly compatible set is kept (joint Mahalanobis distance under
-  the pose covariance they share); a wider
+  the pose covariance they share); when the alignment failed, those pairs
+  update the pose and its covariance (an iterated Kalman update), so the
+  gates of the next keyframe stay as narrow as the map allows; a wider
   constellation match (three sigma of the pose marginal, 4 pairs) when the
   alignment fails; new landmarks only where no landmark of the kind is in
-  the gate or within 0.5 m; tentative until seen twice.
+  the gate or within 0.5 m; tentative until seen twice. The pose
+  covariances of iSAM2 and of the odometry are in the robot's axes; the
+  gates read them turned into the world's.
 - Loop closure: the landmarks of the last 10 keyframes registered against
   landmarks unseen for 30 keyframes, within three sigma of the drift,
   accepted only if the keyframe's own features then align with the old
@@ -408,51 +412,49 @@ LIMITS = """## Known limits
 - The runs are chaotic: a change far below any threshold moves them by
   more than the tuning steps do. A loose prior of 10 m on each landmark
   (about 1e-5 of one observation's weight; tuning log, step 12) took
-  Intel's mean ATE over seeds 1-3 from 0.93 m (0.88 / 0.17 / 1.74) to
-  2.11 m (0.87 / 2.11 / 3.36); the detector's changes since (corners kept
-  on their surface, tie-breaks independent of the scan's direction) took
-  it to 0.82 m (1.70 / 0.22 / 0.54), and leaving the chord across a vertex
-  out of the junction (docs/tuning.md step 28: 0.4 % of the features move
-  by more than 5 cm, the others by less than a millimetre) to 2.58 m
-  (3.65 / 0.83 / 3.25). Differences between front-ends or settings
-  smaller than the spread over seeds say little.
-- Intel: false associations 2.7 %, but 47 % of the landmarks are
-  duplicates of another (a place mapped again after a loop that was not
-  closed). With these features one isotropic covariance does better than
-  the detector's own on every seed (1.30 / 0.72 / 0.21 against 3.65 /
-  0.83 / 3.25 m); with the features of the run before, the detector's own
-  did better on every seed (1.70 / 0.22 / 0.54 against 1.86 / 3.20 /
-  1.47), so that ordering is not settled. FALKO's keypoints end at 6.25 /
-  0.87 / 3.77 m, above this detector on every seed; FLIRT's edge keypoints
-  (13 per scan, isotropic 5 cm) at 0.29 / 1.36 / 2.40 m (mean 1.35),
-  better than this detector on seeds 1 and 3, and on CSAIL seed 1 (1.98
-  against 6.56 m).
+  Intel's mean ATE over seeds 1-3 from 0.93 m to 2.11 m; leaving the chord
+  across a vertex out of the junction (docs/tuning.md step 28: 0.4 % of
+  the features move by more than 5 cm) took it from 0.82 to 2.58 m. The
+  tuning steps from 14 on are therefore run over seeds 1-6. Differences
+  between front-ends or settings smaller than the spread over seeds say
+  little.
+- Intel: 1.40 m over seeds 1-3 (2.73 / 1.09 / 0.38), false associations
+  2.3 %, but 44 % of the landmarks are duplicates of another (a place
+  mapped again after a loop that was not closed). Seed 1 ends above FALKO's
+  keypoints (2.34 m) and above the same features with one isotropic
+  covariance (2.38 m); seeds 2 and 3 below both (FALKO 1.57 / 7.17,
+  isotropic 2.17 / 3.11). Whole runs of scans in Intel's corridors hold 0-3
+  features: there the heading drifts with the odometry (13 degrees within
+  the first 75 keyframes on seed 1), and only a loop closure can take it
+  back.
 - Every shared log with reference poses ends below odometry alone on every
-  seed, but the outdoor Freiburg campus (116 m against 218 m) and the MIT
-  infinite corridor (110 m against 143 m) are far from usable maps: 6 %
-  false associations, and few keyframes closing a loop.
-- CSAIL keeps 6.7 % false associations and ends at 5.3-8.4 m.
+  seed, but the outdoor Freiburg campus (99 m against 218 m) and the MIT
+  infinite corridor (103 m against 143 m) are far from usable maps, with
+  few keyframes closing a loop. Of the logs outside the tuning runs,
+  Seattle went from 0.59 to 0.16 m with steps 14-15, Freiburg 079 from 0.10
+  to 0.65 m and the flirtlib Intel log from 1.43 to 2.00 m.
+- CSAIL ends at 3.9-5.9 m with 3.6 % false associations.
 - Pose NEES in the simulated park is below 1.5 (0.65 / 0.51 / 1.36): the
   covariances are conservative there. The detector's trunk covariances
   are (the features' own NEES in this drive is 1.0 where 2 is
   consistent), and the 3 cm floor (`SlamConfig.min_sigma`) makes them
   conservative five times over in variance (feature NEES 0.18); without
-  the floor the pose NEES is 1.08 on seed 1, and the error halves (0.7 to
-  0.35 cm). In the simulated office the mean NEES is 2.43 (1.75 / 0.93 /
-  4.61). Seed 3's map lies 10-20 cm off sideways (landmark RMSE 12.7 cm
-  against 3.5 and 2.5 cm, 6.2 cm on average), within the landmarks' own
-  sigmas (7-15 cm: a pose drift the corridor's corners do not observe
-  well enough, not a wrong association). In the frame that lays the
-  trajectory onto the reference, as the aligned ATE is read, the
-  office's landmarks lie within 1.8-2.2 cm RMS and the park's 0.4 cm.
+  the floor the pose NEES is 1.08 on seed 1. In the simulated office the
+  mean NEES is 4.84 (1.81 / 8.00 / 4.71). On seed 2 a stretch without
+  features turns the heading by 6 degrees, more than the odometry
+  covariance allows (it leaves out the biases), and the map made after it
+  is not closed onto the old one: ATE 0.15 m, landmark RMSE 19 cm, 47 % of
+  the landmarks mapped twice. Seed 3's map lies 10-20 cm off sideways
+  (landmark RMSE 12.1 cm), within the landmarks' own sigmas. Seeds 1-7
+  other than 2 end at 1-3 cm ATE.
 - The tree and line-corner baselines give 1-2 features per scan indoors:
-  through the same back-end Intel ends at 3.92 m (tree) and 8.79 m
-  (line-corner) over seeds 1-3, with 14-20 % false associations, and on
-  ACES seed 1 the line-corner run (10 landmarks) ends worse than odometry
-  alone (20.3 against 7.1 m).
+  through the same back-end Intel ends at 4.97 m (tree) and 2.60 m
+  (line-corner; 2.27 m on seed 1, below this detector there) over seeds
+  1-3, with 2-6 % false associations, and on ACES seed 1 the line-corner
+  run (85 landmarks) ends worse than odometry alone (8.55 against 7.12 m).
 - `features` odometry (no wheel odometry: each keyframe registered to the
   previous one) diverges on every log and on both simulated drives: aligned
-  ATE 8-86 m against 0.01-116 m with `noisy-reference` odometry, 10-54 %
+  ATE 8-141 m against 0.01-103 m with `noisy-reference` odometry, 13-34 %
   false associations on the real logs. Registration fails on 56-83 % of the
   real logs' keyframes (Seattle: 68 of 240 ambiguous, 53 with too few
   features or supporting pairs, 14 with too few candidates consistent with
@@ -469,7 +471,7 @@ LIMITS = """## Known limits
   office (2.3 features a scan) registration fails on 78 of 100 keyframes,
   66 of them with fewer than three features, the 180-degree turn in place
   among them: the feature odometry runs on down the corridor. FALKO's keypoints do no better (Intel 11.2 m, ACES
-  30.4 m, CSAIL 16.5 m).
+  31.7 m, CSAIL 17.3 m).
 - Victoria Park: the shared slice is 22 s of a 30-minute run, 22 m of
   nearly straight road (the heading turns by 4 degrees), the car at rest
   before 24.6 s and after 35.8 s. The GPS fixes jump by about a metre at

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from lidarfeat import Features
-from lidarfeat.registration import RegistrationConfig, register
+from lidarfeat.registration import RegistrationConfig, refine, register
 
 
 def _world_to(pose, xy):
@@ -117,3 +117,19 @@ def test_bad_input_is_named():
         register(np.zeros((3, 3)), np.zeros((3, 2)))
     with pytest.raises(ValueError, match="prior_cov is required"):
         register(np.zeros((3, 2)), np.zeros((3, 2)), prior=[0, 0, 0])
+
+
+def test_refine_without_prior_recovers_the_pose_and_with_one_keeps_the_rest():
+    target = _constellation(6)
+    pose = np.array([0.4, -0.3, 0.2])
+    source = _world_to(pose, target)
+    cov = np.tile(np.eye(2) * 1e-4, (6, 1, 1))
+    p, c, rmse = refine(source, cov, target, cov, [0.0, 0.0, 0.0])
+    np.testing.assert_allclose(p, pose, atol=1e-9)
+    assert rmse < 1e-9 and np.all(np.linalg.eigvalsh(c) > 0)
+    # One match and a heading known to a microradian: the heading stays, the position moves.
+    start = pose + [0.2, 0.1, 0.0]
+    p, c, _ = refine(source[:1], cov[:1], target[:1], cov[:1], start,
+                     prior_cov=np.diag([1.0, 1.0, 1e-12]))
+    assert abs(p[2] - pose[2]) < 1e-6 and np.hypot(*(p[:2] - pose[:2])) < 1e-3
+    assert c[0, 0] < 1e-3 and c[1, 1] < 1e-3

@@ -54,7 +54,8 @@ import numpy as np
 
 from .features import Features
 
-__all__ = ["Registration", "RegistrationConfig", "mahalanobis2", "register"]
+__all__ = ["Registration", "RegistrationConfig", "mahalanobis2", "pose_jacobian", "refine",
+           "register"]
 
 #: Chi-square quantiles at 99 % for 2 and 3 degrees of freedom.
 CHI2_2 = 9.21
@@ -258,9 +259,7 @@ def mahalanobis2(source_xy, source_cov, target_xy, target_cov, pose, pose_cov) -
     pose = np.asarray(pose, dtype=np.float64)
     rot = _rot(pose[2])
     rp = sxy @ rot.T
-    jac = np.zeros((len(sxy), 2, 3))
-    jac[:, 0, 0] = jac[:, 1, 1] = 1.0
-    jac[:, 0, 2], jac[:, 1, 2] = -rp[:, 1], rp[:, 0]
+    jac = pose_jacobian(rp)
     s_src = rot @ scov @ rot.T + jac @ np.asarray(pose_cov, dtype=np.float64) @ \
         jac.transpose(0, 2, 1)
     e = txy[None] - (rp + pose[:2])[:, None]
@@ -330,23 +329,74 @@ def _associate(src: _Set, tgt: _Set, pose, chi2) -> np.ndarray:
     return np.column_stack((i[ok], j[ok])).astype(np.int64)
 
 
-def _gauss_newton(src: _Set, tgt: _Set, pairs, pose, iterations):
-    """Covariance-weighted least squares of R s + t - t' over `pairs`: pose, covariance, rmse."""
-    s_xy, t_xy = src.xy[pairs[:, 0]], tgt.xy[pairs[:, 1]]
-    s_cov, t_cov = src.cov[pairs[:, 0]], tgt.cov[pairs[:, 1]]
-    pose = np.array(pose, dtype=np.float64)
+def pose_jacobian(rotated) -> np.ndarray:
+    """Jacobian of ``R p + t`` with respect to ``(x, y, theta)`` at ``R p = rotated``, (N, 2, 3).
+
+    Examples
+    --------
+    >>> pose_jacobian(np.array([[1.0, 2.0]]))[0].tolist()
+    [[1.0, 0.0, -2.0], [0.0, 1.0, 1.0]]
+    """
+    rotated = np.asarray(rotated, dtype=np.float64).reshape(-1, 2)
+    jac = np.zeros((len(rotated), 2, 3))
+    jac[:, 0, 0] = jac[:, 1, 1] = 1.0
+    jac[:, 0, 2], jac[:, 1, 2] = -rotated[:, 1], rotated[:, 0]
+    return jac
+
+
+def refine(source_xy, source_cov, target_xy, target_cov, pose, *, prior_cov=None,
+           iterations: int = 8):
+    """Covariance-weighted Gauss-Newton of ``R s + t - t'`` over matched points, from `pose`.
+
+    Parameters
+    ----------
+    source_xy, source_cov : ndarray, shapes (K, 2), (K, 2, 2)
+        Matched source points (their frame) and covariances.
+    target_xy, target_cov : ndarray, shapes (K, 2), (K, 2, 2)
+        The points they match, target frame.
+    pose : array_like, shape (3,)
+        Start of the iterations.
+    prior_cov : array_like, shape (3, 3), optional
+        With it, `pose` is also a prior with this covariance (world axes):
+        the result is the iterated Kalman update of the pose by the matches.
+    iterations : int, default 8
+
+    Returns
+    -------
+    pose : ndarray, shape (3,)
+    cov : ndarray, shape (3, 3)
+        Inverse of the information matrix, world axes.
+    rmse : float
+        RMS distance of the matches at `pose`, metres.
+
+    Examples
+    --------
+    One match fixes the position, not the heading: the prior keeps it.
+
+    >>> c = np.eye(2)[None] * 1e-4
+    >>> p, cov, rmse = refine([[1.0, 0.0]], c, [[1.5, 0.0]], c, [0.0, 0.0, 0.0],
+    ...                       prior_cov=np.diag([1.0, 1.0, 1e-6]))
+    >>> np.round(p, 3).tolist(), round(float(np.sqrt(cov[0, 0])), 3)
+    ([0.5, 0.0, 0.0], 0.014)
+    """
+    s_xy = np.asarray(source_xy, dtype=np.float64).reshape(-1, 2)
+    t_xy = np.asarray(target_xy, dtype=np.float64).reshape(-1, 2)
+    s_cov = np.asarray(source_cov, dtype=np.float64).reshape(-1, 2, 2)
+    t_cov = np.asarray(target_cov, dtype=np.float64).reshape(-1, 2, 2)
+    start = np.array(pose, dtype=np.float64)
+    prior_info = np.zeros((3, 3)) if prior_cov is None else np.linalg.inv(prior_cov)
+    pose = start.copy()
     for _ in range(iterations):
         rot = _rot(pose[2])
         rp = s_xy @ rot.T
         e = rp + pose[:2] - t_xy
         w = np.linalg.inv(rot @ s_cov @ rot.T + t_cov)
-        jac = np.zeros((len(e), 2, 3))
-        jac[:, 0, 0] = jac[:, 1, 1] = 1.0
-        jac[:, 0, 2], jac[:, 1, 2] = -rp[:, 1], rp[:, 0]
+        jac = pose_jacobian(rp)
         jtw = jac.transpose(0, 2, 1) @ w
-        info = jtw @ jac
-        h = info.sum(axis=0)
-        g = np.einsum("nij,nj->i", jtw, e)
+        h = prior_info + (jtw @ jac).sum(axis=0)
+        d = pose - start
+        d[2] = (d[2] + np.pi) % (2 * np.pi) - np.pi
+        g = prior_info @ d + np.einsum("nij,nj->i", jtw, e)
         step = np.linalg.solve(h, -g)
         pose += step
         if np.max(np.abs(step)) < 1e-10:
@@ -356,6 +406,12 @@ def _gauss_newton(src: _Set, tgt: _Set, pairs, pose, iterations):
     rmse = float(np.sqrt(np.mean(np.sum(e ** 2, axis=1))))
     pose[2] = math.atan2(math.sin(pose[2]), math.cos(pose[2]))
     return pose, np.linalg.inv(h), rmse
+
+
+def _gauss_newton(src: _Set, tgt: _Set, pairs, pose, iterations):
+    """:func:`refine` over `pairs` of two feature sets, without a prior."""
+    return refine(src.xy[pairs[:, 0]], src.cov[pairs[:, 0]], tgt.xy[pairs[:, 1]],
+                  tgt.cov[pairs[:, 1]], pose, iterations=iterations)
 
 
 def _fail(pose, reason, pairs=None, rmse=float("nan")):

@@ -21,6 +21,9 @@ predicted pose:
    (:func:`joint_distance2`): the pose's uncertainty is shared by all of
    them, so pairs that each fit their own gate but need different poses
    (features near wrong landmarks in a corridor) cannot all be right.
+   Where the alignment failed, the pairs kept then update the predicted
+   pose and its covariance (:func:`lidarfeat.registration.refine`, the
+   prediction as prior): one or two features still say where the robot is.
 4. *New landmarks.* An unpaired feature may start a landmark only when no
    landmark of its kind lies inside its gate or within
    :attr:`~AssociationConfig.clearance`: a feature that could be an existing
@@ -48,7 +51,14 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ..features import Features
-from ..registration import CHI2_2, RegistrationConfig, mahalanobis2, register
+from ..registration import (
+    CHI2_2,
+    RegistrationConfig,
+    mahalanobis2,
+    pose_jacobian,
+    refine,
+    register,
+)
 from .odometry import compose
 
 __all__ = ["Association", "AssociationConfig", "associate", "close_loop", "joint_distance2"]
@@ -118,7 +128,8 @@ class Association:
     new : ndarray of int
         Features that may start new landmarks.
     pose, pose_cov : ndarray
-        The pose used for gating (aligned, or the prediction) and its covariance.
+        The pose used for gating (aligned, or the prediction updated by the
+        pairs) and its covariance (world axes).
     aligned : bool
         Step 1 succeeded.
     relocalised : bool
@@ -192,10 +203,7 @@ def joint_distance2(feature_xy, feature_cov, landmark_xy, landmark_cov, pose, po
     rot = np.array([[c, -s], [s, c]])
     rp = fxy @ rot.T
     e = (lxy - rp - pose[:2]).reshape(-1)
-    jac = np.zeros((len(pairs), 2, 3))
-    jac[:, 0, 0] = jac[:, 1, 1] = 1.0
-    jac[:, 0, 2], jac[:, 1, 2] = -rp[:, 1], rp[:, 0]
-    jac = jac.reshape(-1, 3)
+    jac = pose_jacobian(rp).reshape(-1, 3)
     cov = jac @ np.asarray(pose_cov, dtype=np.float64) @ jac.T
     k = len(pairs)
     blocks = rot @ fcov @ rot.T + lcov
@@ -262,7 +270,7 @@ def associate(feature_xy, feature_cov, feature_kind, landmark_xy, landmark_cov, 
         Their marginal covariances.
     pose, pose_cov : ndarray, shape (3,) and (3, 3)
         Predicted pose of the robot and its covariance relative to the
-        local map (what the gates use).
+        local map (what the gates use), the covariance in the world's axes.
     config : AssociationConfig, optional
     drift_cov : ndarray, shape (3, 3), optional
         Covariance of the pose relative to the whole map (its marginal):
@@ -314,6 +322,12 @@ def associate(feature_xy, feature_cov, feature_kind, landmark_xy, landmark_cov, 
             fxy[free_f], fcov[free_f], lxy[free_l], lcov[free_l], pose, pose_cov, sub))
     pairs = np.concatenate((pairs, np.column_stack((free_f[extra[:, 0]],
                                                     free_l[extra[:, 1]])))).astype(np.int64)
+    if not aligned and len(pairs):
+        # Pairs made one by one still say where the robot is: without this, the
+        # pose's uncertainty kept growing until the next alignment and opened the
+        # gates metres wide in a corridor of one or two features per scan.
+        pose, pose_cov, _ = refine(fxy[pairs[:, 0]], fcov[pairs[:, 0]], lxy[pairs[:, 1]],
+                                   lcov[pairs[:, 1]], pose, prior_cov=pose_cov, iterations=3)
     unpaired = np.setdiff1d(np.arange(n), pairs[:, 0])
     c, s = np.cos(pose[2]), np.sin(pose[2])
     world = fxy[unpaired] @ np.array([[c, -s], [s, c]]).T + pose[:2]

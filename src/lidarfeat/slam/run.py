@@ -9,9 +9,12 @@ associated with the map (:mod:`.association`), and iSAM2 takes one update.
 Gating uses uncertainties *relative to the local map*, not the marginals,
 which hold the drift of the whole run and, without their correlations,
 would open the gates metres wide after a few dozen keyframes: the pose's
-covariance is the odometry accumulated since the last keyframe aligned to
-the map (reset to that alignment's covariance), and a landmark's is that of
-the mean of its observations (each feature covariance in the world frame).
+covariance is the odometry accumulated since the last keyframe's
+association (which resets it to the alignment's covariance, or to the
+prediction's updated by the pairs made), and a landmark's is that of the
+mean of its observations (each feature covariance in the world frame).
+Both iSAM2 and the odometry state a pose covariance in the robot's axes;
+the gates read it in the world's.
 The marginal of the pose only bounds a constellation match.
 
 A new feature starts a *tentative* landmark, kept outside the graph; when
@@ -220,10 +223,13 @@ class _Landmark:
     seen: list                     # (keyframe, scan, feature, xy, cov) of every observation
     last: int                      # keyframe of the last observation
     id: int = -1                   # graph index once confirmed
+    cov: np.ndarray = field(init=False, repr=False)
 
-    @property
-    def cov(self) -> np.ndarray:
-        return np.linalg.inv(self.info)
+    def __setattr__(self, name, value):
+        # Every keyframe gates against every landmark nearby: invert once per change.
+        super().__setattr__(name, value)
+        if name == "info":
+            super().__setattr__("cov", np.linalg.inv(value))
 
 
 def _clean(features: Features, config: SlamConfig):
@@ -257,6 +263,19 @@ def _propagate(pose_cov, step, step_cov):
     adj[:2, 2] = rt @ np.array([step[1], -step[0]])
     adj[2, 2] = 1.0
     return adj @ pose_cov @ adj.T + step_cov
+
+
+def _axes(theta: float, cov, to_world: bool = True) -> np.ndarray:
+    """A pose covariance from the robot's axes (GTSAM's convention) to the world's, or back.
+
+    The gates and registrations perturb a pose along the world axes; the
+    odometry and iSAM2 along the robot's own.
+    """
+    t = np.eye(3)
+    t[:2, :2] = _rotation(theta)
+    if not to_world:
+        t = t.T
+    return t @ cov @ t.T
 
 
 def _world_cov(pose, pose_cov, xy, cov):
@@ -424,14 +443,16 @@ def run(scans, *, odometry: str = "auto", detector=None, config: SlamConfig | No
             if fix is not None:
                 # Confirmed only if this keyframe's own features align with the old map too.
                 a = associate(feats.xy, feats.cov, feats.kind, *_arrays(old), fix.pose,
-                              local_cov + fix.cov, config.association, drift_cov=pose_cov)
+                              _axes(fix.pose[2], local_cov + fix.cov), config.association,
+                              drift_cov=_axes(fix.pose[2], pose_cov))
                 a, near = (a, old) if a.aligned else (None, near)
         looped = a is not None
         if a is None:
-            a = associate(feats.xy, feats.cov, feats.kind, *_arrays(near), pose, local_cov,
-                          config.association, drift_cov=pose_cov)
+            a = associate(feats.xy, feats.cov, feats.kind, *_arrays(near), pose,
+                          _axes(pose[2], local_cov), config.association,
+                          drift_cov=_axes(pose[2], pose_cov))
         relocalisations += a.relocalised
-        pose, local_cov = a.pose, a.pose_cov
+        pose, local_cov = a.pose, _axes(a.pose[2], a.pose_cov, to_world=False)
         rot = _rotation(pose[2])
         closed = False
         for f, j in a.pairs:
