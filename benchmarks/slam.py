@@ -399,9 +399,11 @@ METHOD = """## How the back-end works
   alignment fails; new landmarks only where no landmark of the kind is in
   the gate or within 0.5 m; tentative until seen twice. The pose
   covariances of iSAM2 and of the odometry are in the robot's axes; the
-  gates read them turned into the world's.
-- Loop closure: the landmarks of the last 10 keyframes registered against
-  landmarks unseen for 30 keyframes, within three sigma of the drift,
+  gates read them turned into the world's. iSAM2 starts each keyframe's
+  pose where the association put it, not at the odometry's prediction.
+- Loop closure: the landmarks of the last 10 keyframes and the keyframe's
+  own features registered against landmarks unseen for 30 keyframes,
+  within three sigma of the drift,
   accepted only if the keyframe's own features then align with the old
   landmarks; duplicates closer than 0.15 m that were never seen together
   are merged.
@@ -418,43 +420,48 @@ LIMITS = """## Known limits
   tuning steps from 14 on are therefore run over seeds 1-6. Differences
   between front-ends or settings smaller than the spread over seeds say
   little.
-- Intel: 1.40 m over seeds 1-3 (2.73 / 1.09 / 0.38), false associations
-  2.3 %, but 44 % of the landmarks are duplicates of another (a place
-  mapped again after a loop that was not closed). Seed 1 ends above FALKO's
-  keypoints (2.34 m) and above the same features with one isotropic
-  covariance (2.38 m); seeds 2 and 3 below both (FALKO 1.57 / 7.17,
-  isotropic 2.17 / 3.11). Whole runs of scans in Intel's corridors hold 0-3
-  features: there the heading drifts with the odometry (13 degrees within
-  the first 75 keyframes on seed 1), and only a loop closure can take it
-  back.
+- Intel: 0.45 m over seeds 1-3 (0.51 / 0.40 / 0.44), false associations
+  1.5 %, and 32 % of the landmarks are duplicates of another (a place
+  mapped again after a loop that was not closed). Seed 2 ends above
+  FALKO's keypoints (0.31 m) and above the same features with one
+  isotropic covariance (0.36 m); seeds 1 and 3 below both (FALKO 3.19 /
+  1.58, isotropic 0.51 / 0.88). Whole runs of scans in Intel's corridors
+  hold 0-3 features: there the heading drifts with the odometry (13
+  degrees within the first 75 keyframes on seed 1 before tuning step 14),
+  and only a loop closure can take it back. The long-run aim of 0.1 m is
+  not reached.
 - Every shared log with reference poses ends below odometry alone on every
-  seed, but the outdoor Freiburg campus (99 m against 218 m) and the MIT
-  infinite corridor (103 m against 143 m) are far from usable maps, with
+  seed, but the outdoor Freiburg campus (84 m against 218 m) and the MIT
+  infinite corridor (88 m against 143 m) are far from usable maps, with
   few keyframes closing a loop. Of the logs outside the tuning runs,
-  Seattle went from 0.59 to 0.16 m with steps 14-15, Freiburg 079 from 0.10
-  to 0.65 m and the flirtlib Intel log from 1.43 to 2.00 m.
-- CSAIL ends at 3.9-5.9 m with 3.6 % false associations.
-- Pose NEES in the simulated park is below 1.5 (0.65 / 0.51 / 1.36): the
+  Freiburg 079 ends at 0.11 m, Seattle at 0.12 m and the flirtlib Intel
+  log at 1.57 m.
+- CSAIL ends at 2.1-2.6 m with 3.6 % false associations; FALKO's keypoints
+  end above odometry alone there on seed 1 (17.4 against 12.4 m).
+- Pose NEES in the simulated park is below 1.5 (0.64 / 0.51 / 1.36): the
   covariances are conservative there. The detector's trunk covariances
   are (the features' own NEES in this drive is 1.0 where 2 is
   consistent), and the 3 cm floor (`SlamConfig.min_sigma`) makes them
   conservative five times over in variance (feature NEES 0.18); without
-  the floor the pose NEES is 1.08 on seed 1. In the simulated office the
-  mean NEES is 4.84 (1.81 / 8.00 / 4.71). On seed 2 a stretch without
-  features turns the heading by 6 degrees, more than the odometry
-  covariance allows (it leaves out the biases), and the map made after it
-  is not closed onto the old one: ATE 0.15 m, landmark RMSE 19 cm, 47 % of
-  the landmarks mapped twice. Seed 3's map lies 10-20 cm off sideways
-  (landmark RMSE 12.1 cm), within the landmarks' own sigmas. Seeds 1-7
-  other than 2 end at 1-3 cm ATE.
+  the floor the pose NEES is 1.08 on seed 1.
+- In the simulated office the pose NEES is 2.62 / 14.75 / 4.84 (mean 7.4,
+  above 6). On seed 2 a stretch without features turns the heading by 9
+  degrees, more than the odometry covariance allows (it leaves out the
+  biases); the loop is found on the way back (12 cm and 2 degrees from
+  the truth) but closes only in part: 41 % of the landmarks are mapped
+  twice, ATE 6 cm. In the frame of the first pose the landmarks lie 8.2 /
+  3.8 / 13.4 cm RMS from the true corners (seeds 1 and 3: the whole map a
+  few degrees off, which the corridor's corners do not observe well); in
+  the frame that lays the trajectory onto the reference, as the aligned
+  ATE is read, 2.4 / 31.6 / 2.0 cm.
 - The tree and line-corner baselines give 1-2 features per scan indoors:
-  through the same back-end Intel ends at 4.97 m (tree) and 2.60 m
-  (line-corner; 2.27 m on seed 1, below this detector there) over seeds
-  1-3, with 2-6 % false associations, and on ACES seed 1 the line-corner
-  run (85 landmarks) ends worse than odometry alone (8.55 against 7.12 m).
+  through the same back-end Intel ends at 5.07 m (tree) and 1.67 m
+  (line-corner) over seeds 1-3, with 2-4 % false associations; on CSAIL
+  seed 1 the tree run ends worse than odometry alone (13.7 against 12.4
+  m).
 - `features` odometry (no wheel odometry: each keyframe registered to the
   previous one) diverges on every log and on both simulated drives: aligned
-  ATE 8-141 m against 0.01-103 m with `noisy-reference` odometry, 13-34 %
+  ATE 8-116 m against 0.01-88 m with `noisy-reference` odometry, 10-39 %
   false associations on the real logs. Registration fails on 56-83 % of the
   real logs' keyframes (Seattle: 68 of 240 ambiguous, 53 with too few
   features or supporting pairs, 14 with too few candidates consistent with
@@ -470,8 +477,8 @@ LIMITS = """## Known limits
   66 % of the landmarks are trunks mapped a second time. In the simulated
   office (2.3 features a scan) registration fails on 78 of 100 keyframes,
   66 of them with fewer than three features, the 180-degree turn in place
-  among them: the feature odometry runs on down the corridor. FALKO's keypoints do no better (Intel 11.2 m, ACES
-  31.7 m, CSAIL 17.3 m).
+  among them: the feature odometry runs on down the corridor. FALKO's keypoints do no better (Intel 11.8 m, ACES
+  20.7 m, CSAIL 18.3 m).
 - Victoria Park: the shared slice is 22 s of a 30-minute run, 22 m of
   nearly straight road (the heading turns by 4 degrees), the car at rest
   before 24.6 s and after 35.8 s. The GPS fixes jump by about a metre at

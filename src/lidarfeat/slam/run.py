@@ -3,8 +3,11 @@
 A scan becomes a *keyframe* when the robot has moved at least
 :attr:`SlamConfig.keyframe_distance` or turned at least
 :attr:`SlamConfig.keyframe_angle` since the last one (by the odometry).
-Each keyframe adds a ``Pose2`` with an odometry factor, its features are
-associated with the map (:mod:`.association`), and iSAM2 takes one update.
+The features of each keyframe are associated with the map
+(:mod:`.association`); the keyframe adds a ``Pose2``, started where the
+association placed it (so that observations closing a loop do not look
+like outliers to the robust kernel), with an odometry factor and its
+observations, and iSAM2 takes one update.
 
 Gating uses uncertainties *relative to the local map*, not the marginals,
 which hold the drift of the whole run and, without their correlations,
@@ -27,8 +30,9 @@ clutter and one-off detections never reach the graph.
 Landmarks last seen more than :attr:`SlamConfig.loop_keyframes` keyframes
 before are *old*. When the robot comes back among old landmarks, the drift
 of the map made since may exceed every gate, and the recent landmarks
-(a constellation of a few keyframes, far more distinctive than one scan)
-are registered against the old ones within three sigma of the drift
+with the keyframe's own features (a constellation of a few keyframes, far
+more distinctive than one scan) are registered against the old ones
+within three sigma of the drift
 (:func:`.association.close_loop`); a match that the keyframe's own
 features confirm (they align with the old landmarks at the corrected pose)
 puts the keyframe back on the old map, associated with the old landmarks
@@ -74,8 +78,8 @@ class SlamConfig:
     loop_keyframes : int, default 30
         Landmarks unseen for more keyframes are old (loop closures).
     recent_keyframes : int, default 10
-        Landmarks seen within this many keyframes form the constellation
-        matched against the old ones.
+        Landmarks seen within this many keyframes form, with the keyframe's
+        own features, the constellation matched against the old ones.
     merge_distance : float, default 0.15
         Confirmed landmarks of one kind closer than this (metres) merge.
     factor : {"point", "bearing-range"}, default "bearing-range"
@@ -260,7 +264,7 @@ def _propagate(pose_cov, step, step_cov):
     rt = _rotation(step[2]).T
     adj = np.zeros((3, 3))
     adj[:2, :2] = rt
-    adj[:2, 2] = rt @ np.array([step[1], -step[0]])
+    adj[:2, 2] = rt @ np.array([-step[1], step[0]])
     adj[2, 2] = 1.0
     return adj @ pose_cov @ adj.T + step_cov
 
@@ -290,6 +294,27 @@ def _arrays(landmarks):
     return (np.array([lm.xy for lm in landmarks]).reshape(-1, 2),
             np.array([lm.cov for lm in landmarks]).reshape(-1, 2, 2),
             np.array([lm.kind for lm in landmarks], dtype=str))
+
+
+def _constellation(recent, pose, feats: Features, config: AssociationConfig):
+    """What a loop closure registers: the recent landmarks and the keyframe's own features.
+
+    Positions, covariances and kinds in the world frame (the features at
+    `pose`). A feature within the inlier radius of a recent landmark is that
+    landmark already and is left out. The features seen now are those most
+    likely to lie on the old map: in a place seen again the recent
+    landmarks are mostly those of the way there.
+    """
+    xy, cov, kind = _arrays(recent)
+    rot = _rotation(pose[2])
+    fxy = _to_world(pose, feats.xy)
+    if len(xy) and len(fxy):
+        far = np.linalg.norm(fxy[:, None] - xy[None], axis=2).min(axis=1) > \
+            config.registration.inlier_radius
+    else:
+        far = np.ones(len(fxy), dtype=bool)
+    return (np.concatenate((xy, fxy[far])), np.concatenate((cov, rot @ feats.cov[far] @ rot.T)),
+            np.concatenate((kind, feats.kind[far].astype(str))))
 
 
 def _duplicates(landmarks, distance):
@@ -429,7 +454,6 @@ def run(scans, *, odometry: str = "auto", detector=None, config: SlamConfig | No
         keyframes.append(i)
         stamps.append(float(scan.stamp) if scan.stamp is not None else float(i))
         dead_reckoning.append(dr_pose.copy())
-        graph.add_pose(k, pose, step, step_cov)
 
         near = [lm for lm in landmarks
                 if np.hypot(*(lm.xy - pose[:2])) < config.max_range + 3.0]
@@ -438,8 +462,8 @@ def run(scans, *, odometry: str = "auto", detector=None, config: SlamConfig | No
         if len(old) >= config.association.loop_min_pairs:
             recent = [lm for lm in landmarks if lm.id >= 0 and lm.last < k
                       and k - lm.last <= config.recent_keyframes]
-            fix = close_loop(*_arrays(recent), *_arrays(old), pose, pose_cov,
-                             config.association)
+            fix = close_loop(*_constellation(recent, pose, feats, config.association), *_arrays(old),
+                             pose, pose_cov, config.association)
             if fix is not None:
                 # Confirmed only if this keyframe's own features align with the old map too.
                 a = associate(feats.xy, feats.cov, feats.kind, *_arrays(old), fix.pose,
@@ -453,6 +477,10 @@ def run(scans, *, odometry: str = "auto", detector=None, config: SlamConfig | No
                           drift_cov=_axes(pose[2], pose_cov))
         relocalisations += a.relocalised
         pose, local_cov = a.pose, _axes(a.pose[2], a.pose_cov, to_world=False)
+        # iSAM2 starts the pose where the association put it: at the odometry's
+        # prediction, the observations that close a loop would sit many sigma off
+        # and the robust kernel would all but ignore them.
+        graph.add_pose(k, pose, step, step_cov)
         rot = _rotation(pose[2])
         closed = False
         for f, j in a.pairs:
