@@ -19,7 +19,9 @@ and the logs and output folder at the same paths (a shared file system).
 from __future__ import annotations
 
 import logging
+import signal
 import sys
+import threading
 from pathlib import Path
 
 from .._extras import require
@@ -147,9 +149,19 @@ class cluster:
                 # single-threaded, and a task is a log or a chunk of one.
                 # silence_logs: the workers' own log lines (a cancelled task on Ctrl-C,
                 # which reaches them through the terminal too) are not the user's news.
-                self.cluster = d.LocalCluster(n_workers=self.value, threads_per_worker=1,
-                                              processes=True, dashboard_address=None,
-                                              silence_logs=logging.CRITICAL)
+                # The workers start with Ctrl-C ignored (a child process keeps an
+                # ignored signal): the terminal sends it to them too, and a worker
+                # it killed would be restarted, and fail, while this process closes
+                # the cluster. They stop when the cluster closes.
+                main = threading.current_thread() is threading.main_thread()
+                previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+                try:
+                    self.cluster = d.LocalCluster(n_workers=self.value, threads_per_worker=1,
+                                                  processes=True, dashboard_address=None,
+                                                  silence_logs=logging.CRITICAL)
+                finally:
+                    if main:
+                        signal.signal(signal.SIGINT, previous)
                 self.client = d.Client(self.cluster)
             else:
                 self.client = d.Client(self.value, timeout="30s")

@@ -14,7 +14,7 @@ which hold the drift of the whole run and, without their correlations,
 would open the gates metres wide after a few dozen keyframes: the pose's
 covariance is the odometry accumulated since the last keyframe's
 association (which resets it to the alignment's covariance, or to the
-prediction's updated by the pairs made), and a landmark's is that of the
+prediction's, updated by the pairs made), and a landmark's is that of the
 mean of its observations (each feature covariance in the world frame).
 Both iSAM2 and the odometry state a pose covariance in the robot's axes;
 the gates read it in the world's.
