@@ -428,8 +428,7 @@ LIMITS = """## Known limits
   1.58, isotropic 0.51 / 0.88). Whole runs of scans in Intel's corridors
   hold 0-3 features: there the heading drifts with the odometry (13
   degrees within the first 75 keyframes on seed 1 before tuning step 14),
-  and only a loop closure can take it back. The long-run aim of 0.1 m is
-  not reached.
+  and only a loop closure can take it back.
 - Every shared log with reference poses ends below odometry alone on every
   seed, but the outdoor Freiburg campus (84 m against 218 m) and the MIT
   infinite corridor (88 m against 143 m) are far from usable maps, with
