@@ -198,7 +198,8 @@ def test_a_loop_closure_registers_what_the_keyframe_sees_with_the_recent_landmar
 
     recent = [_Landmark(np.array([2.0, 1.0]), np.eye(2) * 1e4, "corner", [], 0, id=0)]
     pose = np.array([1.0, 0.0, np.pi / 2])
-    feats = Features.from_xy([[1.0, -1.1], [3.0, 2.0]], cov=np.tile(np.diag([1e-4, 4e-4]), (2, 1, 1)),
+    feats = Features.from_xy([[1.0, -1.1], [3.0, 2.0]],
+                             cov=np.tile(np.diag([1e-4, 4e-4]), (2, 1, 1)),
                              kind=["corner", "corner"])
     xy, cov, kind = _constellation(recent, pose, feats, AssociationConfig())
     # The first feature lies 0.1 m from the landmark: it is that landmark already.

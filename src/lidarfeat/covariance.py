@@ -77,9 +77,9 @@ def covariances(candidates: Candidates, corner: np.ndarray, ranges: np.ndarray,
     arguments = smoothing_arguments(ranges, angles, bounds, config)
     r_hat, band, inv = smooth_scan(*arguments)
     _, _, ux, uy, count, bounds, _, noise = arguments
+    cut = vertex_chords(candidates, corner, noise.sigma)
     return covariance_kernel(candidates.centre, candidates.segments, candidates.contour,
-                             corner, vertex_chords(candidates, corner, noise.sigma), r_hat, ux, uy, count,
-                             bounds, band, inv, noise.sigma)
+                             corner, cut, r_hat, ux, uy, count, bounds, band, inv, noise.sigma)
 
 
 #: Columns of the per-window table of segments that the forward differences

@@ -58,8 +58,7 @@ from .normals import line_residual
 from .tensor import Candidates, N_SUMS, add_segment, segment_terms
 
 __all__ = ["localize", "isolated_circles", "on_surface", "solve_window", "vertex_chords",
-           "MAX_OFFSET",
-           "CIRCLE_EVIDENCE", "SURFACE_NOISE"]
+           "MAX_OFFSET", "CIRCLE_EVIDENCE", "SURFACE_NOISE"]
 
 #: How many times better the circle must fit than the junction for a feature
 #: to be a circle. Smoothing rounds a corner into a short arc that fits a

@@ -462,8 +462,8 @@ def run(scans, *, odometry: str = "auto", detector=None, config: SlamConfig | No
         if len(old) >= config.association.loop_min_pairs:
             recent = [lm for lm in landmarks if lm.id >= 0 and lm.last < k
                       and k - lm.last <= config.recent_keyframes]
-            fix = close_loop(*_constellation(recent, pose, feats, config.association), *_arrays(old),
-                             pose, pose_cov, config.association)
+            fix = close_loop(*_constellation(recent, pose, feats, config.association),
+                             *_arrays(old), pose, pose_cov, config.association)
             if fix is not None:
                 # Confirmed only if this keyframe's own features align with the old map too.
                 a = associate(feats.xy, feats.cov, feats.kind, *_arrays(old), fix.pose,
