@@ -40,8 +40,9 @@ def identical(a, b) -> bool:
 
 
 def compare(pairs, base, config_new, config_base):
-    """(scans, identical scans, list of (index, count change, largest shift in metres),
-    differing scans whose returns this checkout merges)."""
+    """(scans, identical scans, list of (index, count change, largest shift in metres,
+    largest relative change of a covariance entry), differing scans whose returns this
+    checkout merges)."""
     n = same = merged = 0
     differ = []
     for index, (scan_new, scan_base) in enumerate(pairs):
@@ -52,11 +53,17 @@ def compare(pairs, base, config_new, config_base):
             same += 1
             continue
         merged += len(merge_close_returns(scan_new, config_new)[0]) < len(scan_new)
-        shift = 0.0
+        shift = cov_change = 0.0
         if len(a) and len(b):
-            d = np.linalg.norm(a.xy[:, None] - b.xy[None], axis=2).min(axis=1)
-            shift = float(d[d < 0.01].max()) if np.any(d < 0.01) else 0.0
-        differ.append((index, len(b) - len(a), shift))
+            d = np.linalg.norm(a.xy[:, None] - b.xy[None], axis=2)
+            nearest = d.argmin(axis=1)
+            shared = d[np.arange(len(a)), nearest] < 0.01
+            if np.any(shared):
+                shift = float(d[np.arange(len(a)), nearest][shared].max())
+                ca, cb = a.cov[shared], b.cov[nearest[shared]]
+                scale = np.abs(ca).max(axis=(1, 2))[:, None, None]
+                cov_change = float((np.abs(cb - ca) / scale).max())
+        differ.append((index, len(b) - len(a), shift, cov_change))
     return n, same, differ, merged
 
 
@@ -111,7 +118,8 @@ def main(argv=None) -> int:
                           f"lidarfeat.spacing): {np.sum(counts > 0)} gain and "
                           f"{np.sum(counts < 0)} lose features (net {counts.sum():+d}); "
                           f"shared features moved up to "
-                          f"{100 * max(d[2] for d in differ):.2f} cm; scans "
+                          f"{max(d[2] for d in differ):.1e} m, their covariances by up "
+                          f"to {max(d[3] for d in differ):.1e} (relative); scans "
                           f"{', '.join(str(d[0]) for d in differ[:12])}"
                           f"{' ...' if len(differ) > 12 else ''}")
     return 0

@@ -1,9 +1,11 @@
-"""The compiled helpers that stand in for NumPy's sort and median give NumPy's results."""
+"""The compiled helpers that stand in for NumPy's sort, median and linear algebra give
+NumPy's results."""
 
 import numpy as np
 import pytest
 
 from lidarfeat.noise import _median
+from lidarfeat.smoothing import factor, substitute
 from lidarfeat.suppression import rank_kernel
 
 
@@ -32,3 +34,31 @@ def test_the_noise_median_is_numpys_to_the_bit(n):
     for values in (rng.random(n), np.abs(rng.integers(-3, 4, n) * 1e-3), np.sort(rng.random(n)),
                    np.where(rng.random(n) < 0.9, 0.0, rng.random(n))):
         assert _median(values.copy()) == np.median(values)
+
+
+@pytest.mark.parametrize("width", [3, 4])
+@pytest.mark.parametrize("n", [4, 5, 6, 9, 60])
+def test_the_banded_factor_and_solve_are_numpys_cholesky_and_solve(width, n):
+    """The smoothing's written-out banded Cholesky: H = diag(m) + G^T diag(w) G, G's row q
+    holding `width` coefficients from column q, over contours as short as one row."""
+    rng = np.random.default_rng(n * width)
+    rows = rng.standard_normal((n - width + 1, width))
+    weight = rng.uniform(0.1, 2.0, n - width + 1)
+    count = rng.integers(1, 4, n).astype(float)
+    g = np.zeros((rows.shape[0], n))
+    for q in range(rows.shape[0]):
+        g[q, q:q + width] = rows[q]
+    h = np.diag(count) + g.T @ np.diag(weight) @ g
+    band, inv = np.full((n, 4), np.nan), np.full(n, np.nan)
+    factor(rows, weight, count, band, inv)
+    lower = np.linalg.cholesky(h)
+    # Column 0 keeps H's diagonal; column d the d-th subdiagonal of L, zero above row d.
+    np.testing.assert_allclose(band[:, 0], np.diag(h), rtol=1e-15)
+    for d in range(1, 4):
+        np.testing.assert_allclose(band[:, d], np.r_[np.zeros(d), np.diag(lower, -d)],
+                                   rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(inv, 1.0 / np.diag(lower), rtol=1e-12)
+    rhs = rng.standard_normal(n)
+    out = np.empty(n)
+    substitute(band, inv, rhs, out)
+    np.testing.assert_allclose(out, np.linalg.solve(h, rhs), rtol=1e-10, atol=1e-12)

@@ -82,7 +82,8 @@ def find_contours(scan: Scan, config: Config) -> np.ndarray:
     [[0, 10], [10, 20], [20, 30]]
     """
     params = params_of(config)
-    return contour_kernel(scan.ranges, scan.angles, scan.beam, params,
+    return contour_kernel(scan.ranges, scan.angles, np.cos(scan.angles), np.sin(scan.angles),
+                          scan.beam, params,
                           scan_noise(params, scan.ranges, scan.angles, scan.beam),
                           params.min_contour_points)
 
@@ -121,25 +122,27 @@ def _gap_limit(near, sin_dphi, sin_rest, slack, join_min):
 
 
 @numba.njit(cache=True)
-def _step(r, angles, i):
-    """Vector from return i-1 to return i."""
-    return (r[i] * np.cos(angles[i]) - r[i - 1] * np.cos(angles[i - 1]),
-            r[i] * np.sin(angles[i]) - r[i - 1] * np.sin(angles[i - 1]))
+def _step(r, ux, uy, i):
+    """Vector from return i-1 to return i (`ux`, `uy`: the cosines and sines of the
+    bearings)."""
+    return r[i] * ux[i] - r[i - 1] * ux[i - 1], r[i] * uy[i] - r[i - 1] * uy[i - 1]
 
 
 @numba.njit(cache=True)
-def _continues(r, angles, beam, i, j):
+def _continues(r, ux, uy, beam, i, j):
     """Whether step j (beam-adjacent returns) runs within STEP_ALIGNMENT of step i."""
     if j < 1 or j >= r.shape[0] or beam[j] - beam[j - 1] != 1:
         return False
-    ax, ay = _step(r, angles, i)
-    bx, by = _step(r, angles, j)
+    ax, ay = _step(r, ux, uy, i)
+    bx, by = _step(r, ux, uy, j)
     norm = np.hypot(ax, ay) * np.hypot(bx, by)
     return norm > 0 and (ax * bx + ay * by) > np.cos(STEP_ALIGNMENT) * norm
 
 
 @numba.njit(cache=True)
-def contour_kernel(r, angles, beam, p, noise, min_points):
+def contour_kernel(r, angles, ux, uy, beam, p, noise, min_points):
+    """Contours of the returns at ranges `r` and bearings `angles` (cosines `ux`, sines
+    `uy`: the pipeline takes them once for every stage), as in :func:`find_contours`."""
     join_angle, join_min, slack = p.join_angle, p.join_min, noise.slack
     n = r.shape[0]
     out = np.empty((n, 2), dtype=np.int64)
@@ -166,41 +169,49 @@ def contour_kernel(r, angles, beam, p, noise, min_points):
                 # A long step joins only where the surface goes on the same way
                 # (a wall seen at a grazing angle); an isolated one is the
                 # jump from a near surface to one behind it.
-                joined = (_continues(r, angles, beam, i, i - 1)
-                          or _continues(r, angles, beam, i, i + 1))
+                joined = (_continues(r, ux, uy, beam, i, i - 1)
+                          or _continues(r, ux, uy, beam, i, i + 1))
         if not joined:
             if i - start >= min_points:
                 out[k, 0] = start
                 out[k, 1] = i
                 k += 1
             start = i
-    return _join_corner_gaps(r, angles, beam, out[:k].copy(), noise.sigma)
+    return _join_corner_gaps(r, ux, uy, beam, out[:k].copy(), noise.sigma)
 
 
 @numba.njit(cache=True)
-def _arm(r, angles, first, count):
+def _arm(r, ux, uy, first, count):
     """Centroid, unit direction and RMS line distance of `count` returns from `first`."""
-    x = r[first:first + count] * np.cos(angles[first:first + count])
-    y = r[first:first + count] * np.sin(angles[first:first + count])
-    cx, cy = x.mean(), y.mean()
-    sxx = np.sum((x - cx) ** 2)
-    sxy = np.sum((x - cx) * (y - cy))
-    syy = np.sum((y - cy) ** 2)
+    # Loops rather than array expressions, which allocate a temporary for each
+    # step: the sums in the same order.
+    cx = cy = 0.0
+    for i in range(first, first + count):
+        cx += r[i] * ux[i]
+        cy += r[i] * uy[i]
+    cx /= count
+    cy /= count
+    sxx = sxy = syy = 0.0
+    for i in range(first, first + count):
+        dx, dy = r[i] * ux[i] - cx, r[i] * uy[i] - cy
+        sxx += dx ** 2
+        sxy += dx * dy
+        syy += dy ** 2
     theta = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)  # the major axis
     return cx, cy, np.cos(theta), np.sin(theta), np.sqrt(line_residual(sxx, sxy, syy) / count)
 
 
 # Inlined into its one caller: see lidarfeat._compile_notice.
 @numba.njit(cache=True, inline="always")
-def _corner_gap(r, angles, end, start, sigma):
+def _corner_gap(r, ux, uy, end, start, sigma):
     """Whether the break between returns `end` and `start` is a corner's unseen vertex."""
-    ex, ey = r[end] * np.cos(angles[end]), r[end] * np.sin(angles[end])
-    sx, sy = r[start] * np.cos(angles[start]), r[start] * np.sin(angles[start])
+    ex, ey = r[end] * ux[end], r[end] * uy[end]
+    sx, sy = r[start] * ux[start], r[start] * uy[start]
     gap = np.hypot(sx - ex, sy - ey)
     if gap > CORNER_GAP_MAX:
         return False
-    lx, ly, ldx, ldy, lrms = _arm(r, angles, end - CORNER_GAP_ARM + 1, CORNER_GAP_ARM)
-    rx, ry, rdx, rdy, rrms = _arm(r, angles, start, CORNER_GAP_ARM)
+    lx, ly, ldx, ldy, lrms = _arm(r, ux, uy, end - CORNER_GAP_ARM + 1, CORNER_GAP_ARM)
+    rx, ry, rdx, rdy, rrms = _arm(r, ux, uy, start, CORNER_GAP_ARM)
     if max(lrms, rrms) > CORNER_GAP_STRAIGHT * sigma:
         return False
     # Each arm's direction pointing into the gap.
@@ -222,7 +233,7 @@ def _corner_gap(r, angles, end, start, sigma):
 
 # Inlined into its one caller: see lidarfeat._compile_notice.
 @numba.njit(cache=True, inline="always")
-def _join_corner_gaps(r, angles, beam, bounds, sigma):
+def _join_corner_gaps(r, ux, uy, beam, bounds, sigma):
     """`bounds` with beam-adjacent contours merged across corner gaps."""
     if bounds.shape[0] < 2:
         return bounds
@@ -233,7 +244,7 @@ def _join_corner_gaps(r, angles, beam, bounds, sigma):
         if (out[k, 1] == start and beam[start] - beam[start - 1] == 1
                 and out[k, 1] - out[k, 0] >= CORNER_GAP_ARM
                 and bounds[c, 1] - start >= CORNER_GAP_ARM
-                and _corner_gap(r, angles, start - 1, start, sigma)):
+                and _corner_gap(r, ux, uy, start - 1, start, sigma)):
             out[k, 1] = bounds[c, 1]
         else:
             k += 1

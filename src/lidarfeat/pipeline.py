@@ -128,8 +128,8 @@ def _detect(ranges, angles, beam, n_beams, fields, sparse):
     ranges, angles, beam, n_beams, raw = merge_kernel(ranges, angles, beam, n_beams,
                                                       noise.spacing, noise.slack)
     sigma = noise.sigma
-    bounds = contour_kernel(ranges, angles, beam, p, noise, p.min_contour_points)
     ux, uy = np.cos(angles), np.sin(angles)
+    bounds = contour_kernel(ranges, angles, ux, uy, beam, p, noise, p.min_contour_points)
     r_hat, band, inv = smooth_scan(ranges, angles, ux, uy, raw, bounds, p, noise)
     points = np.empty((r_hat.shape[0], 2))
     points[:, 0] = r_hat * ux

@@ -206,18 +206,19 @@ def prior_rows(r, ux, uy, half, change, shortest, rows, work):
     # up to four rows, and is computed once.
     step_to = work[2, :n - 1]
     for k in range(n - 1):
-        step_to[k] = max(np.hypot(gx[k + 1] - gx[k], gy[k + 1] - gy[k]), shortest)
+        dx, dy = gx[k + 1] - gx[k], gy[k + 1] - gy[k]
+        step_to[k] = max(np.sqrt(dx * dx + dy * dy), shortest)
     if change:
         d0, d1, d2 = _curvature_row(gx, gy, ux, uy, 1, step_to)
         for q in range(rows.shape[0]):
             j = q + 1
             c0, c1, c2 = d0, d1, d2  # the curvature at j, from the previous row
             d0, d1, d2 = _curvature_row(gx, gy, ux, uy, j + 1, step_to)
-            step = step_to[j]
-            rows[q, 0] = -c0 / step
-            rows[q, 1] = (d0 - c1) / step
-            rows[q, 2] = (d1 - c2) / step
-            rows[q, 3] = d2 / step
+            per_step = 1.0 / step_to[j]
+            rows[q, 0] = -c0 * per_step
+            rows[q, 1] = (d0 - c1) * per_step
+            rows[q, 2] = (d1 - c2) * per_step
+            rows[q, 3] = d2 * per_step
     else:
         for q in range(rows.shape[0]):
             rows[q, 0], rows[q, 1], rows[q, 2] = _curvature_row(gx, gy, ux, uy, q + 1, step_to)
@@ -231,7 +232,9 @@ def huber_weights(rows, r, threshold, weight):
         v = 0.0
         for a in range(rows.shape[1]):
             v += rows[q, a] * r[q + a]
-        weight[q] = min(1.0, threshold / max(abs(v), 1e-300))
+        # Most rows lie within the threshold: their weight needs no division.
+        v = abs(v)
+        weight[q] = 1.0 if v <= threshold else threshold / v
 
 
 # Inlined into its one caller: see lidarfeat._compile_notice.
@@ -263,12 +266,14 @@ def _curvature_row(gx, gy, ux, uy, j, step_to):
     b = step_to[j]
     nx = -(gy[j + 1] - gy[j - 1])
     ny = gx[j + 1] - gx[j - 1]
-    norm = max(np.hypot(nx, ny), 1e-12)
-    nx /= norm
-    ny /= norm
-    return (2.0 / (a * (a + b)) * (nx * ux[j - 1] + ny * uy[j - 1]),
-            -2.0 / (a * b) * (nx * ux[j] + ny * uy[j]),
-            2.0 / (b * (a + b)) * (nx * ux[j + 1] + ny * uy[j + 1]))
+    # One division for the three weights and the normal's length: divisions
+    # and square roots are most of the smoothing's arithmetic.
+    per = 2.0 / (max(np.sqrt(nx * nx + ny * ny), 1e-12) * (a * b * (a + b)))
+    nx *= per
+    ny *= per
+    return (b * (nx * ux[j - 1] + ny * uy[j - 1]),
+            -(a + b) * (nx * ux[j] + ny * uy[j]),
+            a * (nx * ux[j + 1] + ny * uy[j + 1]))
 
 
 # Inlined into its one caller: see lidarfeat._compile_notice.
@@ -276,46 +281,70 @@ def _curvature_row(gx, gy, ux, uy, j, step_to):
 def factor(rows, weight, count, band, inv):
     """Banded Cholesky factor of H = diag(count) + G^T diag(weight) G; row q of G starts at q.
 
-    Fills `band` (shape ``(n, width)``) with ``band[i, d] = L[i, i - d]`` and `inv`
+    Fills `band` (shape ``(n, 4)``) with ``band[i, d] = L[i, i - d]`` and `inv`
     (shape ``(n,)``) with ``inv[i] = 1 / L[i, i]``, for :func:`substitute`.
     """
     width = rows.shape[1]
     n = rows.shape[0] + width - 1
-    p = width - 1  # bandwidth; `band` may have more columns, left zero
-    band[:] = 0.0  # first A[i, i - d], then L in place
-    band[:, 0] = count
+    for i in range(n):  # first A[i, i - d], then L in place
+        band[i, 0] = count[i]
+        band[i, 1] = band[i, 2] = band[i, 3] = 0.0
+    # Written out for the two widths (each entry takes one term per row q,
+    # so the order of the sums is the loop's): short loops over a row's
+    # coefficients cost more than their arithmetic.
+    four = width == 4
     for q in range(rows.shape[0]):
         w = weight[q]
-        for a in range(width):
-            wa = w * rows[q, a]
-            for b in range(a + 1):
-                band[q + a, a - b] += wa * rows[q, b]
+        g0, g1, g2 = rows[q, 0], rows[q, 1], rows[q, 2]
+        w0, w1, w2 = w * g0, w * g1, w * g2
+        band[q, 0] += w0 * g0
+        band[q + 1, 1] += w1 * g0
+        band[q + 1, 0] += w1 * g1
+        band[q + 2, 2] += w2 * g0
+        band[q + 2, 1] += w2 * g1
+        band[q + 2, 0] += w2 * g2
+        if four:
+            g3 = rows[q, 3]
+            w3 = w * g3
+            band[q + 3, 3] += w3 * g0
+            band[q + 3, 2] += w3 * g1
+            band[q + 3, 1] += w3 * g2
+            band[q + 3, 0] += w3 * g3
+    # Unrolled for the bandwidth of three the band's four columns hold (the
+    # three-wide prior leaves the last zero, and subtracting its zero terms
+    # changes no bit): loops whose bounds change per row cost more than the
+    # arithmetic. The previous rows' factors ride in locals, zero before
+    # the first row; the terms are subtracted in the order of the textbook
+    # loop (farthest column first), so the factor is the same to the bit.
+    l1_1 = l2_1 = l1_2 = 0.0  # L[i-1, i-2], L[i-1, i-3], L[i-2, i-3]
+    inv1 = inv2 = inv3 = 0.0  # 1 / L[j, j] for j = i-1, i-2, i-3
     for i in range(n):
-        for d in range(min(p, i), 0, -1):
-            j = i - d
-            s = band[i, d]
-            for k in range(max(0, i - p), j):
-                s -= band[i, i - k] * band[j, j - k]
-            band[i, d] = s * inv[j]
-        s = band[i, 0]
-        for k in range(max(0, i - p), i):
-            s -= band[i, i - k] * band[i, i - k]
-        inv[i] = 1.0 / np.sqrt(s)
+        l3 = band[i, 3] * inv3
+        l2 = (band[i, 2] - l3 * l1_2) * inv2
+        l1 = (band[i, 1] - l3 * l2_1 - l2 * l1_1) * inv1
+        s = band[i, 0] - l3 * l3 - l2 * l2 - l1 * l1
+        band[i, 1], band[i, 2], band[i, 3] = l1, l2, l3
+        inv3, inv2, inv1 = inv2, inv1, 1.0 / np.sqrt(s)
+        inv[i] = inv1
+        l1_2, l2_1, l1_1 = l1_1, l2, l1
 
 
 # Inlined into its one caller: see lidarfeat._compile_notice.
 @numba.njit(cache=True, inline="always")
 def substitute(band, inv, rhs, out):
     """Solve H x = rhs into `out`, H factored by :func:`factor`."""
+    # Unrolled as in factor(): the solution's neighbours ride in locals, zero
+    # beyond the contour's ends, so every row takes the same three terms.
     n = rhs.shape[0]
-    p = band.shape[1] - 1
+    x1 = x2 = x3 = 0.0  # out[i-1], out[i-2], out[i-3]
     for i in range(n):
-        s = rhs[i]
-        for k in range(max(0, i - p), i):
-            s -= band[i, i - k] * out[k]
-        out[i] = s * inv[i]
-    for i in range(n - 1, -1, -1):
-        s = out[i]
-        for k in range(i + 1, min(n, i + p + 1)):
-            s -= band[k, k - i] * out[k]
-        out[i] = s * inv[i]
+        x = (rhs[i] - band[i, 3] * x3 - band[i, 2] * x2 - band[i, 1] * x1) * inv[i]
+        out[i] = x
+        x3, x2, x1 = x2, x1, x
+    x1 = x2 = x3 = 0.0  # out[i+1], out[i+2], out[i+3]
+    last = n - 1
+    for i in range(last, -1, -1):
+        x = (out[i] - band[min(i + 1, last), 1] * x1 - band[min(i + 2, last), 2] * x2
+             - band[min(i + 3, last), 3] * x3) * inv[i]
+        out[i] = x
+        x3, x2, x1 = x2, x1, x

@@ -97,7 +97,7 @@ def sparse_circles(scan: Scan, config: Config) -> Features:
 @numba.njit(cache=True)
 def sparse_kernel(r, angles, beam, n_beams, p, noise):
     sigma, min_contour_points = noise.sigma, p.min_contour_points
-    bounds = contour_kernel(r, angles, beam, p, noise, 2)
+    bounds = contour_kernel(r, angles, np.cos(angles), np.sin(angles), beam, p, noise, 2)
     clear = free_ends(r, beam, n_beams, bounds, CLEARANCE)
     k = 0
     xy = np.empty((bounds.shape[0], 2))
