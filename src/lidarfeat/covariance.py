@@ -97,7 +97,7 @@ def _window_segments(px, py, first, last, cut, ox, oy, table, base):
 
     Each segment's terms go into its row of `table` (columns ``_DX``..``_MY``),
     so that the forward differences remove it and the chord term reads it
-    without another hypot and two divisions.
+    without another square root and division.
     """
     base[:] = 0.0
     for k in range(first, last):
@@ -177,25 +177,27 @@ def _substitute_pair(band, inv, gx, gy, hx, hy, lead):
     and is not computed.
     """
     n = gx.shape[0]
-    p = band.shape[1] - 1
     hx[:lead] = 0.0
     hy[:lead] = 0.0
+    # Written out as substitute() is: the neighbours ride in locals, zero
+    # before `lead` and beyond the contour's ends.
+    x1 = x2 = x3 = y1 = y2 = y3 = 0.0
     for i in range(lead, n):
-        sx, sy = gx[i], gy[i]
-        for k in range(max(0, i - p), i):
-            b = band[i, i - k]
-            sx -= b * hx[k]
-            sy -= b * hy[k]
-        hx[i] = sx * inv[i]
-        hy[i] = sy * inv[i]
-    for i in range(n - 1, -1, -1):
-        sx, sy = hx[i], hy[i]
-        for k in range(i + 1, min(n, i + p + 1)):
-            b = band[k, k - i]
-            sx -= b * hx[k]
-            sy -= b * hy[k]
-        hx[i] = sx * inv[i]
-        hy[i] = sy * inv[i]
+        b1, b2, b3 = band[i, 1], band[i, 2], band[i, 3]
+        x = (gx[i] - b3 * x3 - b2 * x2 - b1 * x1) * inv[i]
+        y = (gy[i] - b3 * y3 - b2 * y2 - b1 * y1) * inv[i]
+        hx[i], hy[i] = x, y
+        x3, x2, x1 = x2, x1, x
+        y3, y2, y1 = y2, y1, y
+    x1 = x2 = x3 = y1 = y2 = y3 = 0.0
+    last = n - 1
+    for i in range(last, -1, -1):
+        b1, b2, b3 = band[min(i + 1, last), 1], band[min(i + 2, last), 2], band[min(i + 3, last), 3]
+        x = (hx[i] - b1 * x1 - b2 * x2 - b3 * x3) * inv[i]
+        y = (hy[i] - b1 * y1 - b2 * y2 - b3 * y3) * inv[i]
+        hx[i], hy[i] = x, y
+        x3, x2, x1 = x2, x1, x
+        y3, y2, y1 = y2, y1, y
 
 
 @numba.njit(cache=True)

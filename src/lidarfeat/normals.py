@@ -64,13 +64,16 @@ def segment_kernel(points):
     for k in range(m):
         dx = points[k + 1, 0] - points[k, 0]
         dy = points[k + 1, 1] - points[k, 1]
-        length[k] = np.hypot(dx, dy)
+        # A square root and one division, not hypot and two: coordinates of
+        # a scan are far from overflowing, and hypot costs several times more.
+        length[k] = np.sqrt(dx * dx + dy * dy)
         # Beams sweep counter-clockwise, so the tangent turned left faces the
         # sensor. A segment of zero length (two identical returns) weighs
         # nothing in a window and keeps a zero normal.
         if length[k] > 0:
-            normal[k, 0] = -dy / length[k]
-            normal[k, 1] = dx / length[k]
+            per = 1.0 / length[k]
+            normal[k, 0] = -dy * per
+            normal[k, 1] = dx * per
         midpoint[k, 0] = points[k, 0] + 0.5 * dx
         midpoint[k, 1] = points[k, 1] + 0.5 * dy
     return normal, length, midpoint

@@ -163,10 +163,11 @@ def segment_terms(ax, ay, bx, by, ox, oy):
     to point b; normal and midpoint are zero for a segment of length 0, which the window
     sums leave out."""
     dx, dy = bx - ax, by - ay
-    l = np.hypot(dx, dy)
+    l = np.sqrt(dx * dx + dy * dy)  # as in lidarfeat.normals.segment_kernel
     if not l > 0:
         return dx, dy, l, 0.0, 0.0, 0.0, 0.0
-    return dx, dy, l, -dy / l, dx / l, ax + 0.5 * dx - ox, ay + 0.5 * dy - oy
+    per = 1.0 / l
+    return dx, dy, l, -dy * per, dx * per, ax + 0.5 * dx - ox, ay + 0.5 * dy - oy
 
 
 @numba.njit(cache=True)
