@@ -10,7 +10,8 @@ from lidarfeat.evaluate.trajectory import align, apply_transform, ate, pose_nees
 from lidarfeat.evaluate.truth import match_points  # noqa: E402
 from lidarfeat.slam.association import AssociationConfig, associate  # noqa: E402
 from lidarfeat.slam.graph import Graph  # noqa: E402
-from lidarfeat.slam.odometry import (OdometryModel, log_odometry, noisy_reference,  # noqa: E402
+from lidarfeat.slam.odometry import (OdometryCalibration, OdometryModel,  # noqa: E402
+                                     increments, integrate, log_odometry, noisy_reference,
                                      parse_source)
 from lidarfeat.tum import read_tum  # noqa: E402
 
@@ -33,6 +34,37 @@ def test_noisy_reference_drifts_and_is_seeded():
     # 2 % scale: about a metre long over 50 m; the heading bias bends it sideways.
     assert 0.5 < a[-1, 0] - 50.0 < 1.5
     assert abs(a[-1, 1]) > 1.0
+
+
+def test_odometry_calibration_learns_the_noise_models_biases_and_stays_bounded():
+    rng = np.random.default_rng(3)
+    steps = np.column_stack((rng.uniform(0.2, 0.4, 300), np.zeros(300),
+                             rng.uniform(-0.2, 0.2, 300)))
+    ref = integrate([0.0, 0.0, 0.0], steps)
+    truth = increments(ref)
+    measured = increments(noisy_reference(ref, 4))
+    c = OdometryCalibration()
+    c.fit(measured[:20], truth[:20])  # 6 m of path: too little to fit
+    assert (c.scale, c.heading_bias) == (1.0, 0.0)
+    c.fit(measured, truth)
+    model = OdometryModel()
+    assert abs(c.scale - model.forward_scale) < 0.01
+    assert abs(c.heading_bias - model.heading_bias) < 0.005
+    corrected = np.array([c.correct(m) for m in measured])
+    assert abs(np.mean(corrected[:, 0] - truth[:, 0])) < 0.1 * abs(np.mean(measured[:, 0]
+                                                                            - truth[:, 0]))
+    # A wrong estimate (here: steps twice as long as measured) is held to the bounds.
+    c.fit(measured, truth * [2.0, 2.0, 1.0])
+    assert c.scale == pytest.approx(0.9)
+
+
+def test_calibration_leaves_the_dead_reckoning_as_measured():
+    scans, _ = slam.simulated_drive("office", n_scans=60)
+    on = slam.run(scans, odometry="noisy-reference:1")
+    off = slam.run(scans, odometry="noisy-reference:1",
+                   config=slam.SlamConfig(calibrate_odometry=False))
+    np.testing.assert_allclose(on.odometry, off.odometry)
+    np.testing.assert_array_equal(on.keyframes, off.keyframes)
 
 
 def test_odometry_sources():

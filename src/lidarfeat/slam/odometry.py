@@ -28,8 +28,8 @@ import numpy as np
 
 from ..evaluate.repeatability import relative_pose
 
-__all__ = ["OdometryModel", "Source", "parse_source", "compose", "increments", "integrate",
-           "noisy_reference", "log_odometry"]
+__all__ = ["OdometryModel", "OdometryCalibration", "Source", "parse_source", "compose",
+           "increments", "integrate", "noisy_reference", "log_odometry"]
 
 
 @dataclass(frozen=True)
@@ -84,6 +84,71 @@ class OdometryModel:
         n = self.sigmas(step) * rng.standard_normal(3)
         return np.array([dx * self.forward_scale + n[0], dy + n[1],
                          dth + self.heading_bias * d + n[2]])
+
+
+class OdometryCalibration:
+    """Online estimate of the two systematic errors of wheel odometry, and their correction.
+
+    A wheeled robot's odometry drifts mostly through two biases: a scale error
+    of the distance travelled (wheel radius) and a heading change per metre
+    (wheel base, unequal wheels). Unlike the noise, they do not average out,
+    and over a stretch without landmarks they turn the estimate the same way
+    step after step. Fitted by least squares to the measured steps against
+    the steps of the current SLAM estimate, as
+    ``forward = scale * dx`` and ``dtheta_measured = dtheta + heading_bias * d``,
+    they are taken out of every later step (:meth:`correct`).
+
+    The fit waits for `min_distance` metres of path, and its values are
+    bounded (`max_scale_error`, `max_heading_bias`), so a wrong estimate
+    early in a run cannot turn the odometry around. Where the estimate itself
+    follows the odometry (no landmarks), the fit sees no error there: it
+    learns from the stretches the landmarks fix.
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(0)
+    >>> true = np.column_stack((rng.uniform(0.2, 0.4, 200), np.zeros(200),
+    ...                         rng.uniform(-0.1, 0.1, 200)))
+    >>> d = np.hypot(true[:, 0], true[:, 1])
+    >>> measured = np.column_stack((1.02 * true[:, 0], true[:, 1], true[:, 2] + 0.01 * d))
+    >>> c = OdometryCalibration()
+    >>> c.fit(measured, true)
+    >>> round(c.scale, 4), round(c.heading_bias, 4)
+    (1.02, 0.01)
+    >>> np.allclose(c.correct(measured[0]), true[0])
+    True
+    """
+
+    def __init__(self, min_distance: float = 10.0, max_scale_error: float = 0.1,
+                 max_heading_bias: float = 0.05):
+        self.min_distance = float(min_distance)
+        self.max_scale_error = float(max_scale_error)
+        self.max_heading_bias = float(max_heading_bias)
+        self.scale = 1.0
+        self.heading_bias = 0.0
+
+    def fit(self, measured, estimated, use=None) -> None:
+        """Fit the biases to the `measured` odometry steps against the `estimated` ones
+        (both (K, 3), robot frame), over the steps `use` marks (boolean, all by default);
+        nothing changes before `min_distance` metres of them."""
+        m = np.asarray(measured, dtype=np.float64).reshape(-1, 3)
+        e = np.asarray(estimated, dtype=np.float64).reshape(-1, 3)
+        if use is not None:
+            m, e = m[use], e[use]
+        d = np.hypot(e[:, 0], e[:, 1])
+        if d.sum() < self.min_distance:
+            return
+        scale = float(np.dot(m[:, 0], e[:, 0]) / max(np.dot(e[:, 0], e[:, 0]), 1e-12))
+        turn = np.arctan2(np.sin(m[:, 2] - e[:, 2]), np.cos(m[:, 2] - e[:, 2]))
+        bias = float(np.dot(turn, d) / np.dot(d, d))
+        self.scale = float(np.clip(scale, 1.0 - self.max_scale_error, 1.0 + self.max_scale_error))
+        self.heading_bias = float(np.clip(bias, -self.max_heading_bias, self.max_heading_bias))
+
+    def correct(self, step) -> np.ndarray:
+        """A measured step with the fitted biases taken out."""
+        dx, dy, dth = (float(v) for v in step)
+        dx /= self.scale
+        return np.array([dx, dy, dth - self.heading_bias * math.hypot(dx, dy)])
 
 
 def compose(pose, step) -> np.ndarray:

@@ -56,7 +56,8 @@ from ..features import Features
 from ..registration import register
 from .association import AssociationConfig, associate, close_loop
 from .graph import PRIOR_SIGMAS, Graph
-from .odometry import OdometryModel, compose, log_odometry, noisy_reference, parse_source
+from .odometry import (OdometryCalibration, OdometryModel, compose, increments, log_odometry,
+                       noisy_reference, parse_source)
 
 __all__ = ["SlamConfig", "SlamResult", "run"]
 
@@ -112,6 +113,11 @@ class SlamConfig:
     odometry_model : OdometryModel
         Noise of the odometry: the covariance of every odometry factor, and
         the corruption of the ``noisy-reference`` source.
+    calibrate_odometry : bool, default True
+        Estimate the wheel odometry's scale error and heading bias per metre
+        as the run goes (:class:`~lidarfeat.slam.odometry.OdometryCalibration`,
+        refitted every ten keyframes against the current estimate) and take
+        them out of the later steps; not for ``features`` odometry.
     association : AssociationConfig
     features_odometry_sigma : tuple, default (0.3, 0.3, 0.2)
         Sigmas (m, m, rad) of the constant-velocity prediction of a
@@ -140,6 +146,7 @@ class SlamConfig:
     min_sigma: float = 0.03
     max_range: float = 20.0
     odometry_model: OdometryModel = field(default_factory=OdometryModel)
+    calibrate_odometry: bool = True
     association: AssociationConfig = field(default_factory=AssociationConfig)
     features_odometry_sigma: tuple = (0.3, 0.3, 0.2)
 
@@ -415,6 +422,9 @@ def run(scans, *, odometry: str = "auto", detector=None, config: SlamConfig | No
     last_feats = None
     last_step = np.zeros(3)
     dr_pose = pose.copy()
+    calibration = OdometryCalibration()
+    measured = []  # the odometry's own step to each keyframe after the first
+    anchored = []  # whether each keyframe's pose was tied to landmarks (enough pairs)
 
     bar = None
     if progress:
@@ -433,6 +443,9 @@ def run(scans, *, odometry: str = "auto", detector=None, config: SlamConfig | No
         if k == 0:
             step, step_cov = None, None
         elif odo is not None:
+            measured.append(step)
+            if config.calibrate_odometry:
+                step = calibration.correct(step)
             step_cov = model.covariance(step)
         else:
             # Constant velocity as a wide prior: it rules out the aliases of a corridor.
@@ -450,7 +463,8 @@ def run(scans, *, odometry: str = "auto", detector=None, config: SlamConfig | No
             pose_cov = _propagate(pose_cov, step, step_cov)
             local_cov = _propagate(local_cov, step, step_cov)
             pose = compose(pose, step)
-            dr_pose = compose(dr_pose, step)
+            # Dead reckoning: the odometry as measured.
+            dr_pose = compose(dr_pose, measured[-1] if odo is not None else step)
         keyframes.append(i)
         stamps.append(float(scan.stamp) if scan.stamp is not None else float(i))
         dead_reckoning.append(dr_pose.copy())
@@ -481,6 +495,7 @@ def run(scans, *, odometry: str = "auto", detector=None, config: SlamConfig | No
         # prediction, the observations that close a loop would sit many sigma off
         # and the robust kernel would all but ignore them.
         graph.add_pose(k, pose, step, step_cov)
+        anchored.append(len(a.pairs) >= CALIBRATION_PAIRS)
         rot = _rotation(pose[2])
         closed = False
         for f, j in a.pairs:
@@ -509,6 +524,10 @@ def run(scans, *, odometry: str = "auto", detector=None, config: SlamConfig | No
         graph.update()
         pose = graph.pose(k)
         pose_cov = graph.pose_cov(k)
+        if odo is not None and config.calibrate_odometry and k and k % 10 == 0:
+            tied = np.array(anchored)
+            calibration.fit(measured, increments(graph.estimate(k + 1, 0)[0]),
+                            tied[1:] & tied[:-1])
         for lm in near:
             if lm.id >= 0:
                 lm.xy = graph.landmark(lm.id)
@@ -548,6 +567,12 @@ def run(scans, *, odometry: str = "auto", detector=None, config: SlamConfig | No
         loop_closures=int(loop_closures), relocalisations=int(relocalisations),
         seconds=time.perf_counter() - t0, odometry_source=str(source),
         odometry_failures=int(odometry_failures))
+
+
+#: The odometry calibration learns from the steps between keyframes that both paired
+#: at least this many features with landmarks: elsewhere the estimate follows the
+#: odometry, and would teach the calibration what it already assumes.
+CALIBRATION_PAIRS = 3
 
 
 def _is_keyframe(step, config: SlamConfig) -> bool:
