@@ -382,6 +382,14 @@ METHOD = """## How the back-end works
   (forward 3 % + 2 mm, lateral 1 % + 2 mm, heading 0.02 rad/m +
   3 % of the turn + 0.002 rad; the 2 % scale and 0.01 rad/m heading biases
   of `noisy-reference` are not in it).
+- Odometry calibration (`SlamConfig.calibrate_odometry`,
+  `lidarfeat.slam.odometry.OdometryCalibration`): every ten keyframes, the
+  scale error of the distance and the heading bias per metre are fitted by
+  least squares to the measured steps against the iSAM2 estimate, over the
+  steps between keyframes that both paired at least three features with
+  landmarks (elsewhere the estimate only follows the odometry), after 10 m
+  of such steps and within 10 % and 0.05 rad/m; later steps are corrected
+  by them before they become factors.
 - Observation factors: each feature with its own 2x2 covariance, plus 3 cm
   in quadrature (`SlamConfig.min_sigma`), Cauchy kernel at 2.5 sigma;
   `bearing-range` (`BearingRangeFactor2D`, the covariance through the
@@ -420,23 +428,28 @@ LIMITS = """## Known limits
   tuning steps from 14 on are therefore run over seeds 1-6. Differences
   between front-ends or settings smaller than the spread over seeds say
   little.
-- Intel: 0.45 m over seeds 1-3 (0.51 / 0.40 / 0.44), false associations
-  1.5 %, and 32 % of the landmarks are duplicates of another (a place
+- Intel: 0.37 m over seeds 1-3 (0.12 / 0.72 / 0.28), false associations
+  1.1 %, and 25 % of the landmarks are duplicates of another (a place
   mapped again after a loop that was not closed). Seed 2 ends above
-  FALKO's keypoints (0.31 m) and above the same features with one
-  isotropic covariance (0.36 m); seeds 1 and 3 below both (FALKO 3.19 /
-  1.58, isotropic 0.51 / 0.88). Whole runs of scans in Intel's corridors
+  FALKO's keypoints (0.44 m) and above the same features with one
+  isotropic covariance (0.26 m); seeds 1 and 3 below both (FALKO 0.18 /
+  0.86, isotropic 0.47 / 0.95). Whole runs of scans in Intel's corridors
   hold 0-3 features: there the heading drifts with the odometry (13
   degrees within the first 75 keyframes on seed 1 before tuning step 14),
   and only a loop closure can take it back.
 - Every shared log with reference poses ends below odometry alone on every
-  seed, but the outdoor Freiburg campus (84 m against 218 m) and the MIT
-  infinite corridor (88 m against 143 m) are far from usable maps, with
+  seed, but the outdoor Freiburg campus (22 m against 218 m) and the MIT
+  infinite corridor (25 m against 143 m) are far from usable maps, with
   few keyframes closing a loop. Of the logs outside the tuning runs,
-  Freiburg 079 ends at 0.11 m, Seattle at 0.12 m and the flirtlib Intel
-  log at 1.57 m.
-- CSAIL ends at 2.1-2.6 m with 3.6 % false associations; FALKO's keypoints
-  end above odometry alone there on seed 1 (17.4 against 12.4 m).
+  Freiburg 079 ends at 0.33 m (0.66 / 0.08 / 0.25; 0.11 m before the
+  odometry calibration, but over seeds 1-6 0.54 m with it against 0.50 m
+  without: tuning log, step 22), Seattle at 0.14 m and the flirtlib Intel
+  log at 0.59 m.
+- CSAIL ends at 0.82 / 9.10 / 5.72 m with 2.8 % false associations (2.1-2.6
+  m before the odometry calibration; over seeds 7-12 4.89 m with it against
+  8.37 m without: the spread over seeds is wider than the change);
+  FALKO's keypoints end at 11.65 m there on seed 1, the isotropic
+  covariance at 17.69 m (odometry alone: 12.4 m).
 - Pose NEES in the simulated park is below 1.5 (0.64 / 0.51 / 1.36): the
   covariances are conservative there. The detector's trunk covariances
   are (the features' own NEES in this drive is 1.0 where 2 is
@@ -460,7 +473,7 @@ LIMITS = """## Known limits
   m).
 - `features` odometry (no wheel odometry: each keyframe registered to the
   previous one) diverges on every log and on both simulated drives: aligned
-  ATE 8-116 m against 0.01-88 m with `noisy-reference` odometry, 10-39 %
+  ATE 8-128 m against 0.01-29 m with `noisy-reference` odometry, 10-39 %
   false associations on the real logs. Registration fails on 56-83 % of the
   real logs' keyframes (Seattle: 68 of 240 ambiguous, 53 with too few
   features or supporting pairs, 14 with too few candidates consistent with
