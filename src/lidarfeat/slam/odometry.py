@@ -101,8 +101,10 @@ class OdometryCalibration:
     The fit waits for `min_distance` metres of path, and its values are
     bounded (`max_scale_error`, `max_heading_bias`), so a wrong estimate
     early in a run cannot turn the odometry around. Where the estimate itself
-    follows the odometry (no landmarks), the fit sees no error there: it
-    learns from the stretches the landmarks fix.
+    follows the odometry (no landmarks), the fit would see no error: it is
+    to learn from the stretches the landmarks fix, which `use` selects
+    (:func:`lidarfeat.slam.run` marks the steps between keyframes that both
+    paired features with landmarks).
 
     Examples
     --------
