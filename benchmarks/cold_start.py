@@ -1,11 +1,14 @@
 """Cold and warm start of the command line: ``lidarfeat demo --scans 2``, timed as a user sees it.
 
 A fresh install has no compiled kernels: the first run compiles them
-(numba, ``cache=True``) and later runs load them from the cache. This
-script runs the demo in a new process with an empty cache folder
-(``NUMBA_CACHE_DIR``), as on a fresh clone, then again with the cache it
-filled, and prints the wall-clock times, interleaving the cold and warm
-rounds so that both see the same load on a shared machine.
+(numba, ``cache=True``) and later runs load them from the cache. On two or
+more cores a second process compiles the later stages meanwhile
+(``lidarfeat._compile_helper``). This script runs the demo in a new process
+with an empty cache folder (``NUMBA_CACHE_DIR``), as on a fresh clone, once
+as a user gets it and once with the helper off
+(``LIDARFEAT_COMPILE_HELPER=0``), then again with a cache filled, and
+prints the wall-clock times and the ratio, interleaving the rounds so that
+all see the same load on a shared machine.
 
 Run::
 
@@ -25,9 +28,10 @@ import time
 from pathlib import Path
 
 
-def run_demo(cache: Path, folder: Path) -> float:
+def run_demo(cache: Path, folder: Path, helper: bool = True) -> float:
     """Seconds that ``lidarfeat demo --scans 2`` takes with numba's cache in `cache`."""
-    env = {**os.environ, "NUMBA_CACHE_DIR": str(cache)}
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(cache),
+           "LIDARFEAT_COMPILE_HELPER": "1" if helper else "0"}
     start = time.perf_counter()
     subprocess.run([sys.executable, "-m", "lidarfeat", "demo", "--scans", "2", "-o",
                     str(folder / "demo.png")], cwd=folder, env=env, check=True,
@@ -40,17 +44,21 @@ def main(argv=None) -> int:
     p.add_argument("--rounds", type=int, default=3,
                    help="cold and warm runs, interleaved (default 3)")
     args = p.parse_args(argv)
-    cold, warm = [], []
+    cold, alone, warm = [], [], []
     with tempfile.TemporaryDirectory() as tmp:
         for i in range(args.rounds):
-            cache = Path(tmp) / f"cache{i}"
-            cold.append(run_demo(cache, Path(tmp)))
-            warm.append(run_demo(cache, Path(tmp)))
-            print(f"round {i + 1}: cold {cold[-1]:5.1f} s, warm {warm[-1]:4.1f} s", flush=True)
+            cold.append(run_demo(Path(tmp) / f"cache{i}", Path(tmp)))
+            alone.append(run_demo(Path(tmp) / f"alone{i}", Path(tmp), helper=False))
+            warm.append(run_demo(Path(tmp) / f"cache{i}", Path(tmp)))
+            print(f"round {i + 1}: cold {cold[-1]:5.1f} s, cold without the helper "
+                  f"{alone[-1]:5.1f} s, warm {warm[-1]:4.1f} s", flush=True)
     print(f"lidarfeat demo --scans 2 on {platform.machine()}, {os.cpu_count()} cores, "
           f"Python {platform.python_version()}: {args.rounds} rounds")
     print(f"  cold start (empty kernel cache): median {statistics.median(cold):5.1f} s "
           f"(min {min(cold):.1f}, max {max(cold):.1f})")
+    print(f"  cold start, helper off:          median {statistics.median(alone):5.1f} s "
+          f"(min {min(alone):.1f}, max {max(alone):.1f}); ratio of medians "
+          f"{statistics.median(cold) / statistics.median(alone):.2f}")
     print(f"  warm start (kernels cached):     median {statistics.median(warm):5.1f} s "
           f"(min {min(warm):.1f}, max {max(warm):.1f})")
     return 0

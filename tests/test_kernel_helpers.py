@@ -1,9 +1,11 @@
 """The compiled helpers that stand in for NumPy's sort, median and linear algebra give
 NumPy's results."""
 
+import numba
 import numpy as np
 import pytest
 
+from lidarfeat.localization import _solve3
 from lidarfeat.noise import _median
 from lidarfeat.smoothing import factor, substitute
 from lidarfeat.suppression import rank_kernel
@@ -62,3 +64,22 @@ def test_the_banded_factor_and_solve_are_numpys_cholesky_and_solve(width, n):
     out = np.empty(n)
     substitute(band, inv, rhs, out)
     np.testing.assert_allclose(out, np.linalg.solve(h, rhs), rtol=1e-10, atol=1e-12)
+
+
+@numba.njit
+def _solve3_of(m, v):
+    return _solve3(m, v)  # inlined helper: called from compiled code only
+
+
+def test_the_circle_fits_3x3_solve_is_numpys_and_refuses_a_singular_system():
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        a = rng.standard_normal((rng.integers(3, 30), 3))
+        m, v = a.T @ a, a.T @ rng.standard_normal(a.shape[0])
+        x, posed = _solve3_of(np.triu(m), v.copy())
+        assert posed
+        np.testing.assert_allclose(x, np.linalg.solve(m, v), rtol=1e-9, atol=1e-12)
+    # Collinear points: the circle's normal matrix is singular.
+    a = np.c_[np.arange(5.0), 2.0 * np.arange(5.0), np.ones(5)]
+    _, posed = _solve3_of(np.triu(a.T @ a), np.ones(3))
+    assert not posed

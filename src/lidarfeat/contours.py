@@ -248,5 +248,5 @@ def _join_corner_gaps(r, ux, uy, beam, bounds, sigma):
             out[k, 1] = bounds[c, 1]
         else:
             k += 1
-            out[k] = bounds[c]
+            out[k, 0], out[k, 1] = bounds[c, 0], bounds[c, 1]
     return out[:k + 1].copy()

@@ -244,7 +244,8 @@ def covariance_kernel(centre, segments, contour, corner, cut, ranges, ux_all, uy
         # Range t moved by _STEP: only the two segments that touch point t
         # change, so the window sums are updated rather than recomputed.
         for t in range(first, last + 1):
-            acc[:] = base
+            for j in range(acc.shape[0]):  # no slice assignment: see smooth_scan
+                acc[j] = base[j]
             before = t > first and t - 1 != c
             after = t < last and t != c
             if before and table[t - 1, _LENGTH] > 0:

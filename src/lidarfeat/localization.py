@@ -262,7 +262,8 @@ def _vertex_chord(sums, x, y, first, last, points, ox, oy, sigma, scratch):
             best, cut = d2, k
     if cut < 0:
         return -1, x, y
-    scratch[:] = sums
+    for j in range(scratch.shape[0]):  # no slice assignment: see smooth_scan
+        scratch[j] = sums[j]
     _, _, l, nx, ny, mx, my = segment_terms(points[cut, 0], points[cut, 1], points[cut + 1, 0],
                                             points[cut + 1, 1], ox, oy)
     add_segment(scratch, -l, nx, ny, mx, my)
@@ -397,14 +398,29 @@ def _add_row(m, v, a, b, c, target):
 
 
 # Inlined into the caller by numba: a compiled function of its own compiles the
-# machine code of all it calls (np.linalg here) once more for itself.
+# machine code of all it calls once more for itself.
 @numba.njit(cache=True, inline="always")
 def _solve3(m, v):
     """Solution of the symmetric normal equations (upper triangle of `m`), and whether posed."""
-    m[1, 0], m[2, 0], m[2, 1] = m[0, 1], m[0, 2], m[1, 2]
-    if abs(np.linalg.det(m)) < 1e-18 * max(m[0, 0] * m[1, 1] * m[2, 2], 1e-300):
+    # LDL^T, written out for 3 x 3: numba's np.linalg takes seconds to compile.
+    d0 = m[0, 0]
+    if not d0 > 0.0:
         return v, False
-    return np.linalg.solve(m, v), True
+    l10, l20 = m[0, 1] / d0, m[0, 2] / d0
+    d1 = m[1, 1] - l10 * m[0, 1]
+    if not d1 > 0.0:
+        return v, False
+    l21 = (m[1, 2] - l20 * m[0, 1]) / d1
+    d2 = m[2, 2] - l20 * m[0, 2] - l21 * l21 * d1
+    if abs(d0 * d1 * d2) < 1e-18 * max(m[0, 0] * m[1, 1] * m[2, 2], 1e-300):
+        return v, False
+    z1 = v[1] - l10 * v[0]
+    z2 = v[2] - l20 * v[0] - l21 * z1
+    out = np.empty(3)
+    out[2] = z2 / d2
+    out[1] = z1 / d1 - l21 * out[2]
+    out[0] = v[0] / d0 - l10 * out[1] - l20 * out[2]
+    return out, True
 
 
 # Inlined into its one caller: see lidarfeat._compile_notice.
@@ -457,12 +473,11 @@ def _two_lines_rss(x, y):
     n = x.shape[0]
     pre = np.zeros((n + 1, 5))
     for i in range(n):
-        pre[i + 1] = pre[i]
-        pre[i + 1, 0] += x[i]
-        pre[i + 1, 1] += y[i]
-        pre[i + 1, 2] += x[i] * x[i]
-        pre[i + 1, 3] += x[i] * y[i]
-        pre[i + 1, 4] += y[i] * y[i]
+        pre[i + 1, 0] = pre[i, 0] + x[i]
+        pre[i + 1, 1] = pre[i, 1] + y[i]
+        pre[i + 1, 2] = pre[i, 2] + x[i] * x[i]
+        pre[i + 1, 3] = pre[i, 3] + x[i] * y[i]
+        pre[i + 1, 4] = pre[i, 4] + y[i] * y[i]
     best = np.inf
     # Arms of three returns or more: through two, any line fits exactly.
     for k in range(2, n - 2):  # arms: points 0..k and k..n-1

@@ -132,8 +132,9 @@ def _detect(ranges, angles, beam, n_beams, fields, sparse):
     bounds = contour_kernel(ranges, angles, ux, uy, beam, p, noise, p.min_contour_points)
     r_hat, band, inv = smooth_scan(ranges, angles, ux, uy, raw, bounds, p, noise)
     points = np.empty((r_hat.shape[0], 2))
-    points[:, 0] = r_hat * ux
-    points[:, 1] = r_hat * uy
+    for i in range(r_hat.shape[0]):  # no slice assignment: see smoothing.smooth_scan
+        points[i, 0] = r_hat[i] * ux[i]
+        points[i, 1] = r_hat[i] * uy[i]
     normal, seg_length, midpoint = segment_kernel(points)
     free = free_ends(ranges, beam, n_beams, bounds)
     centre, scale_index, strength, score, count, sums, span, contour = window_kernel(
@@ -353,14 +354,14 @@ def _detect_many(ranges, angles, beam, start, n_beams, fields, sparse):
     corner = np.empty(total, dtype=np.bool_)
     k = 0
     for i in range(n):
-        part = parts[i]
-        m = counts[i]
-        xy[k:k + m] = part[0]
-        scale[k:k + m] = part[1]
-        strength[k:k + m] = part[2]
-        cov[k:k + m] = part[3]
-        corner[k:k + m] = part[4]
-        k += m
+        p_xy, p_scale, p_strength, p_cov, p_corner = parts[i]
+        # Loops rather than slice assignments: see smoothing.smooth_scan.
+        for j in range(counts[i]):
+            xy[k, 0], xy[k, 1] = p_xy[j, 0], p_xy[j, 1]
+            scale[k], strength[k], corner[k] = p_scale[j], p_strength[j], p_corner[j]
+            cov[k, 0, 0], cov[k, 0, 1] = p_cov[j, 0, 0], p_cov[j, 0, 1]
+            cov[k, 1, 0], cov[k, 1, 1] = p_cov[j, 1, 0], p_cov[j, 1, 1]
+            k += 1
     return xy, scale, strength, cov, corner, counts
 
 

@@ -151,10 +151,12 @@ def smooth_scan(ranges, angles, ux_all, uy_all, count, bounds, p, noise):
         if n < width:
             continue
         m = count[start:stop]
-        r = r_all[:n]
-        r[:] = r_hat[start:stop]
-        rhs = rhs_all[:n]
-        rhs[:] = m * r
+        r, rhs = r_all[:n], rhs_all[:n]
+        # Loops rather than slice assignments, whose shape check compiles
+        # numba's string formatting for its error message (seconds).
+        for i in range(n):
+            r[i] = r_hat[start + i]
+            rhs[i] = m[i] * r[i]
         ux, uy, half = ux_all[start:stop], uy_all[start:stop], half_all[:n]
         contour_frame(r, angles[start:stop], length, half)
         rows = rows_all[:n - width + 1]
@@ -169,10 +171,12 @@ def smooth_scan(ranges, angles, ux_all, uy_all, count, bounds, p, noise):
             prior_rows(r, ux, uy, half, change, shortest, rows, work)
             if it > 0 and huber:
                 huber_weights(rows, r, threshold, weight)
-            lam_w[:] = lam * weight
+            for i in range(lam_w.shape[0]):
+                lam_w[i] = lam * weight[i]
             factor(rows, lam_w, m, band, inv)
             substitute(band, inv, rhs, r)
-        r_hat[start:stop] = r
+        for i in range(n):
+            r_hat[start + i] = r[i]
     return r_hat, band_out, inv_out
 
 

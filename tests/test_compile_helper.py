@@ -1,0 +1,100 @@
+"""The process that compiles the pipeline's later stages on a first run compiles exactly
+what the pipeline calls, and does not outlive the process that started it."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+
+_EXTRACT = """
+from numba.core import event
+
+compiled = []
+
+
+class Recorder(event.Listener):
+    def on_start(self, ev):
+        function = ev.data["dispatcher"].py_func
+        if function.__module__.startswith("lidarfeat"):
+            compiled.append(function.__qualname__)
+
+    def on_end(self, ev):
+        pass
+
+
+import lidarfeat
+from lidarfeat import simulate
+
+event.register("numba:compile", Recorder())
+lidarfeat.extract(simulate.square_room_scan())
+lidarfeat.extract(simulate.square_room_scan(), lidarfeat.Config(scales=(0.2,)))
+print(" ".join(sorted(set(compiled))))
+"""
+
+
+def _env(tmp_path, helper: str) -> dict:
+    return {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache"),
+            "LIDARFEAT_COMPILE_HELPER": helper}
+
+
+def test_the_pipeline_loads_every_stage_the_helper_compiled(tmp_path):
+    # The helper alone fills an empty cache; a pipeline run then compiles
+    # its entry point only. A stage listed with other types than the
+    # pipeline passes would compile again here.
+    subprocess.run([sys.executable, "-m", "lidarfeat._compile_helper"], check=True,
+                   env=_env(tmp_path, "0"), timeout=600, capture_output=True)
+    done = subprocess.run([sys.executable, "-c", _EXTRACT], env=_env(tmp_path, "0"), check=False,
+                          timeout=600, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ["_detect"]
+
+
+_ORPHAN = """
+import os, time
+from lidarfeat import _compile_notice
+
+helper = _compile_notice._start_helper()
+print(helper.pid, flush=True)
+time.sleep(4)  # the helper is compiling by now
+os._exit(0)
+"""
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            # A zombie has ended: whether it is reaped is up to the container's init.
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+    except OSError:  # no /proc here
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return False
+        return True
+
+
+def test_the_helper_ends_when_the_process_that_started_it_is_killed(tmp_path):
+    done = subprocess.run([sys.executable, "-c", _ORPHAN], env=_env(tmp_path, "1"), check=False,
+                          timeout=60, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    pid = int(done.stdout)
+    for _ in range(150):
+        if not _alive(pid):
+            break
+        time.sleep(0.1)
+    else:
+        os.kill(pid, 9)
+        raise AssertionError("the compile helper outlived its parent by 15 s")
+    leftovers = [p.name for p in (tmp_path / "cache").rglob("*") if ".tmp." in p.name]
+    assert leftovers == []
+
+
+def test_no_helper_when_turned_off(monkeypatch):
+    from lidarfeat import _compile_notice
+
+    monkeypatch.setenv("LIDARFEAT_COMPILE_HELPER", "0")
+    assert _compile_notice._start_helper() is None
