@@ -91,6 +91,17 @@ class Features:
     def __len__(self) -> int:
         return int(self.xy.shape[0])
 
+    def _rows(self, start: int, stop: int) -> "Features":
+        """``self[start:stop]`` without its checks, which take more than half of its
+        2-3 us: :func:`lidarfeat.extract_many` makes one per scan."""
+        part = object.__new__(Features)
+        # A frozen dataclass: its fields are set as __init__ would set them.
+        fields = part.__dict__
+        fields["xy"], fields["scale"] = self.xy[start:stop], self.scale[start:stop]
+        fields["strength"], fields["cov"] = self.strength[start:stop], self.cov[start:stop]
+        fields["kind"] = self.kind[start:stop]
+        return part
+
     def __getitem__(self, index) -> "Features":
         """The features selected by a boolean mask, index array or slice."""
         return Features(self.xy[index].reshape(-1, 2), self.scale[index].reshape(-1),

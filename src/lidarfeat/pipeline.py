@@ -216,9 +216,10 @@ def extract_many(scans, config: Config | None = None, *, workers: int = 1,
     config : Config, optional
         Detector parameters; the defaults of :class:`Config` if omitted.
     workers : int, default 1
-        Threads, each running its share of the scans (contiguous, in
-        order, of about equal returns) in compiled code without Python's
-        lock; the features do not depend on it.
+        Threads running the scans in compiled code without Python's lock,
+        in shares of contiguous scans of about equal returns (one share
+        with one thread, :data:`SHARES_PER_WORKER` per thread with more);
+        the features do not depend on it.
     angles : array_like, shape (B,), optional
         Bearings (radians) of the beams of a range array; required with one.
     range_min, range_max : float, optional
@@ -261,54 +262,81 @@ def extract_many(scans, config: Config | None = None, *, workers: int = 1,
     if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
         raise ValueError(f"extract_many(): workers must be an integer >= 1, got {workers!r}")
     if isinstance(scans, np.ndarray) or angles is not None:
-        ranges, bearings, beam, start, n_beams = _stacked(scans, angles, range_min, range_max)
+        source = _Stacked(*_stacked(scans, angles, range_min, range_max))
     else:
-        ranges, bearings, beam, start, n_beams = _concatenated(scans)
+        source = _Concatenated(scans)
     fields = tuple(params_of(config))
     sparse = _sparse_flag(config)
-    n = n_beams.shape[0]
-    # Shares of about equal returns rather than scans: the work grows with them.
-    shares = min(int(workers), max(n, 1))
-    cuts = np.searchsorted(start, np.linspace(0, start[-1], shares + 1)).astype(np.int64)
+    n = source.n_beams.shape[0]
+    # Shares of about equal returns rather than scans: the work grows with
+    # them. With threads, several shares each, handed out as threads come
+    # free, so that none waits at the end for another's slower scans, and
+    # the returns of one share are gathered while the threads work on the
+    # others.
+    shares = 1 if workers == 1 else min(SHARES_PER_WORKER * int(workers), max(n, 1))
+    cuts = np.searchsorted(source.start, np.linspace(0, source.start[-1], shares + 1))
     cuts[0], cuts[-1] = 0, n
 
-    def run(part):
-        first, last = cuts[part], cuts[part + 1]
-        a, b = start[first], start[last]
-        return _detect_many(ranges[a:b], bearings[a:b], beam[a:b], start[first:last + 1] - a,
-                            n_beams[first:last], fields, sparse)
+    def run(first, last):
+        return _detect_many(*source.returns(first, last), fields, sparse)
 
-    if cuts.shape[0] == 2:
-        parts = [run(0)]
+    if shares == 1:
+        parts = [run(0, n)]
     else:
-        with ThreadPoolExecutor(cuts.shape[0] - 1) as pool:
-            parts = list(pool.map(run, range(cuts.shape[0] - 1)))
+        with ThreadPoolExecutor(int(workers)) as pool:
+            pending = [pool.submit(run, cuts[k], cuts[k + 1]) for k in range(shares)]
+            parts = [future.result() for future in pending]
     xy, scale, strength, cov, corner, counts = (
         np.concatenate([part[k] for part in parts]) for k in range(6))
     table = Features(xy, scale, strength, cov, _KIND_NAMES.take(corner.view(np.uint8)))
     ends = np.cumsum(counts)
-    features = [table[e - c:e] for c, e in zip(counts.tolist(), ends.tolist())]
+    features = [table._rows(e - c, e) for c, e in zip(counts.tolist(), ends.tolist())]
     return Batch(features=features, table=table, scan=np.repeat(np.arange(n), counts))
 
 
-def _concatenated(scans):
-    """The returns of a sequence of Scans end to end, with where each scan starts."""
-    scans = list(scans)
-    for i, scan in enumerate(scans):
-        if not isinstance(scan, Scan):
-            raise TypeError(f"extract_many(): scans[{i}] is a {type(scan).__name__}, "
-                            "not a lidarfeat.Scan")
-    sizes = np.array([len(scan.ranges) for scan in scans], dtype=np.int64)
-    start = np.zeros(len(scans) + 1, dtype=np.int64)
-    np.cumsum(sizes, out=start[1:])
+#: Shares of the scans per thread in :func:`extract_many`.
+SHARES_PER_WORKER = 8
 
-    def joined(name, dtype):
-        return (np.concatenate([getattr(scan, name) for scan in scans]) if scans
-                else np.empty(0, dtype=dtype))
 
-    return (joined("ranges", np.float64), joined("angles", np.float64),
-            joined("beam", np.int64), start,
-            np.array([scan.n_beams for scan in scans], dtype=np.int64))
+class _Concatenated:
+    """The returns of a sequence of Scans end to end, share by share."""
+
+    def __init__(self, scans):
+        self.scans = list(scans)
+        for i, scan in enumerate(self.scans):
+            if not isinstance(scan, Scan):
+                raise TypeError(f"extract_many(): scans[{i}] is a {type(scan).__name__}, "
+                                "not a lidarfeat.Scan")
+        sizes = np.array([len(scan.ranges) for scan in self.scans], dtype=np.int64)
+        self.start = np.zeros(len(self.scans) + 1, dtype=np.int64)
+        np.cumsum(sizes, out=self.start[1:])
+        self.n_beams = np.array([scan.n_beams for scan in self.scans], dtype=np.int64)
+
+    def returns(self, first: int, last: int):
+        """The arguments of :func:`_detect_many` for scans first..last-1."""
+        chosen = self.scans[first:last]
+
+        def joined(name, dtype):
+            return (np.concatenate([getattr(scan, name) for scan in chosen]) if chosen
+                    else np.empty(0, dtype=dtype))
+
+        return (joined("ranges", np.float64), joined("angles", np.float64),
+                joined("beam", np.int64), self.start[first:last + 1] - self.start[first],
+                self.n_beams[first:last])
+
+
+class _Stacked:
+    """Returns already laid end to end (:func:`_stacked`), share by share."""
+
+    def __init__(self, ranges, angles, beam, start, n_beams):
+        self.ranges, self.angles, self.beam = ranges, angles, beam
+        self.start, self.n_beams = start, n_beams
+
+    def returns(self, first: int, last: int):
+        """The arguments of :func:`_detect_many` for scans first..last-1."""
+        a, b = self.start[first], self.start[last]
+        return (self.ranges[a:b], self.angles[a:b], self.beam[a:b],
+                self.start[first:last + 1] - a, self.n_beams[first:last])
 
 
 def _stacked(ranges, angles, range_min, range_max):
