@@ -458,9 +458,14 @@ def _circle_rss(x, y):
 
 
 @numba.njit(cache=True)
-def _line_rss(s, m):
-    """Residual sum of squares of the total-least-squares line of points with sums `s`."""
-    return line_residual(s[2] - s[0] * s[0] / m, s[3] - s[0] * s[1] / m, s[4] - s[1] * s[1] / m)
+def _line_rss(pre, a, b):
+    """Residual sum of squares of the total-least-squares line of points a..b-1, from
+    the prefix sums `pre` of x, y, x^2, xy, y^2."""
+    m = b - a
+    sx, sy = pre[b, 0] - pre[a, 0], pre[b, 1] - pre[a, 1]
+    return line_residual(pre[b, 2] - pre[a, 2] - sx * sx / m,
+                         pre[b, 3] - pre[a, 3] - sx * sy / m,
+                         pre[b, 4] - pre[a, 4] - sy * sy / m)
 
 
 # Inlined into its one caller: see lidarfeat._compile_notice.
@@ -481,8 +486,7 @@ def _two_lines_rss(x, y):
     best = np.inf
     # Arms of three returns or more: through two, any line fits exactly.
     for k in range(2, n - 2):  # arms: points 0..k and k..n-1
-        best = min(best, _line_rss(pre[k + 1] - pre[0], k + 1)
-                   + _line_rss(pre[n] - pre[k], n - k))
+        best = min(best, _line_rss(pre, 0, k + 1) + _line_rss(pre, k, n))
     return best
 
 
@@ -490,15 +494,20 @@ def _two_lines_rss(x, y):
 @numba.njit(cache=True, inline="always")
 def _round(ranges, angles, start, stop, penalty):
     """Whether the raw returns start..stop-1 are a circle spanning its diameter."""
-    # Relative to the first return, for the conditioning of the sums.
-    x = ranges[start:stop] * np.cos(angles[start:stop])
-    y = ranges[start:stop] * np.sin(angles[start:stop])
-    x = x - x[0]
-    y = y - y[0]
+    # Relative to the first return, for the conditioning of the sums; loops
+    # rather than array expressions, which compile a kernel each.
+    n = stop - start
+    x, y = np.empty(n), np.empty(n)
+    for i in range(n):
+        x[i] = ranges[start + i] * np.cos(angles[start + i])
+        y[i] = ranges[start + i] * np.sin(angles[start + i])
+    x0, y0 = x[0], y[0]
+    for i in range(n):
+        x[i] -= x0
+        y[i] -= y0
     circle, radius, ok = _circle_rss(x, y)
     if not ok or circle - _two_lines_rss(x, y) > penalty:
         return False
-    n = x.shape[0]
     ends = (np.hypot(x[1] - x[0], y[1] - y[0])
             + np.hypot(x[n - 1] - x[n - 2], y[n - 1] - y[n - 2]))
     return abs(np.hypot(x[n - 1] - x[0], y[n - 1] - y[0]) - 2.0 * radius) <= ends
