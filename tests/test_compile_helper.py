@@ -52,12 +52,15 @@ def test_the_pipeline_loads_every_stage_the_helper_compiled(tmp_path):
 
 
 _ORPHAN = """
-import os, time
+import os, sys, time
 from lidarfeat import _compile_notice
 
+# Started from another working directory, which holds a `lidarfeat` of its own.
+os.chdir(sys.argv[1])
 helper = _compile_notice._start_helper()
 print(helper.pid, flush=True)
-time.sleep(4)  # the helper is compiling by now
+time.sleep(2)  # the helper is compiling by now
+print(time.monotonic(), flush=True)
 os._exit(0)
 """
 
@@ -77,20 +80,32 @@ def _alive(pid: int) -> bool:
         return True
 
 
-def test_the_helper_ends_when_the_process_that_started_it_is_killed(tmp_path):
-    done = subprocess.run([sys.executable, "-c", _ORPHAN], env=_env(tmp_path, "1"), check=False,
-                          timeout=60, capture_output=True, text=True)
+def test_the_helper_ends_with_the_process_that_started_it(tmp_path):
+    elsewhere = tmp_path / "elsewhere"
+    (elsewhere / "lidarfeat").mkdir(parents=True)
+    marker = tmp_path / "imported"
+    (elsewhere / "lidarfeat" / "__init__.py").write_text(f"open({str(marker)!r}, 'w')\n")
+    done = subprocess.run([sys.executable, "-c", _ORPHAN, str(elsewhere)],
+                          env=_env(tmp_path, "1"), timeout=60, capture_output=True, text=True,
+                          check=False)
     assert done.returncode == 0, done.stderr
-    pid = int(done.stdout)
-    for _ in range(150):
-        if not _alive(pid):
-            break
-        time.sleep(0.1)
-    else:
+    pid, parent_end = int(done.stdout.split()[0]), float(done.stdout.split()[1])
+    while _alive(pid) and time.monotonic() < parent_end + 30:
+        time.sleep(0.05)
+    lived = time.monotonic() - parent_end
+    if _alive(pid):
         os.kill(pid, 9)
-        raise AssertionError("the compile helper outlived its parent by 15 s")
-    leftovers = [p.name for p in (tmp_path / "cache").rglob("*") if ".tmp." in p.name]
-    assert leftovers == []
+    # The whole compile takes well over 5 s: the helper stopped, not finished.
+    assert lived < 3.0, f"the compile helper outlived its parent by {lived:.1f} s"
+    assert not marker.exists(), "the helper imported the lidarfeat of its working directory"
+
+
+def test_no_helper_for_a_host_that_is_not_python(monkeypatch):
+    from lidarfeat import _compile_notice
+
+    monkeypatch.setenv("LIDARFEAT_COMPILE_HELPER", "1")
+    monkeypatch.setattr(sys, "executable", "/usr/local/bin/uwsgi")
+    assert _compile_notice._start_helper() is None
 
 
 def test_no_helper_when_turned_off(monkeypatch):

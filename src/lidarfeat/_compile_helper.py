@@ -10,14 +10,20 @@ stage loads it from there when it is present. So when the compile of
 second process, which compiles the stages in :data:`STAGES`, last stage
 first, while the first process compiles them first stage first. Each
 finds the other's half in the cache; the two meet in the middle, and the
-first run takes about two thirds of the time on two cores.
+first run takes 0.6-0.75 of the time on two cores.
 
 The signatures in :data:`STAGES` are the types ``_detect`` calls each stage
 with; a stage listed with other types compiles once more, for nothing.
 ``tests/test_compile_helper.py`` holds them to the pipeline's. Set
 ``LIDARFEAT_COMPILE_HELPER=0`` to compile in one process only.
 
-Run as ``python -m lidarfeat._compile_helper [PARENT_PID]``.
+Run as ``python -m lidarfeat._compile_helper [--until-eof]``. With
+``--until-eof`` it compiles only until its standard input ends: the process
+that started it holds the other end of that pipe, and closes it when it
+needs no more help, or the system closes it when that process dies, on
+every platform. The helper then exits at once, wherever the compile is;
+in the rare case that this is while numba writes a cache file, a
+``*.tmp.*`` file stays beside the cache, which numba ignores.
 """
 
 from __future__ import annotations
@@ -26,7 +32,6 @@ import os
 import signal
 import sys
 import threading
-import time
 
 import numba
 from numba import types
@@ -78,36 +83,22 @@ def compile_stages() -> None:
         kernel.compile(signature)
 
 
-class _Stopped(Exception):
-    """Raised by SIGTERM: an ``Exception``, which numba's cache writer catches to remove
-    the temporary file it was writing (it lets ``SystemExit`` through)."""
-
-
-def _stop(signum, frame) -> None:
-    raise _Stopped
-
-
-def _watch(parent: int) -> None:
-    """Stop this process when the one that started it ends (killed while compiling)."""
-    while os.getppid() == parent:
-        time.sleep(0.2)
-    os.kill(os.getpid(), signal.SIGTERM)
+def _exit_at_eof() -> None:
+    sys.stdin.buffer.read()
+    # Not an exception: raised in the compiling thread, numba can swallow
+    # it (inside llvmlite's callbacks) and compile on.
+    os._exit(0)
 
 
 def main(argv=None) -> int:
-    """Compile the stages; with a process id as argument, only while that process,
-    the parent, lives."""
+    """Compile the stages; with ``--until-eof``, only until standard input ends."""
     argv = sys.argv[1:] if argv is None else argv
-    signal.signal(signal.SIGTERM, _stop)
-    if argv:
-        parent = int(argv[0])
-        if os.getppid() != parent:  # ended before this process got here
-            return 0
-        threading.Thread(target=_watch, args=(parent,), daemon=True).start()
-    try:
-        compile_stages()
-    except _Stopped:
-        pass
+    if "--until-eof" in argv:
+        # Ctrl-C reaches the whole process group: the parent decides, and
+        # this process ends with it.
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        threading.Thread(target=_exit_at_eof, daemon=True).start()
+    compile_stages()
     return 0
 
 

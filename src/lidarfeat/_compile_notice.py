@@ -3,13 +3,14 @@ and a second process that compiles half of them meanwhile.
 
 numba compiles the kernels on their first call and caches them on disk
 (``cache=True``); later processes load them in well under a second. The
-first compile of ``lidarfeat demo --scans 2`` takes about 18 s on a 2-core
-machine, and about 28 s in one process (``benchmarks/cold_start.py``), so a
+first compile of ``lidarfeat demo --scans 2`` takes 15-18 s on a 2-core
+machine, and 25-28 s in one process (``benchmarks/cold_start.py``), so a
 user should know it is happening, and that it happens once. While an entry
 point of the pipeline compiles, :mod:`lidarfeat._compile_helper` compiles
 its stages from the last one backwards in a second process (on two cores
-or more; ``LIDARFEAT_COMPILE_HELPER=0`` turns it off), and is stopped when
-the entry point is compiled.
+or more, where ``sys.executable`` is a Python; ``LIDARFEAT_COMPILE_HELPER=0``
+turns it off), which ends when the entry point is compiled or this
+process ends.
 
 What keeps the compile short: numba compiles every compiled function a
 kernel calls, and every signature it is called with, on its own, and then
@@ -34,11 +35,10 @@ only for ``Config(sparse_objects=True)``.
 
 from __future__ import annotations
 
-import atexit
 import os
 import subprocess
 import sys
-from pathlib import Path
+import threading
 
 from numba.core import event
 
@@ -57,38 +57,44 @@ def _cores() -> int:
         return os.cpu_count() or 1
 
 
+def _python() -> bool:
+    """Whether ``sys.executable`` is a Python interpreter (not a frozen application or
+    a host that embeds Python, such as uWSGI)."""
+    name = os.path.basename(sys.executable or "").lower()
+    return not getattr(sys, "frozen", False) and name.startswith(("python", "pypy"))
+
+
 def _start_helper():
     """:mod:`lidarfeat._compile_helper` in a new process, or None where it cannot help."""
     if os.environ.get("LIDARFEAT_COMPILE_HELPER", "1") == "0" or _cores() < 2 \
-            or not sys.executable:
+            or not _python():
         return None
-    package_root = str(Path(__file__).resolve().parent.parent)
-    env = {**os.environ, "LIDARFEAT_COMPILE_HELPER": "0",
-           # The helper must compile this copy of lidarfeat, whatever the path.
-           "PYTHONPATH": os.pathsep.join(filter(None, (package_root,
-                                                       os.environ.get("PYTHONPATH"))))}
+    # The folder this lidarfeat was imported from, symbolic links kept: numba
+    # names its cache folder after the source files' paths, so the helper
+    # must import the same files by the same path, and not a `lidarfeat`
+    # in its working directory, which `python -c` would put first.
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    code = ("import sys; sys.path[0] = sys.argv[1]; "
+            "from lidarfeat._compile_helper import main; sys.exit(main(['--until-eof']))")
     try:
-        return subprocess.Popen([sys.executable, "-m", "lidarfeat._compile_helper", str(os.getpid())],
-                                env=env, stdin=subprocess.DEVNULL,
-                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        return subprocess.Popen([sys.executable, "-c", code, root],
+                                env={**os.environ, "LIDARFEAT_COMPILE_HELPER": "0"},
+                                stdin=subprocess.PIPE, stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL)
     except OSError:
         return None  # the compile goes on in this process alone
 
 
 def _stop_helper(helper) -> None:
-    """End `helper` once this process has compiled everything: what it has not
-    cached yet is cached now. It is not waited for here, only at exit."""
-    if helper is None or helper.poll() is not None:
+    """End `helper` (what it has not cached yet, this process has), and reap it when it
+    has exited, without waiting for it here."""
+    if helper is None:
         return
-    helper.terminate()
-    atexit.register(_reap, helper)
-
-
-def _reap(helper) -> None:
     try:
-        helper.wait(timeout=1)
-    except subprocess.TimeoutExpired:
-        helper.kill()
+        helper.stdin.close()
+    except OSError:
+        pass
+    threading.Thread(target=helper.wait, daemon=True).start()
 
 
 class _Notice(event.Listener):
@@ -102,7 +108,8 @@ class _Notice(event.Listener):
 
     def on_start(self, ev) -> None:
         function = getattr(ev.data.get("dispatcher"), "py_func", None)
-        if not getattr(function, "__module__", "").startswith("lidarfeat"):
+        if self.entry is not None or not getattr(function, "__module__", "").startswith(
+                "lidarfeat"):
             return
         if not self.printed:
             print(MESSAGE, file=sys.stderr, flush=True)
@@ -114,8 +121,10 @@ class _Notice(event.Listener):
     def on_end(self, ev) -> None:
         function = getattr(ev.data.get("dispatcher"), "py_func", None)
         if self.entry is not None and function is self.entry:
+            # Not unregistered here: numba is going through its listeners,
+            # and the next one would miss this event.
             _stop_helper(self.helper)
-            event.unregister("numba:compile", self)
+            self.helper = None
 
 
 event.register("numba:compile", _Notice())
