@@ -5,7 +5,10 @@ first call, then times ``extract_many`` over the whole log with each
 worker count in alternating rounds (the machine is shared: both counts see
 the same load), and prints the median and best scans per second of each
 and the ratio of the two. The 2-worker figure needs two free cores; on a
-loaded machine it measures the cores the others leave.
+loaded machine it measures the cores the others leave. In the same rounds
+it times the compiled core alone (``pipeline._detect_many``) on the two
+halves of the scans, on two threads and one after the other: the scaling
+the machine allows, which ``extract_many`` can approach but not pass.
 
 ``--dask-logs N`` (default 8) then times ``lidarfeat extract`` over N
 copies of the log, one output each, run one after the other in one
@@ -39,10 +42,13 @@ import subprocess
 import sys
 import tempfile
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import lidarfeat
 import lidarfeat.datasets
+from lidarfeat import pipeline
+from lidarfeat.params import params_of
 
 ROOT = Path(__file__).resolve().parents[1]
 WORKERS = (1, 2)
@@ -67,12 +73,17 @@ def main(argv=None) -> int:
         return 2
     scans = list(lidarfeat.datasets.open(path)) * args.repeat
     lidarfeat.extract_many(scans[:20], workers=2)  # compile
+    core = _core_halves(scans)
     rates = {w: [] for w in WORKERS}
+    core_rates = {w: [] for w in WORKERS}
     for _ in range(args.rounds):
         for w in WORKERS:
             start = time.perf_counter()
             lidarfeat.extract_many(scans, workers=w)
             rates[w].append(len(scans) / (time.perf_counter() - start))
+            start = time.perf_counter()
+            core(w)
+            core_rates[w].append(len(scans) / (time.perf_counter() - start))
     print(f"extract_many on {args.log} x {args.repeat} ({len(scans)} scans), "
           f"{platform.machine()}, {os.cpu_count()} cores, load average "
           f"{os.getloadavg()[0]:.1f}, {args.rounds} alternating rounds")
@@ -82,12 +93,34 @@ def main(argv=None) -> int:
     print(f"  2 / 1 workers: ratio of medians "
           f"{statistics.median(rates[2]) / statistics.median(rates[1]):.2f}, "
           f"of bests {max(rates[2]) / max(rates[1]):.2f}")
+    print(f"  compiled core alone, two halves on 2 threads / one after the other: ratio of "
+          f"medians {statistics.median(core_rates[2]) / statistics.median(core_rates[1]):.2f}, "
+          f"of bests {max(core_rates[2]) / max(core_rates[1]):.2f}")
     status = 0
     if args.dask_logs:
         status = many_logs(path, args.dask_logs, len(scans) // args.repeat)
     if args.long_log != "none":
         status = long_log(Path(args.data) / args.long_log, args.rounds) or status
     return status
+
+
+def _core_halves(scans):
+    """A function of the thread count that runs ``pipeline._detect_many`` on the two
+    halves of `scans` (inputs gathered beforehand), on that many threads."""
+    source = pipeline._Concatenated(scans)
+    half = len(scans) // 2
+    halves = [source.returns(0, half), source.returns(half, len(scans))]
+    fields = tuple(params_of(lidarfeat.Config()))
+    pool = ThreadPoolExecutor(2)
+
+    def run(threads: int) -> None:
+        if threads == 1:
+            for h in halves:
+                pipeline._detect_many(*h, fields, None)
+        else:
+            list(pool.map(lambda h: pipeline._detect_many(*h, fields, None), halves))
+
+    return run
 
 
 def many_logs(path: Path, n: int, scans_per_log: int) -> int:
