@@ -67,15 +67,20 @@ def noise_kernel(r, angles, beam, join_angle):
     # Whether returns a and a + 1 lie on one surface: each pair once, as
     # every triple shares a pair with the next.
     joined = np.empty(n - 1, dtype=np.bool_)
-    # The sines once per distinct bearing increment: most beams share one.
-    last = np.nan
-    sin_dphi = sin_rest = 0.0
+    # The sines of the last two bearing increments met: most beams share one,
+    # or two that differ in the last bit (as contours.contour_kernel keeps them).
+    last = other = np.nan
+    sin_dphi = sin_rest = sin_o = rest_o = 0.0
     for a in range(n - 1):
         b = a + 1
         dphi = angles[b] - angles[a]
         if dphi != last:
-            last = dphi
-            sin_dphi, sin_rest = np.sin(dphi), np.sin(max(join_angle - dphi, 1e-6))
+            last, other = other, last
+            sin_dphi, sin_o = sin_o, sin_dphi
+            sin_rest, rest_o = rest_o, sin_rest
+            if dphi != last:
+                last = dphi
+                sin_dphi, sin_rest = np.sin(dphi), np.sin(max(join_angle - dphi, 1e-6))
         limit = min(r[a], r[b]) * sin_dphi / sin_rest
         joined[a] = beam[b] - beam[a] == 1 and abs(r[b] - r[a]) < limit + 0.05
     second = np.empty(n - 2)
