@@ -601,7 +601,9 @@ def surface_kernel(xy, corner, valid, span, ranges, ux, uy, sigma):
             ex, ey = ranges[k + 1] * ux[k + 1] - px - ax, ranges[k + 1] * uy[k + 1] - py - ay
             chord2 = ex * ex + ey * ey
             t = 0.0 if chord2 == 0 else min(max(-(ax * ex + ay * ey) / chord2, 0.0), 1.0)
-            if np.hypot(ax + t * ex, ay + t * ey) <= slack + 0.5 * np.sqrt(chord2):
+            # Squared rather than np.hypot, several times slower here.
+            dx, dy = ax + t * ex, ay + t * ey
+            if dx * dx + dy * dy <= (slack + 0.5 * np.sqrt(chord2)) ** 2:
                 near = True
                 break
         valid[i] = near
