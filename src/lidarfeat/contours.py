@@ -30,6 +30,7 @@ import numba
 import numpy as np
 
 from .config import Config
+from .noise import increment_memory, recall_increment
 from .normals import line_residual
 from .params import NOISE_SLACK, params_of, scan_noise
 from .scan import Scan
@@ -148,28 +149,18 @@ def contour_kernel(r, angles, ux, uy, beam, p, noise, min_points):
     out = np.empty((n, 2), dtype=np.int64)
     k = 0
     start = 0
-    # Most beams share one bearing increment, or two that differ in the last
-    # bit (bearings taken as start + i * step alternate between them): the
-    # trigonometry is kept for the last two values met (it was half the
-    # stage's time, and one value missed on half of Intel's beams).
-    last = other = np.nan
-    cos_dphi = sin_dphi = sin_steep = sin_join = 0.0
-    cos_o = sin_o = steep_o = join_o = 0.0
+    # The trigonometry of the bearing increment, taken on few beams (it was
+    # half the stage's time): see noise.recall_increment.
+    trig = increment_memory(4)
     for i in range(1, n + 1):
         joined = False
         if i < n and beam[i] - beam[i - 1] == 1:
             dphi = angles[i] - angles[i - 1]
-            if dphi != last:
-                last, other = other, last
-                cos_dphi, cos_o = cos_o, cos_dphi
-                sin_dphi, sin_o = sin_o, sin_dphi
-                sin_steep, steep_o = steep_o, sin_steep
-                sin_join, join_o = join_o, sin_join
-                if dphi != last:
-                    last = dphi
-                    cos_dphi, sin_dphi = np.cos(dphi), np.sin(dphi)
-                    sin_steep = np.sin(max(STEEP - dphi, 1e-6))
-                    sin_join = np.sin(max(join_angle - dphi, 1e-6))
+            if not recall_increment(trig, dphi):
+                trig[0, 1], trig[0, 2] = np.cos(dphi), np.sin(dphi)
+                trig[0, 3] = np.sin(max(STEEP - dphi, 1e-6))
+                trig[0, 4] = np.sin(max(join_angle - dphi, 1e-6))
+            cos_dphi, sin_dphi, sin_steep, sin_join = trig[0, 1], trig[0, 2], trig[0, 3], trig[0, 4]
             near = min(r[i], r[i - 1])
             gap = np.sqrt(r[i] ** 2 + r[i - 1] ** 2 - 2.0 * r[i] * r[i - 1] * cos_dphi)
             if gap <= _gap_limit(near, sin_dphi, sin_steep, slack, join_min):

@@ -67,21 +67,13 @@ def noise_kernel(r, angles, beam, join_angle):
     # Whether returns a and a + 1 lie on one surface: each pair once, as
     # every triple shares a pair with the next.
     joined = np.empty(n - 1, dtype=np.bool_)
-    # The sines of the last two bearing increments met: most beams share one,
-    # or two that differ in the last bit (as contours.contour_kernel keeps them).
-    last = other = np.nan
-    sin_dphi = sin_rest = sin_o = rest_o = 0.0
+    trig = increment_memory(2)
     for a in range(n - 1):
         b = a + 1
         dphi = angles[b] - angles[a]
-        if dphi != last:
-            last, other = other, last
-            sin_dphi, sin_o = sin_o, sin_dphi
-            sin_rest, rest_o = rest_o, sin_rest
-            if dphi != last:
-                last = dphi
-                sin_dphi, sin_rest = np.sin(dphi), np.sin(max(join_angle - dphi, 1e-6))
-        limit = min(r[a], r[b]) * sin_dphi / sin_rest
+        if not recall_increment(trig, dphi):
+            trig[0, 1], trig[0, 2] = np.sin(dphi), np.sin(max(join_angle - dphi, 1e-6))
+        limit = min(r[a], r[b]) * trig[0, 1] / trig[0, 2]
         joined[a] = beam[b] - beam[a] == 1 and abs(r[b] - r[a]) < limit + 0.05
     second = np.empty(n - 2)
     m = 0
@@ -95,6 +87,36 @@ def noise_kernel(r, angles, beam, join_angle):
     # 1.4826 turns a median absolute value into a Gaussian deviation.
     sigma = 1.4826 * _median(np.abs(second[:m])) / np.sqrt(6.0)
     return max(sigma, NOISE_FLOOR)
+
+
+@numba.njit(cache=True, inline="always")
+def increment_memory(values):
+    """Room for the trigonometry of two bearing increments (see :func:`recall_increment`):
+    per row the increment (NaN while unused), then `values` numbers."""
+    trig = np.zeros((2, values + 1))
+    trig[:, 0] = np.nan
+    return trig
+
+
+# Inlined at both of its callers, the noise and the contours.
+@numba.njit(cache=True, inline="always")
+def recall_increment(trig, dphi):
+    """Whether row 0 of `trig` holds the values of increment `dphi`; if not, row 0 is
+    made free for them, with `dphi` as its increment, and the caller fills it.
+
+    Most beams share one bearing increment, or two that differ in the last bit
+    (bearings taken as start + i * step alternate between them): the values
+    of the last two increments met are kept, so that their trigonometry is
+    taken on few beams (with one kept, on half of Intel's).
+    """
+    if trig[0, 0] == dphi:
+        return True
+    for q in range(trig.shape[1]):
+        trig[0, q], trig[1, q] = trig[1, q], trig[0, q]
+    if trig[0, 0] == dphi:
+        return True
+    trig[0, 0] = dphi
+    return False
 
 
 # Inlined into its one caller: see lidarfeat._compile_notice.
