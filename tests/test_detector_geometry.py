@@ -404,3 +404,24 @@ def test_a_corner_is_found_near_and_far(convex, distance, resolution):
         assert d <= 0.05, (f"seed {seed}: nearest feature {d:.3f} m from the corner "
                            f"({feats.kind[k] if k >= 0 else 'none'})")
         assert feats.kind[k] == "corner"
+
+
+def test_min_information_drops_only_weak_and_imprecise_corners():
+    """The filter removes exactly the corners whose strength over their mean position
+    variance is below it; circles (a park's trunks) are kept whatever their strength."""
+    kept_circles = dropped = 0
+    for seed in range(3):
+        world = simulate.park_world(seed)
+        for k, pose in enumerate(simulate.free_poses(world, 10, seed=seed, clearance=0.8)):
+            scan = simulate.scan(world, pose, resolution=np.radians(1.0), noise=0.03,
+                                 rng=100 * seed + k)
+            every = lidarfeat.extract(scan, lidarfeat.Config(min_information=0.0))
+            some = lidarfeat.extract(scan, lidarfeat.Config(min_information=20.0))
+            information = every.strength / (0.5 * np.trace(every.cov, axis1=1, axis2=2))
+            stays = (every.kind == "circle") | (information >= 20.0)
+            np.testing.assert_array_equal(some.xy, every.xy[stays])
+            np.testing.assert_array_equal(some.cov, every.cov[stays])
+            kept_circles += int(np.sum((every.kind == "circle") & (information < 20.0)))
+            dropped += int(np.sum(~stays))
+    # Both branches of the rule are met in these scans.
+    assert kept_circles > 0 and dropped > 0

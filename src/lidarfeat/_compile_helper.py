@@ -60,7 +60,7 @@ N = numba.typeof(Noise(*(0.0,) * len(Noise._fields)))
 #: Each stage of ``_detect`` with the argument types it is called with, last
 #: stage first: the order in which the helper compiles them.
 STAGES = (
-    (_precise, (F2, F1, F1, F3, B1, F)),
+    (_precise, (F2, F1, F1, F3, B1, F, F)),
     (covariance_kernel, (F2, I2, I1, B1, I1, F1, F1, F1, F1, I2, F2, F1, F)),
     (suppress_kernel, (F2, F2, F1)),
     (rank_kernel, (F1, F1, F2)),

@@ -79,12 +79,12 @@ class Config:
     scales : tuple of float, default (0.2, 0.4, 0.8, 1.6)
         Radii of the circular windows, metres: an octave apart, from the
         size of a chair leg to that of a room corner.
-    min_isotropy : float, default 0.05
+    min_isotropy : float, default 0.03
         Candidates whose isotropy 2 lambda_min / trace(A) is below this are
         dropped (0 on a straight wall, 1 for normals spread evenly). Low on
-        purpose: suppression and the window rules reject most weak windows,
-        and a high threshold makes features flicker in and out between
-        scans (docs/tuning.md).
+        purpose: suppression, the window rules and `min_information`
+        reject the weak windows that do not repeat, and a high threshold
+        makes features flicker in and out between scans (docs/tuning.md).
     min_window_points : int, default 5
         Windows holding fewer contour points are rejected, except a window
         holding a whole isolated contour (of at least `min_contour_points`)
@@ -97,6 +97,15 @@ class Config:
         Features whose position standard deviation (the larger axis of the
         covariance ellipse) exceeds this many metres are not reported: they
         are not located precisely enough to be landmarks. ``inf`` keeps all.
+    min_information : float, default 20.0
+        Corners whose strength divided by the mean variance of their
+        position (half the trace of the covariance, m^2) is below this
+        (1/m^2) are not reported: corners both weak and imprecise, such as
+        the junctions of walls that bend slightly, which come and go from
+        scan to scan. A corner of strength 0.5 needs a position deviation
+        under 16 cm, one of 0.05 under 5 cm. Circles are exempt: their
+        strength says how much of the window a trunk fills, not how well
+        it is placed. ``0`` keeps all (docs/tuning.md, step 29).
     free_ends : bool, default True
         Windows may hold a contour end that the sensor sees past (the next
         beam returns from further away, or not at all): a real edge of the
@@ -133,10 +142,11 @@ class Config:
     join_min: float = 0.05
     min_contour_points: int = 4
     scales: tuple = (0.2, 0.4, 0.8, 1.6)
-    min_isotropy: float = 0.05
+    min_isotropy: float = 0.03
     min_window_points: int = 5
     min_arc: float = 1.0
     max_position_std: float = 0.2
+    min_information: float = 20.0
     free_ends: bool = True
     sparse_objects: bool = False
 
@@ -158,7 +168,7 @@ class Config:
         need("max_position_std", isinstance(self.max_position_std, numbers.Real)
              and not isinstance(self.max_position_std, bool)
              and _as_float(self.max_position_std) > 0, "> 0 metres (inf keeps all)")
-        for name in ("beta", "min_isotropy", "min_arc"):
+        for name in ("beta", "min_isotropy", "min_arc", "min_information"):
             need(name, real(name) and getattr(self, name) >= 0, "a finite number >= 0")
         need("join_angle", real("join_angle") and 0 < self.join_angle < math.pi / 2,
              "an angle in (0, pi/2) radians")
@@ -176,7 +186,7 @@ class Config:
         # Stored as the documented floats (an int or a NumPy scalar given for
         # one converts), as the integer fields are stored as ints above.
         for name in ("sigma_r", "beta", "huber_threshold", "join_angle", "join_min",
-                     "min_isotropy", "min_arc", "max_position_std"):
+                     "min_isotropy", "min_arc", "max_position_std", "min_information"):
             if getattr(self, name) is not None:
                 object.__setattr__(self, name, float(getattr(self, name)))
         try:
@@ -198,7 +208,7 @@ class Config:
         >>> Config.from_mapping({"min_isotropi": 0.1}, source="my.toml")
         Traceback (most recent call last):
         ...
-        ValueError: my.toml: unknown config key(s) 'min_isotropi'; known: sigma_r, beta, prior, robust, huber_threshold, smoothing_iterations, join_angle, join_min, min_contour_points, scales, min_isotropy, min_window_points, min_arc, max_position_std, free_ends, sparse_objects
+        ValueError: my.toml: unknown config key(s) 'min_isotropi'; known: sigma_r, beta, prior, robust, huber_threshold, smoothing_iterations, join_angle, join_min, min_contour_points, scales, min_isotropy, min_window_points, min_arc, max_position_std, min_information, free_ends, sparse_objects
         """
         known = [f.name for f in dataclasses.fields(cls)]
         unknown = [k for k in values if k not in known]

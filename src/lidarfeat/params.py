@@ -62,6 +62,7 @@ class Params(NamedTuple):
     min_window_points: int
     min_arc: float
     max_position_std: float
+    min_information: float
     allow_free: bool
 
 
@@ -106,7 +107,8 @@ def params_of(config: Config) -> Params:
         float(config.huber_threshold), int(config.smoothing_iterations),
         float(config.join_angle), float(config.join_min), int(config.min_contour_points),
         scales, float(config.min_isotropy), int(config.min_window_points),
-        float(config.min_arc), float(config.max_position_std), bool(config.free_ends))
+        float(config.min_arc), float(config.max_position_std),
+        float(config.min_information), bool(config.free_ends))
     # A Config is frozen: its Params never change after this.
     object.__setattr__(config, "_params", params)
     return params

@@ -50,7 +50,8 @@ def extract(scan: Scan, config: Config | None = None) -> Features:
     range noise into a covariance for each feature, add the objects too
     sparse for a window if ``config.sparse_objects`` is set
     (:mod:`lidarfeat.sparse`), and drop the features located less
-    precisely than ``config.max_position_std``.
+    precisely than ``config.max_position_std`` and the corners too weak
+    for how imprecisely they are placed (``config.min_information``).
 
     Parameters
     ----------
@@ -160,13 +161,14 @@ def _detect(ranges, angles, beam, n_beams, fields, sparse):
         strength = np.concatenate((strength, np.zeros_like(s_scale)))
         cov = np.concatenate((cov, s_cov))
         corner = np.concatenate((corner, np.zeros(s_scale.shape[0], dtype=np.bool_)))
-    return _precise(xy, scale, strength, cov, corner, p.max_position_std)
+    return _precise(xy, scale, strength, cov, corner, p.max_position_std, p.min_information)
 
 
 @numba.njit(cache=True)
-def _precise(xy, scale, strength, cov, corner, max_std):
+def _precise(xy, scale, strength, cov, corner, max_std, min_information):
     """The features whose position deviation (the larger axis of the covariance ellipse)
-    is at most `max_std` metres."""
+    is at most `max_std` metres, less the corners whose strength over the mean variance of
+    their position is below `min_information` (1/m^2)."""
     keep = np.empty(xy.shape[0], dtype=np.bool_)
     for i in range(xy.shape[0]):
         # A comparison would drop a NaN feature silently: a defect of the
@@ -180,7 +182,8 @@ def _precise(xy, scale, strength, cov, corner, max_std):
         # square of a huge max_std overflows.
         half_trace = 0.5 * (cov[i, 0, 0] + cov[i, 1, 1])
         spread = np.hypot(0.5 * (cov[i, 0, 0] - cov[i, 1, 1]), cov[i, 0, 1])
-        keep[i] = np.sqrt(half_trace + spread) <= max_std
+        keep[i] = np.sqrt(half_trace + spread) <= max_std and (
+            not corner[i] or strength[i] >= min_information * half_trace)
     return xy[keep], scale[keep], strength[keep], cov[keep], corner[keep]
 
 

@@ -89,10 +89,14 @@ def add_config_options(p) -> None:
     g.add_argument("--max-position-std", type=positive_float, metavar="M",
                    help="drop features located less precisely than "
                    f"this, metres (default {default.max_position_std:g})")
+    g.add_argument("--min-information", type=non_negative_float, metavar="Q",
+                   help="drop corners whose strength over their position variance is below "
+                   f"this, 1/m^2 (default {default.min_information:g}; 0 keeps all)")
 
 
 #: Command-line option -> Config field, for :func:`config_from`.
-_CONFIG_OPTIONS = ("sparse_objects", "sigma_r", "scales", "min_isotropy", "max_position_std")
+_CONFIG_OPTIONS = ("sparse_objects", "sigma_r", "scales", "min_isotropy", "max_position_std",
+                   "min_information")
 
 
 def config_from(args) -> Config:
