@@ -1,14 +1,17 @@
 """The repeatability frontier: repeatability against features per scan, on every shared log.
 
 Density is not a free variable: a detector that fires more often repeats
-more often by chance. So the structure-tensor detector is run with its one
-density threshold, ``Config.min_isotropy``, swept over ``ISOTROPY``, tracing
-repeatability against features per scan: at k = 5 scans apart and over the
-revisit pairs within 1.5 m (:mod:`lidarfeat.evaluate.revisit`), both at
-epsilon 0.3 m. Every other detector of ``benchmarks/revisit.py``'s run (the
-baselines and the FALKO / FLIRT keypoints of ``../shared/peers``) is a point
-on the same axes, read from that run's JSON (``out/revisit/``), which covers
-the same scans. A point below the curve is beaten at its own density.
+more often by chance. So the structure-tensor detector is run with one of
+its density thresholds swept, each a curve of repeatability against
+features per scan: ``Config.min_isotropy`` over ``ISOTROPY`` (the other
+fields at their defaults), and ``Config.min_information`` over
+``INFORMATION`` at ``min_isotropy`` 0.005, which reaches denser settings.
+Both at k = 5 scans apart and over the revisit pairs within 1.5 m
+(:mod:`lidarfeat.evaluate.revisit`), at epsilon 0.3 m. Every other
+detector of ``benchmarks/revisit.py``'s run (the baselines and the FALKO /
+FLIRT keypoints of ``../shared/peers``) is a point on the same axes, read
+from that run's JSON (``out/revisit/``), which covers the same scans. A
+point below the curves is beaten at its own density.
 
 Writes one figure per log (``docs/figures/frontier_<log>.png``), prints
 a table of which detectors lie above the curve at their density, and with
@@ -42,8 +45,15 @@ from lidarfeat.evaluate.revisit import revisit  # noqa: E402
 from lidarfeat.evaluate.run import reference_poses  # noqa: E402
 from ros_stability import publish  # noqa: E402  (beside this script)
 
-#: The values of ``Config.min_isotropy`` swept (the default is 0.05).
+#: The values of ``Config.min_isotropy`` swept, the other fields at their defaults.
 ISOTROPY = (0.005, 0.01, 0.02, 0.03, 0.05, 0.08, 0.12, 0.2, 0.3, 0.45)
+#: The values of ``Config.min_information`` swept at ``min_isotropy`` ``LOW_ISOTROPY``.
+INFORMATION = (0.0, 5.0, 10.0, 20.0, 40.0, 80.0, 160.0, 320.0, 640.0, 1280.0, 2560.0)
+LOW_ISOTROPY = 0.005
+#: The curves: name -> (the Config field swept, its values, the other fields set).
+CURVES = {"min_isotropy swept": ("min_isotropy", ISOTROPY, {}),
+          f"min_information swept, min_isotropy {LOW_ISOTROPY}":
+              ("min_information", INFORMATION, {"min_isotropy": LOW_ISOTROPY})}
 EPSILON = "0.3"
 GAP = "5"
 RADIUS = "1.5"
@@ -52,14 +62,16 @@ BEGIN = "<!-- frontier -->"
 END = "<!-- /frontier -->"
 
 
-def sweep(scans, poses) -> list[dict]:
-    """Features per scan, k = 5 and revisit repeatability at each ``min_isotropy``."""
+def sweep(scans, poses, field: str, values, fixed: dict) -> list[dict]:
+    """Features per scan, k = 5 and revisit repeatability at each value of Config `field`,
+    the fields `fixed` set and the others at their defaults."""
     out = []
-    for value in ISOTROPY:
-        features = lidarfeat.extract_many(scans, lidarfeat.Config(min_isotropy=value)).features
+    for value in values:
+        config = lidarfeat.Config(**fixed, **{field: value})
+        features = lidarfeat.extract_many(scans, config).features
         short = repeatability(features, poses, scans, gaps=(int(GAP),), epsilons=(0.3,))
         again = revisit(features, poses, scans, radii=(float(RADIUS),), epsilons=(0.3,))
-        out.append({"min_isotropy": value,
+        out.append({"value": value, "default": config == lidarfeat.Config(),
                     "features_per_scan": float(np.mean([len(f) for f in features])),
                     "k5": float(short.rate[0, 0]), "revisit": float(again.rate[0, 0])})
     return out
@@ -87,23 +99,29 @@ def on_curve(curve: list[dict], key: str, density: float) -> float | None:
     return float(np.interp(density, x, y))
 
 
-def figure(log: str, curve: list[dict], peers: dict, path: Path) -> None:
+def on_curves(curves: dict, key: str, density: float) -> float | None:
+    """The best of the curves at `density` (None where it lies outside all of them)."""
+    found = [v for v in (on_curve(c, key, density) for c in curves.values()) if v is not None]
+    return max(found) if found else None
+
+
+def figure(log: str, curves: dict, peers: dict, path: Path) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 2, figsize=(13, 4.2), constrained_layout=True)
-    # The curve keeps the first colour of the cycle; the points take the others.
+    # The curves keep the first colour of the cycle; the points take the others.
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"][1:]
     for ax, key, index, title in ((axes[0], "k5", 1, f"scans k = {GAP} apart"),
                                   (axes[1], "revisit", 2, f"revisits within {RADIUS} m")):
-        x = [c["features_per_scan"] for c in curve]
-        y = [c[key] for c in curve]
-        ax.plot(x, y, "-o", color="tab:blue", label="structure-tensor, min_isotropy swept")
-        for c in curve:
-            if c["min_isotropy"] == lidarfeat.Config().min_isotropy:
-                ax.plot(c["features_per_scan"], c[key], "*", ms=14, color="tab:blue",
-                        label="structure-tensor, default")
+        for (name, curve), style in zip(curves.items(), ("-o", "--."), strict=False):
+            ax.plot([c["features_per_scan"] for c in curve], [c[key] for c in curve], style,
+                    color="tab:blue", label=f"structure-tensor, {name}")
+        default = [c for c in curves["min_isotropy swept"] if c["default"]]
+        for c in default:
+            ax.plot(c["features_per_scan"], c[key], "*", ms=14, color="tab:blue",
+                    label="structure-tensor, default")
         for (name, p), marker, colour in zip(sorted(peers.items()), "sDv^<>ph", colours):
             if p[index] is not None and np.isfinite(p[index]):
                 ax.plot(p[0], p[index], marker, ms=8, color=colour, label=name)
@@ -135,13 +153,16 @@ def main(argv=None) -> int:
         return 2
     lines = [BEGIN, "## The repeatability frontier", "",
              f"Written by `python benchmarks/frontier.py`. The structure-tensor detector "
-             f"with `min_isotropy` swept over {', '.join(map(str, ISOTROPY))} (default "
-             f"{lidarfeat.Config().min_isotropy}) traces repeatability at epsilon "
-             f"{EPSILON} m against features per scan, at k = {GAP} and over the revisit "
-             f"pairs within {RADIUS} m, on the scans of the revisit run above; every "
-             "other detector is a point. `ours there`: the curve's repeatability at that "
-             "detector's density (`-` where the density lies outside the curve); a "
-             "detector above it is better at its own density.", "",
+             f"traces repeatability at epsilon {EPSILON} m against features per scan, at "
+             f"k = {GAP} and over the revisit pairs within {RADIUS} m, on the scans of the "
+             f"revisit run above, along two curves: `min_isotropy` swept over "
+             f"{', '.join(map(str, ISOTROPY))} (default {lidarfeat.Config().min_isotropy}), "
+             f"and `min_information` swept over {', '.join(f'{v:g}' for v in INFORMATION)} "
+             f"(default {lidarfeat.Config().min_information:g}) at `min_isotropy` "
+             f"{LOW_ISOTROPY}, which reaches denser settings. Every other detector is a "
+             "point. `ours there`: the better curve's repeatability at that detector's "
+             "density (`-` where the density lies outside both curves); a detector above "
+             "it is better at its own density.", "",
              f"| log | detector | feat/scan | rep {GAP} | ours there | rev {RADIUS} | "
              "ours there |", "|---|---|---:|---:|---:|---:|---:|"]
 
@@ -155,17 +176,19 @@ def main(argv=None) -> int:
         if not path.is_file():
             continue
         scans = list(lidarfeat.datasets.open(path))[:result["scans"]]
-        curve = sweep(scans, reference_poses(scans))
+        poses = reference_poses(scans)
+        curves = {name: sweep(scans, poses, *how) for name, how in CURVES.items()}
         peers = points(result)
         name = log.split(".")[0]
-        figure(log, curve, peers, Path(args.figures) / f"frontier_{name}.png")
+        figure(log, curves, peers, Path(args.figures) / f"frontier_{name}.png")
         for det, (fps, k5, rev) in sorted(peers.items()):
             lines.append(f"| {log} | {det} | {fps:.1f} | {cell(k5)} | "
-                         f"{cell(on_curve(curve, 'k5', fps))} | {cell(rev)} | "
-                         f"{cell(on_curve(curve, 'revisit', fps))} |")
-        print(f"{log}: " + ", ".join(f"{c['min_isotropy']}: {c['features_per_scan']:.1f} / "
-                                     f"{c['k5']:.3f} / {c['revisit']:.3f}" for c in curve),
-              flush=True)
+                         f"{cell(on_curves(curves, 'k5', fps))} | {cell(rev)} | "
+                         f"{cell(on_curves(curves, 'revisit', fps))} |")
+        for what, curve in curves.items():
+            print(f"{log}, {what}: " + ", ".join(
+                f"{c['value']:g}: {c['features_per_scan']:.1f} / {c['k5']:.3f} / "
+                f"{c['revisit']:.3f}" for c in curve), flush=True)
     lines.append("")
     lines += [f"![frontier {r.name.split('.')[0]}](figures/frontier_{r.name.split('.')[0]}.png)"
               for r in runs]

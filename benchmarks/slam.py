@@ -427,36 +427,37 @@ LIMITS = """## Known limits
   the features move by more than 5 cm) took it from 0.82 to 2.58 m. The
   tuning steps from 14 on are therefore run over seeds 1-6. Differences
   between front-ends or settings smaller than the spread over seeds say
-  little.
-- Intel: 0.37 m over seeds 1-3 (0.12 / 0.72 / 0.28), false associations
-  1.1 %, and 25 % of the landmarks are duplicates of another (a place
+  little: the detector's `min_information` filter (docs/tuning.md step
+  29) took ACES from 0.86 to 3.06 m over seeds 1-3, but over seeds 1-16
+  the two feature sets give 2.36 and 1.78 m, single runs 0.23-6.62 m
+  either way.
+- Intel: 0.54 m over seeds 1-3 (0.09 / 1.45 / 0.07), false associations
+  0.8 %, and 23 % of the landmarks are duplicates of another (a place
   mapped again after a loop that was not closed). Seed 2 ends above
   FALKO's keypoints (0.44 m) and above the same features with one
-  isotropic covariance (0.26 m); seeds 1 and 3 below both (FALKO 0.18 /
-  0.86, isotropic 0.47 / 0.95). Whole runs of scans in Intel's corridors
+  isotropic covariance (0.35 m); seeds 1 and 3 below both (FALKO 0.18 /
+  0.86, isotropic 0.15 / 0.34). Whole runs of scans in Intel's corridors
   hold 0-3 features: there the heading drifts with the odometry (13
   degrees within the first 75 keyframes on seed 1 before tuning step 14),
   and only a loop closure can take it back.
 - Every shared log with reference poses ends below odometry alone on every
-  seed, but the outdoor Freiburg campus (22 m against 218 m) and the MIT
-  infinite corridor (25 m against 143 m) are far from usable maps, with
+  seed, but the outdoor Freiburg campus (27 m against 218 m) and the MIT
+  infinite corridor (35 m against 143 m) are far from usable maps, with
   few keyframes closing a loop. Of the logs outside the tuning runs,
-  Freiburg 079 ends at 0.33 m (0.66 / 0.08 / 0.25; 0.11 m before the
-  odometry calibration, but over seeds 1-6 0.54 m with it against 0.50 m
-  without: tuning log, step 22), Seattle at 0.14 m and the flirtlib Intel
-  log at 0.59 m.
-- CSAIL ends at 0.82 / 9.10 / 5.72 m with 2.8 % false associations (2.1-2.6
-  m before the odometry calibration; over seeds 7-12 4.89 m with it against
-  8.37 m without: the spread over seeds is wider than the change);
+  Freiburg 079 ends at 0.37 m (0.09 / 0.14 / 0.88), Seattle at 0.16 m and
+  the flirtlib Intel log at 1.06 m (0.99 / 1.58 / 0.60; over seeds 1-6
+  0.91 m).
+- CSAIL ends at 4.19 / 1.95 / 3.68 m with 3.7 % false associations (over
+  seeds 1-6 3.54 m; the spread over seeds is wider than most changes);
   FALKO's keypoints end at 11.65 m there on seed 1, the isotropic
-  covariance at 17.69 m (odometry alone: 12.4 m).
-- Pose NEES in the simulated park is below 1.5 (0.64 / 0.51 / 1.36): the
+  covariance at 3.88 m (odometry alone: 12.4 m).
+- Pose NEES in the simulated park is below 1.5 (0.60 / 0.51 / 1.40): the
   covariances are conservative there. The detector's trunk covariances
   are (the features' own NEES in this drive is 1.0 where 2 is
   consistent), and the 3 cm floor (`SlamConfig.min_sigma`) makes them
   conservative five times over in variance (feature NEES 0.18); without
   the floor the pose NEES is 1.08 on seed 1.
-- In the simulated office the pose NEES is 2.62 / 14.75 / 4.84 (mean 7.4,
+- In the simulated office the pose NEES is 2.58 / 14.75 / 4.87 (mean 7.4,
   above 6). On seed 2 a stretch without features turns the heading by 9
   degrees, more than the odometry covariance allows (it leaves out the
   biases); the loop is found on the way back (12 cm and 2 degrees from
@@ -473,11 +474,10 @@ LIMITS = """## Known limits
   m).
 - `features` odometry (no wheel odometry: each keyframe registered to the
   previous one) diverges on every log and on both simulated drives: aligned
-  ATE 8-128 m against 0.01-29 m with `noisy-reference` odometry, 10-39 %
-  false associations on the real logs. Registration fails on 56-83 % of the
-  real logs' keyframes (Seattle: 68 of 240 ambiguous, 53 with too few
-  features or supporting pairs, 14 with too few candidates consistent with
-  the prediction; CSAIL: 102 of 405 with fewer than three features), and
+  ATE 8-98 m against 0.01-35 m with `noisy-reference` odometry, 9-55 %
+  false associations on the real logs. Registration fails on 54-83 % of the
+  real logs' keyframes (ambiguous constellations, too few features or
+  supporting pairs, too few candidates consistent with the prediction), and
   each such keyframe is placed on the previous step, as
   `SlamConfig.features_odometry_sigma` says: where the robot turns or stops,
   the repeated step draws the circles of the dashed line in the figures
