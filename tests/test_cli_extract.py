@@ -329,6 +329,16 @@ def test_config_on_the_command_line_overrides_the_file(tmp_path, log):
     assert meta["config"]["scales"] == [0.4, 0.8] and meta["config"]["min_isotropy"] == 0.49
 
 
+def test_min_information_on_the_command_line(tmp_path, log):
+    out = tmp_path / "f.jsonl"
+    assert main(["extract", str(log), "-o", str(out), "-q", "--min-information", "0"]) == 0
+    config = lidarfeat.Config(min_information=0.0)
+    want = [len(lidarfeat.extract(s, config)) for s in ds.open(log)]
+    assert [len(json.loads(x)["features"]) for x in out.read_text().splitlines()] == want
+    assert json.loads((tmp_path / "f.jsonl.meta.json").read_text())["config"][
+        "min_information"] == 0.0
+
+
 def test_frame_world(tmp_path, log):
     out = tmp_path / "f.csv"
     assert main(["extract", str(log), "-o", str(out), "-q", "--frame", "world"]) == 0
