@@ -118,8 +118,7 @@ def figure(log: str, curves: dict, peers: dict, path: Path) -> None:
         for (name, curve), style in zip(curves.items(), ("-o", "--."), strict=False):
             ax.plot([c["features_per_scan"] for c in curve], [c[key] for c in curve], style,
                     color="tab:blue", label=f"structure-tensor, {name}")
-        default = [c for c in curves["min_isotropy swept"] if c["default"]]
-        for c in default:
+        for c in [c for curve in curves.values() for c in curve if c["default"]][:1]:
             ax.plot(c["features_per_scan"], c[key], "*", ms=14, color="tab:blue",
                     label="structure-tensor, default")
         for (name, p), marker, colour in zip(sorted(peers.items()), "sDv^<>ph", colours):
