@@ -115,7 +115,8 @@ def figure(log: str, curves: dict, peers: dict, path: Path) -> None:
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"][1:]
     for ax, key, index, title in ((axes[0], "k5", 1, f"scans k = {GAP} apart"),
                                   (axes[1], "revisit", 2, f"revisits within {RADIUS} m")):
-        for (name, curve), style in zip(curves.items(), ("-o", "--."), strict=False):
+        for k, (name, curve) in enumerate(curves.items()):
+            style = ("-o", "--.", ":x")[k % 3]
             ax.plot([c["features_per_scan"] for c in curve], [c[key] for c in curve], style,
                     color="tab:blue", label=f"structure-tensor, {name}")
         for c in [c for curve in curves.values() for c in curve if c["default"]][:1]:
@@ -159,9 +160,9 @@ def main(argv=None) -> int:
              f"and `min_information` swept over {', '.join(f'{v:g}' for v in INFORMATION)} "
              f"(default {lidarfeat.Config().min_information:g}) at `min_isotropy` "
              f"{LOW_ISOTROPY}, which reaches denser settings. Every other detector is a "
-             "point. `ours there`: the better curve's repeatability at that detector's "
-             "density (`-` where the density lies outside both curves); a detector above "
-             "it is better at its own density.", "",
+             "point. `ours there`: the higher of the two curves at that detector's density, "
+             "for each measure (`-` where the density lies outside both curves); a "
+             "detector above it is better at its own density.", "",
              f"| log | detector | feat/scan | rep {GAP} | ours there | rev {RADIUS} | "
              "ours there |", "|---|---|---:|---:|---:|---:|---:|"]
 

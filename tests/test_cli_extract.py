@@ -330,13 +330,15 @@ def test_config_on_the_command_line_overrides_the_file(tmp_path, log):
 
 
 def test_min_information_on_the_command_line(tmp_path, log):
+    # So high that it drops every corner of the room: the counts show the flag was read.
     out = tmp_path / "f.jsonl"
-    assert main(["extract", str(log), "-o", str(out), "-q", "--min-information", "0"]) == 0
-    config = lidarfeat.Config(min_information=0.0)
+    assert main(["extract", str(log), "-o", str(out), "-q", "--min-information", "1e9"]) == 0
+    config = lidarfeat.Config(min_information=1e9)
     want = [len(lidarfeat.extract(s, config)) for s in ds.open(log)]
-    assert [len(json.loads(x)["features"]) for x in out.read_text().splitlines()] == want
+    got = [len(json.loads(x)["features"]) for x in out.read_text().splitlines()]
+    assert got == want and sum(got) < sum(len(f) for _, _, f in expected(log))
     assert json.loads((tmp_path / "f.jsonl.meta.json").read_text())["config"][
-        "min_information"] == 0.0
+        "min_information"] == 1e9
 
 
 def test_frame_world(tmp_path, log):

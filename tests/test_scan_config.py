@@ -82,7 +82,7 @@ def test_stage_functions_estimate_or_ask_for_the_noise_when_sigma_r_is_unset():
     ("min_contour_points", 0),
     ("scales", ()), ("scales", (0.2, -0.4)), ("scales", (0.2, math.inf)), ("scales", "0.2"),
     ("min_isotropy", -0.1), ("min_isotropy", math.nan),
-    ("min_information", -1.0), ("min_information", math.inf),
+    ("min_information", -1.0), ("min_information", math.nan), ("min_information", math.inf),
     ("min_window_points", 0), ("min_arc", -1.0), ("min_arc", math.nan),
     ("free_ends", 1), ("sparse_objects", "yes"),
 ])

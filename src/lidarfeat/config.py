@@ -100,10 +100,10 @@ class Config:
     min_information : float, default 20.0
         Corners whose strength divided by the mean variance of their
         position (half the trace of the covariance, m^2) is below this
-        (1/m^2) are not reported: corners both weak and imprecise, such as
-        the junctions of walls that bend slightly, which come and go from
-        scan to scan. A corner of strength 0.5 needs a position deviation
-        under 16 cm, one of 0.05 under 5 cm. Circles are exempt: their
+        (1/m^2) are not reported: corners both weak and imprecise, which
+        come and go from scan to scan. A corner of strength 0.5 needs an
+        RMS position deviation (the root of that mean variance) under 16
+        cm, one of 0.05 under 5 cm. Circles are exempt: their
         strength says how much of the window a trunk fills, not how well
         it is placed. ``0`` keeps all (docs/tuning.md, step 29).
     free_ends : bool, default True

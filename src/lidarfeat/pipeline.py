@@ -75,7 +75,7 @@ def extract(scan: Scan, config: Config | None = None) -> Features:
         (both check their own fields when built).
     FloatingPointError
         Never on any scan a :class:`Scan` accepts; it would mean a defect of
-        the detector (a non-finite position or covariance), which is raised
+        the detector (a non-finite position, strength or covariance), which is raised
         rather than filtered out (``benchmarks/fuzz_scans.py`` looks for it).
 
     Examples
@@ -173,11 +173,12 @@ def _precise(xy, scale, strength, cov, corner, max_std, min_information):
     for i in range(xy.shape[0]):
         # A comparison would drop a NaN feature silently: a defect of the
         # detector must show.
-        if not (np.isfinite(xy[i, 0]) and np.isfinite(xy[i, 1]) and np.isfinite(cov[i, 0, 0])
+        if not (np.isfinite(xy[i, 0]) and np.isfinite(xy[i, 1]) and np.isfinite(strength[i])
+                and np.isfinite(cov[i, 0, 0])
                 and np.isfinite(cov[i, 0, 1]) and np.isfinite(cov[i, 1, 0])
                 and np.isfinite(cov[i, 1, 1])):
             raise FloatingPointError("lidarfeat.extract computed a non-finite feature "
-                                     "position or covariance")
+                                     "position, strength or covariance")
         # The larger eigenvalue in closed form, compared as a deviation: the
         # square of a huge max_std overflows.
         half_trace = 0.5 * (cov[i, 0, 0] + cov[i, 1, 1])

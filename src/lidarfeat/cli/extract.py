@@ -90,8 +90,8 @@ def add_config_options(p) -> None:
                    help="drop features located less precisely than "
                    f"this, metres (default {default.max_position_std:g})")
     g.add_argument("--min-information", type=non_negative_float, metavar="Q",
-                   help="drop corners whose strength over their position variance is below "
-                   f"this, 1/m^2 (default {default.min_information:g}; 0 keeps all)")
+                   help="drop corners whose strength over the mean variance of their position "
+                   f"is below this, 1/m^2 (default {default.min_information:g}; 0 keeps all)")
 
 
 #: Command-line option -> Config field, for :func:`config_from`.
