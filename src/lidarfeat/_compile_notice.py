@@ -103,7 +103,9 @@ class _Notice(event.Listener):
 
     def __init__(self) -> None:
         self.printed = False
-        self.entry = None  # the entry point being compiled, with the helper started
+        # The entry point whose compile started the helper; set once, as later
+        # compiles find the stages it needs in the cache.
+        self.entry = None
         self.helper = None
 
     def on_start(self, ev) -> None:
@@ -114,7 +116,7 @@ class _Notice(event.Listener):
         if not self.printed:
             print(MESSAGE, file=sys.stderr, flush=True)
             self.printed = True
-        if function.__name__ in ENTRY_POINTS and self.entry is None:
+        if function.__name__ in ENTRY_POINTS:
             self.entry = function
             self.helper = _start_helper()
 
