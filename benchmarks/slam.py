@@ -615,7 +615,11 @@ def render(results, out_md):
                   "reported as failures.", "",
                   "| log | front-end | pairs | within 5 cm / 1 deg | wrong > 0.5 m | "
                   "of which reported failed | median time (ms) |", "|---|---|---|---|---|---|---|"]
-        for r in results["odometry"]:
+        # In the order of LOGS, this detector first: rows arrive as the workers finish.
+        order = sorted(results["odometry"], key=lambda r: (
+            LOGS.index(r["log"]) if r["log"] in LOGS else len(LOGS), r["log"],
+            r["front"] != "structure-tensor"))
+        for r in order:
             share = r["wrong_failed"] / r["wrong"] if r["wrong"] else float("nan")
             lines.append(f"| {r['log']} | {r['front']} | {r['pairs']} | {r['within']:.3f} | "
                          f"{r['wrong']} | {r['wrong_failed']} ({_fmt(share, '.3f')}) | "

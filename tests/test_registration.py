@@ -112,6 +112,33 @@ def test_kinds_must_agree():
     assert not register(source, target).success
 
 
+def test_strengths_must_agree_without_a_prior():
+    """Global search pairs only features of like strength; a prior's gate does not ask."""
+    world = _constellation()
+    cov = np.tile(np.eye(2) * 0.02 ** 2, (len(world), 1, 1))
+    strength = np.random.default_rng(4).uniform(0.05, 0.6, len(world))
+    pose = np.array([0.5, 0.2, 0.1])
+    target = Features.from_xy(world, cov=cov, strength=strength, kind="corner")
+
+    def source(factor):
+        return Features.from_xy(_world_to(pose, world), cov=cov, strength=factor * strength,
+                                kind="corner")
+
+    assert register(source(1.9), target).success
+    assert not register(source(2.1), target).success
+    assert register(source(2.1), target,
+                    config=RegistrationConfig(strength_ratio=float("inf"))).success
+    r = register(source(2.1), target, prior=pose, prior_cov=np.diag([0.1, 0.1, 0.05]) ** 2)
+    assert r.success
+    np.testing.assert_allclose(r.pose, pose, atol=1e-9)
+
+
+@pytest.mark.parametrize("value", [0.5, float("nan"), True, "2"])
+def test_strength_ratio_is_checked(value):
+    with pytest.raises(ValueError, match="strength_ratio must be a number >= 1"):
+        RegistrationConfig(strength_ratio=value)
+
+
 def test_bad_input_is_named():
     with pytest.raises(ValueError, match="source must be Features or an"):
         register(np.zeros((3, 3)), np.zeros((3, 2)))

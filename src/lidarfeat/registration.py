@@ -8,9 +8,10 @@ them, in three steps.
    without a prior, a pair must also share a distance to a nearby feature
    (a cheap constellation descriptor: the distances to the
    :attr:`~RegistrationConfig.descriptor_neighbours` nearest other features
-   of the same scan). With a prior pose, a pair must pass a chi-square gate
-   on the Mahalanobis distance under both features' covariances and the
-   prior's.
+   of the same scan), and their strengths must agree within
+   :attr:`~RegistrationConfig.strength_ratio`. With a prior pose, a pair
+   must pass a chi-square gate on the Mahalanobis distance under both
+   features' covariances and the prior's.
 2. *Consensus.* Two-point hypotheses (RANSAC over pairs of candidate pairs
    whose two distances agree) are scored by the number of source features
    that land near a target feature of their kind. The best one wins only
@@ -96,6 +97,18 @@ class RegistrationConfig:
         (loop closures that are wrong by a door): over odometry seeds 1-3
         the SLAM ATE on ACES was 10.1 m at 0.8, 4.3 m at 0.6 and 5.5 m at
         0.5 (Intel 1.19 / 1.07 / 1.12 m).
+    strength_ratio : float, default 2.0
+        Without a prior, two features pair only if the larger strength is
+        at most this many times the smaller (``inf`` turns the test off;
+        features without a strength, such as plain arrays, are not
+        tested). A junction's strength follows its angle and how much of
+        its window its arms fill, which a small motion changes little;
+        pairs of unlike structures then no longer seed the two-point
+        hypotheses. Against no test, on consecutive keyframes of every
+        shared log (``benchmarks/slam.py``), the share registered within
+        5 cm and 1 degree rose on each (Intel 0.154 -> 0.185, csail
+        0.044 -> 0.064), and wrong poses were reported as failures for
+        0.97-1.00 of the pairs (flirtlib Intel 0.947 -> 0.968).
     gate_chi2 : float, default 9.21
         Chi-square gate of a pair (2 degrees of freedom, 99 %).
     max_rmse : float, default 0.2
@@ -124,6 +137,7 @@ class RegistrationConfig:
     hypotheses: int = 300
     min_pairs: int = 3
     ambiguity_ratio: float = 0.6
+    strength_ratio: float = 2.0
     gate_chi2: float = CHI2_2
     max_rmse: float = 0.2
     iterations: int = 8
@@ -142,6 +156,10 @@ class RegistrationConfig:
             if not (isinstance(value, int) and not isinstance(value, bool) and value >= low):
                 raise ValueError(f"RegistrationConfig.{name} must be an integer >= {low}, "
                                  f"got {value!r}")
+        if isinstance(self.strength_ratio, bool) or not (
+                isinstance(self.strength_ratio, (int, float)) and self.strength_ratio >= 1):
+            raise ValueError("RegistrationConfig.strength_ratio must be a number >= 1 (inf "
+                             f"for no test), got {self.strength_ratio!r}")
         if not 0 < self.ambiguity_ratio <= 1:
             raise ValueError("RegistrationConfig.ambiguity_ratio must be in (0, 1], "
                              f"got {self.ambiguity_ratio!r}")
@@ -182,23 +200,26 @@ class _Set:
     xy: np.ndarray
     cov: np.ndarray
     kind: np.ndarray
+    strength: np.ndarray
 
 
 def _as_set(features, config: RegistrationConfig, name: str) -> _Set:
     if isinstance(features, Features):
         xy, cov, kind = features.xy, features.cov.copy(), features.kind
+        strength = features.strength
     else:
         xy = np.asarray(features, dtype=np.float64)
         if xy.ndim != 2 or xy.shape[1] != 2:
             raise ValueError(f"{name} must be Features or an (N, 2) array, got shape {xy.shape}")
         cov = np.full((len(xy), 2, 2), np.nan)
         kind = np.full(len(xy), "keypoint")
+        strength = np.full(len(xy), np.nan)
     if not np.all(np.isfinite(xy)):
         raise ValueError(f"{name} holds non-finite positions")
     bad = ~np.all(np.isfinite(cov.reshape(-1, 4)), axis=1)
     cov[bad] = config.default_sigma ** 2 * np.eye(2)
     cov = cov + config.min_sigma ** 2 * np.eye(2)
-    return _Set(xy, cov, np.asarray(kind).astype(str))
+    return _Set(xy, cov, np.asarray(kind).astype(str), strength)
 
 
 def _rot(th):
@@ -231,6 +252,10 @@ def _candidates(src: _Set, tgt: _Set, config, prior, prior_cov):
             close = np.abs(ds[:, None, :, None] - dt[None, :, None, :]) < \
                 config.descriptor_tolerance
         ok &= close.any(axis=(2, 3))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            ratio = np.abs(np.log(src.strength[:, None] / tgt.strength[None, :]))
+        # NaN (a strength missing) passes; so does a ratio within the bound.
+        ok &= ~(ratio > math.log(config.strength_ratio))
     else:
         ok &= mahalanobis2(src.xy, src.cov, tgt.xy, tgt.cov, prior,
                            prior_cov) < config.gate_chi2
