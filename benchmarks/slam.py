@@ -431,26 +431,28 @@ LIMITS = """## Known limits
   29) took ACES from 0.86 to 3.06 m over seeds 1-3, but over seeds 1-16
   the two feature sets give 2.36 and 1.78 m, single runs 0.23-6.62 m
   either way.
-- Intel: 0.54 m over seeds 1-3 (0.09 / 1.45 / 0.07), false associations
-  0.8 %, and 23 % of the landmarks are duplicates of another (a place
-  mapped again after a loop that was not closed). Seed 2 ends above
-  FALKO's keypoints (0.44 m) and above the same features with one
-  isotropic covariance (0.35 m); seeds 1 and 3 below both (FALKO 0.18 /
-  0.86, isotropic 0.15 / 0.34). Whole runs of scans in Intel's corridors
-  hold 0-3 features: there the heading drifts with the odometry (13
-  degrees within the first 75 keyframes on seed 1 before tuning step 14),
-  and only a loop closure can take it back.
+- Intel: 0.40 m over seeds 1-3 (0.78 / 0.08 / 0.34), false associations
+  1.0 %, and 29 % of the landmarks are duplicates of another (a place
+  mapped again after a loop that was not closed). Seed 1 ends above
+  FALKO's keypoints (0.18 m) and above the same features with one
+  isotropic covariance (0.15 m); seeds 2 and 3 below FALKO (0.44 / 0.86)
+  and level with or below the isotropic covariance (0.50 / 0.34). Over
+  seeds 1-12 the detector's covariances give 0.21 m, the isotropic one
+  0.24 m. Whole runs of scans in Intel's corridors hold 0-3 features:
+  there the heading drifts with the odometry (13 degrees within the first
+  75 keyframes on seed 1 before tuning step 14), and only a loop closure
+  can take it back.
 - Every shared log with reference poses ends below odometry alone on every
-  seed, but the outdoor Freiburg campus (27 m against 218 m) and the MIT
-  infinite corridor (35 m against 143 m) are far from usable maps, with
+  seed, but the outdoor Freiburg campus (35 m against 218 m) and the MIT
+  infinite corridor (37 m against 143 m) are far from usable maps, with
   few keyframes closing a loop. Of the logs outside the tuning runs,
-  Freiburg 079 ends at 0.37 m (0.09 / 0.14 / 0.88), Seattle at 0.16 m and
-  the flirtlib Intel log at 1.06 m (0.99 / 1.58 / 0.60; over seeds 1-6
-  0.91 m).
-- CSAIL ends at 4.19 / 1.95 / 3.68 m with 3.7 % false associations (over
-  seeds 1-6 3.54 m; the spread over seeds is wider than most changes);
+  Freiburg 079 ends at 0.29 m (0.09 / 0.21 / 0.57), Seattle at 0.18 m and
+  the flirtlib Intel log at 1.45 m (0.39 / 3.07 / 0.89; over seeds 1-9
+  0.98 m).
+- CSAIL ends at 4.58 / 5.11 / 2.49 m with 2.7 % false associations (over
+  seeds 1-12 2.89 m; the spread over seeds is wider than most changes);
   FALKO's keypoints end at 11.65 m there on seed 1, the isotropic
-  covariance at 3.88 m (odometry alone: 12.4 m).
+  covariance at 4.34 m (odometry alone: 12.4 m).
 - Pose NEES in the simulated park is below 1.5 (0.60 / 0.51 / 1.40): the
   covariances are conservative there. The detector's trunk covariances
   are (the features' own NEES in this drive is 1.0 where 2 is
@@ -474,8 +476,8 @@ LIMITS = """## Known limits
   m).
 - `features` odometry (no wheel odometry: each keyframe registered to the
   previous one) diverges on every log and on both simulated drives: aligned
-  ATE 8-98 m against 0.01-35 m with `noisy-reference` odometry, 9-55 %
-  false associations on the real logs. Registration fails on 54-83 % of the
+  ATE 8-103 m against 0.01-37 m with `noisy-reference` odometry, 6-39 %
+  false associations on the real logs. Registration fails on 43-80 % of the
   real logs' keyframes (ambiguous constellations, too few features or
   supporting pairs, too few candidates consistent with the prediction), and
   each such keyframe is placed on the previous step, as
@@ -487,8 +489,8 @@ LIMITS = """## Known limits
   which the constant-velocity prediction (0.4 rad wide) cannot reach: the
   feature odometry goes on straight, the estimate turns only in part, and
   66 % of the landmarks are trunks mapped a second time. In the simulated
-  office (2.3 features a scan) registration fails on 78 of 100 keyframes,
-  66 of them with fewer than three features, the 180-degree turn in place
+  office (2.3 features a scan) registration fails on 79 of 100 keyframes,
+  most of them with fewer than three features, the 180-degree turn in place
   among them: the feature odometry runs on down the corridor. FALKO's keypoints do no better (Intel 11.8 m, ACES
   20.7 m, CSAIL 18.3 m).
 - Victoria Park: the shared slice is 22 s of a 30-minute run, 22 m of

@@ -4,7 +4,13 @@ import numpy as np
 import pytest
 
 from lidarfeat import Features
-from lidarfeat.registration import RegistrationConfig, refine, register
+from lidarfeat.registration import (
+    RegistrationConfig,
+    _as_set,
+    _candidates,
+    refine,
+    register,
+)
 
 
 def _world_to(pose, xy):
@@ -112,8 +118,8 @@ def test_kinds_must_agree():
     assert not register(source, target).success
 
 
-def test_strengths_must_agree_without_a_prior():
-    """Global search pairs only features of like strength; a prior's gate does not ask."""
+def test_strengths_must_agree():
+    """Only features of like strength pair, in the global search and in a prior's gate."""
     world = _constellation()
     cov = np.tile(np.eye(2) * 0.02 ** 2, (len(world), 1, 1))
     strength = np.random.default_rng(4).uniform(0.05, 0.6, len(world))
@@ -126,11 +132,32 @@ def test_strengths_must_agree_without_a_prior():
 
     assert register(source(1.9), target).success
     assert not register(source(2.1), target).success
+    # Not one true pair is a candidate: the failure is the strength test's.
+    cfg = RegistrationConfig()
+    ci, cj = _candidates(_as_set(source(2.1), cfg, "source"), _as_set(target, cfg, "target"),
+                         cfg, None, None)
+    assert not np.any(ci == cj)
     assert register(source(2.1), target,
                     config=RegistrationConfig(strength_ratio=float("inf"))).success
-    r = register(source(2.1), target, prior=pose, prior_cov=np.diag([0.1, 0.1, 0.05]) ** 2)
+    prior = {"prior": pose, "prior_cov": np.diag([0.1, 0.1, 0.05]) ** 2}
+    r = register(source(1.9), target, **prior)
     assert r.success
     np.testing.assert_allclose(r.pose, pose, atol=1e-9)
+    assert not register(source(2.1), target, **prior).success
+
+
+def test_features_without_a_positive_strength_are_not_tested():
+    """Sparse objects (strength 0) and missing strengths pair with any strength."""
+    world = _constellation()
+    cov = np.tile(np.eye(2) * 0.02 ** 2, (len(world), 1, 1))
+    pose = np.array([0.5, 0.2, 0.1])
+    target = Features.from_xy(world, cov=cov, strength=np.full(len(world), 0.3), kind="circle")
+    for strength in (0.0, np.nan):
+        source = Features.from_xy(_world_to(pose, world), cov=cov,
+                                  strength=np.full(len(world), strength), kind="circle")
+        r = register(source, target, config=RegistrationConfig(strength_ratio=1))
+        assert r.success, r.reason
+        np.testing.assert_allclose(r.pose, pose, atol=1e-9)
 
 
 @pytest.mark.parametrize("value", [0.5, float("nan"), True, "2"])

@@ -228,16 +228,44 @@ def test_pose_covariance_propagates_as_the_poses_compose():
 def test_a_loop_closure_registers_what_the_keyframe_sees_with_the_recent_landmarks():
     from lidarfeat.slam.run import _constellation, _Landmark
 
-    recent = [_Landmark(np.array([2.0, 1.0]), np.eye(2) * 1e4, "corner", [], 0, id=0)]
+    recent = [_Landmark(np.array([2.0, 1.0]), np.eye(2) * 1e4, "corner", [], 0, 0.3, id=0)]
     pose = np.array([1.0, 0.0, np.pi / 2])
     feats = Features.from_xy([[1.0, -1.1], [3.0, 2.0]],
                              cov=np.tile(np.diag([1e-4, 4e-4]), (2, 1, 1)),
-                             kind=["corner", "corner"])
-    xy, cov, kind = _constellation(recent, pose, feats, AssociationConfig())
+                             strength=[0.2, 0.1], kind=["corner", "corner"])
+    xy, cov, kind, strength = _constellation(recent, pose, feats, AssociationConfig())
     # The first feature lies 0.1 m from the landmark: it is that landmark already.
     np.testing.assert_allclose(xy, [[2.0, 1.0], [-1.0, 3.0]], atol=1e-12)
     np.testing.assert_allclose(cov[1], np.diag([4e-4, 1e-4]), atol=1e-12)
     assert kind.tolist() == ["corner", "corner"]
+    assert strength.tolist() == [0.3, 0.1]
+
+
+def test_alignment_pairs_only_features_and_landmarks_of_like_strength():
+    lm = np.array([[2.0, 0.0], [3.0, 2.0], [0.5, 3.0], [4.0, -2.0]])
+    cov = np.tile(np.eye(2) * 1e-4, (4, 1, 1))
+    kinds = np.array(["corner"] * 4)
+    pose = np.array([0.2, 0.1, 0.05])
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    feats = (lm - pose[:2]) @ np.array([[c, -s], [s, c]])
+    strength = np.array([0.1, 0.2, 0.4, 0.8])
+    prior = (pose + [0.05, -0.05, 0.01], np.diag([0.1, 0.1, 0.03]) ** 2)
+    like = associate(feats, cov, kinds, lm, cov, kinds, *prior, feature_strength=1.5 * strength,
+                     landmark_strength=strength)
+    assert like.aligned and len(like.pairs) == 4
+    np.testing.assert_allclose(like.pose, pose, atol=1e-9)
+    unlike = associate(feats, cov, kinds, lm, cov, kinds, *prior,
+                       feature_strength=2.5 * strength, landmark_strength=strength)
+    assert not unlike.aligned
+
+
+def test_a_landmark_keeps_the_geometric_mean_of_its_strengths():
+    from lidarfeat.slam.run import _mean_strength
+
+    assert _mean_strength(0.1, 1, 0.4, 1) == pytest.approx(0.2)
+    assert _mean_strength(0.2, 3, 0.2, 2) == pytest.approx(0.2)
+    assert _mean_strength(np.nan, 2, 0.3, 1) == 0.3
+    assert _mean_strength(0.3, 2, 0.0, 1) == 0.3
 
 
 def test_pairs_made_one_by_one_shrink_the_pose_uncertainty():

@@ -4,14 +4,14 @@ A stage above the detector: it takes the features of two scans (or plain
 keypoint arrays from another detector) and finds the rigid motion between
 them, in three steps.
 
-1. *Candidate pairs.* Features pair only with features of the same kind;
-   without a prior, a pair must also share a distance to a nearby feature
+1. *Candidate pairs.* Features pair only with features of the same kind
+   whose strengths agree within :attr:`~RegistrationConfig.strength_ratio`.
+   Without a prior, a pair must also share a distance to a nearby feature
    (a cheap constellation descriptor: the distances to the
    :attr:`~RegistrationConfig.descriptor_neighbours` nearest other features
-   of the same scan), and their strengths must agree within
-   :attr:`~RegistrationConfig.strength_ratio`. With a prior pose, a pair
-   must pass a chi-square gate on the Mahalanobis distance under both
-   features' covariances and the prior's.
+   of the same scan); with a prior pose, it must pass a chi-square gate on
+   the Mahalanobis distance under both features' covariances and the
+   prior's.
 2. *Consensus.* Two-point hypotheses (RANSAC over pairs of candidate pairs
    whose two distances agree) are scored by the number of source features
    that land near a target feature of their kind. The best one wins only
@@ -98,17 +98,22 @@ class RegistrationConfig:
         the SLAM ATE on ACES was 10.1 m at 0.8, 4.3 m at 0.6 and 5.5 m at
         0.5 (Intel 1.19 / 1.07 / 1.12 m).
     strength_ratio : float, default 2.0
-        Without a prior, two features pair only if the larger strength is
-        at most this many times the smaller (``inf`` turns the test off;
-        features without a strength, such as plain arrays, are not
-        tested). A junction's strength follows its angle and how much of
-        its window its arms fill, which a small motion changes little;
-        pairs of unlike structures then no longer seed the two-point
-        hypotheses. Against no test, on consecutive keyframes of every
-        shared log (``benchmarks/slam.py``), the share registered within
-        5 cm and 1 degree rose on each (Intel 0.154 -> 0.185, csail
-        0.044 -> 0.064), and wrong poses were reported as failures for
-        0.97-1.00 of the pairs (flirtlib Intel 0.947 -> 0.968).
+        Two features pair only if the larger strength is at most this many
+        times the smaller (``inf`` turns the test off). Features without a
+        positive strength (plain arrays, external keypoints, sparse
+        objects) are not tested. A junction's strength follows its angle
+        and how much of its window its arms fill, a trunk's how much of the
+        window it fills, and a small motion changes either little: pairs of
+        unlike structures then no longer seed the two-point hypotheses.
+        Compared with no test, without a prior, on consecutive keyframes of
+        every shared log (``benchmarks/slam.py``), the share registered
+        within 5 cm and 1 degree rose on each (Intel 0.154 -> 0.185, CSAIL
+        0.044 -> 0.064), and 97-100 % of the pairs more than 0.5 m wrong
+        were reported as failures (flirtlib Intel 0.947 -> 0.968). With a
+        prior, in the SLAM front-end's alignments and loop closures against
+        landmarks that keep the mean strength of their observations, the
+        mean aligned ATE over odometry seeds 1-12 went from 0.25 to 0.21 m
+        on Intel, 2.80 to 1.66 m on ACES and 3.39 to 2.89 m on CSAIL.
     gate_chi2 : float, default 9.21
         Chi-square gate of a pair (2 degrees of freedom, 99 %).
     max_rmse : float, default 0.2
@@ -243,7 +248,8 @@ def _descriptor(xy: np.ndarray, k: int) -> np.ndarray:
 
 
 def _candidates(src: _Set, tgt: _Set, config, prior, prior_cov):
-    """Candidate pairs (indices into source and target) by kind and descriptor or gate."""
+    """Candidate pairs (indices into source and target) by kind, strength, and descriptor or
+    gate."""
     ok = src.kind[:, None] == tgt.kind[None, :]
     if prior is None:
         k = config.descriptor_neighbours
@@ -252,14 +258,25 @@ def _candidates(src: _Set, tgt: _Set, config, prior, prior_cov):
             close = np.abs(ds[:, None, :, None] - dt[None, :, None, :]) < \
                 config.descriptor_tolerance
         ok &= close.any(axis=(2, 3))
-        with np.errstate(invalid="ignore", divide="ignore"):
-            ratio = np.abs(np.log(src.strength[:, None] / tgt.strength[None, :]))
-        # NaN (a strength missing) passes; so does a ratio within the bound.
-        ok &= ~(ratio > math.log(config.strength_ratio))
     else:
         ok &= mahalanobis2(src.xy, src.cov, tgt.xy, tgt.cov, prior,
                            prior_cov) < config.gate_chi2
+    ls, lt = _log_strength(src.strength), _log_strength(tgt.strength)
+    with np.errstate(invalid="ignore"):
+        ratio = np.abs(ls[:, None] - lt[None, :])
+    # Not "ratio <= bound": NaN, a strength missing on either side (or inf on
+    # both), must pass.
+    ok &= ~(ratio > math.log(config.strength_ratio))
     return np.nonzero(ok)
+
+
+def _log_strength(strength: np.ndarray) -> np.ndarray:
+    """Log of each positive strength, NaN for the others (no strength to compare)."""
+    strength = np.asarray(strength, dtype=np.float64)
+    out = np.full(strength.shape, np.nan)
+    positive = strength > 0
+    out[positive] = np.log(strength[positive])
+    return out
 
 
 def mahalanobis2(source_xy, source_cov, target_xy, target_cov, pose, pose_cov) -> np.ndarray:

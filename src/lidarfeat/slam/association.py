@@ -6,15 +6,18 @@ predicted pose:
 1. *Alignment to the local map.* The features are registered
    (:func:`lidarfeat.registration.register`) against the landmarks, with the
    predicted pose and its covariance as the prior: pairs gated by Mahalanobis
-   distance, made jointly compatible by two-point consensus, the pose refined
-   by Gauss-Newton. Its pairs are the associations, and its pose (far more
-   precise than the prediction) gates the rest.
+   distance and by strength (a landmark keeps the mean strength of its
+   observations), made jointly compatible by two-point consensus, the pose
+   refined by Gauss-Newton. Its pairs are the associations, and its pose
+   (far more precise than the prediction) gates the rest.
 2. *Constellation match.* If that fails, the drift may exceed the gate (a
    loop closure after a long excursion): the features are registered against
    the same landmarks again, the prior's covariance now the pose's whole
    uncertainty (``drift_cov``, its marginal) widened to three sigma.
 3. *Individual gating.* Features still unpaired pair with a landmark of
-   their kind inside the chi-square gate (landmark marginal + feature
+   their kind (whatever its strength: a strength test here left more
+   features unpaired and mapped more landmarks twice) inside the chi-square
+   gate (landmark marginal + feature
    covariance + pose covariance) only when the pair is unique both ways: no
    other landmark in the feature's gate, no other feature in the landmark's.
    Of those pairs, only the largest jointly compatible set is kept
@@ -253,7 +256,7 @@ def _largest_compatible(pairs, distance2, limit: int = 12) -> np.ndarray:
 
 def associate(feature_xy, feature_cov, feature_kind, landmark_xy, landmark_cov, landmark_kind,
               pose, pose_cov, config: AssociationConfig | None = None,
-              drift_cov=None) -> Association:
+              drift_cov=None, feature_strength=None, landmark_strength=None) -> Association:
     """Associate the features of one keyframe with landmarks.
 
     Parameters
@@ -275,6 +278,9 @@ def associate(feature_xy, feature_cov, feature_kind, landmark_xy, landmark_cov, 
     drift_cov : ndarray, shape (3, 3), optional
         Covariance of the pose relative to the whole map (its marginal):
         bounds a constellation match. Default `pose_cov`.
+    feature_strength, landmark_strength : ndarray, shape (N,) and (M,), optional
+        Strengths; the alignment pairs only those that agree within
+        ``config.registration.strength_ratio`` (NaN or omitted: no test).
 
     Returns
     -------
@@ -296,8 +302,8 @@ def associate(feature_xy, feature_cov, feature_kind, landmark_xy, landmark_cov, 
 
     pairs, aligned, relocalised = empty, False, False
     if config.align:
-        source = Features.from_xy(fxy, cov=fcov, kind=fkind)
-        target = Features.from_xy(lxy, cov=lcov, kind=lkind)
+        source = Features.from_xy(fxy, cov=fcov, kind=fkind, strength=feature_strength)
+        target = Features.from_xy(lxy, cov=lcov, kind=lkind, strength=landmark_strength)
         r = register(source, target, prior=pose, prior_cov=pose_cov,
                      config=replace(config.registration, min_pairs=config.align_min_pairs))
         if not r.success and config.relocalise:
@@ -338,7 +344,8 @@ def associate(feature_xy, feature_cov, feature_kind, landmark_xy, landmark_cov, 
 
 
 def close_loop(recent_xy, recent_cov, recent_kind, old_xy, old_cov, old_kind, pose, drift_cov,
-               config: AssociationConfig | None = None):
+               config: AssociationConfig | None = None, recent_strength=None,
+               old_strength=None):
     """The robot pose that lays recently mapped landmarks onto old ones, or None.
 
     Both sets (world frame; the recent one as drifted) are moved into the
@@ -346,7 +353,8 @@ def close_loop(recent_xy, recent_cov, recent_kind, old_xy, old_cov, old_kind, po
     prior and ``9 drift_cov`` (three sigma of the pose's marginal, its own
     frame) as its covariance: a search as wide as the drift can be, and
     no wider, so that repeated structure elsewhere cannot answer. It needs
-    :attr:`AssociationConfig.loop_min_pairs` pairs.
+    :attr:`AssociationConfig.loop_min_pairs` pairs. With strengths, only
+    features and landmarks of like strength pair (as in :func:`associate`).
 
     Returns
     -------
@@ -371,12 +379,13 @@ def close_loop(recent_xy, recent_cov, recent_kind, old_xy, old_cov, old_kind, po
     c, s = np.cos(pose[2]), np.sin(pose[2])
     rot = np.array([[c, -s], [s, c]])
 
-    def local(xy, cov, kind):
+    def local(xy, cov, kind, strength):
         xy = (np.asarray(xy, dtype=np.float64) - pose[:2]) @ rot
         return Features.from_xy(xy, cov=rot.T @ np.asarray(cov, dtype=np.float64) @ rot,
-                                kind=kind)
+                                kind=kind, strength=strength)
 
-    r = register(local(recent_xy, recent_cov, recent_kind), local(old_xy, old_cov, old_kind),
+    r = register(local(recent_xy, recent_cov, recent_kind, recent_strength),
+                 local(old_xy, old_cov, old_kind, old_strength),
                  prior=np.zeros(3), prior_cov=9.0 * np.asarray(drift_cov, dtype=np.float64),
                  config=replace(config.registration, min_pairs=config.loop_min_pairs))
     if not r.success:

@@ -233,6 +233,7 @@ class _Landmark:
     kind: str
     seen: list                     # (keyframe, scan, feature, xy, cov) of every observation
     last: int                      # keyframe of the last observation
+    strength: float                # geometric mean of the positive observed strengths
     id: int = -1                   # graph index once confirmed
     cov: np.ndarray = field(init=False, repr=False)
 
@@ -303,16 +304,34 @@ def _arrays(landmarks):
             np.array([lm.kind for lm in landmarks], dtype=str))
 
 
+def _strengths(landmarks):
+    return np.array([lm.strength for lm in landmarks], dtype=np.float64)
+
+
+def _mean_strength(a, n_a, b, n_b):
+    """Geometric mean of two strengths that stand for `n_a` and `n_b` observations.
+
+    A strength that is not positive (a sparse object's 0, a missing NaN)
+    says nothing about the structure: the other one is kept.
+    """
+    if not b > 0:
+        return float(a)
+    if not a > 0:
+        return float(b)
+    return float(np.exp((n_a * np.log(a) + n_b * np.log(b)) / (n_a + n_b)))
+
+
 def _constellation(recent, pose, feats: Features, config: AssociationConfig):
     """What a loop closure registers: the recent landmarks and the keyframe's own features.
 
-    Positions, covariances and kinds in the world frame (the features at
+    Positions, covariances, kinds and strengths in the world frame (the features at
     `pose`). A feature within the inlier radius of a recent landmark is that
     landmark already and is left out. The features seen now are those most
     likely to lie on the old map: in a place seen again the recent
     landmarks are mostly those of the way there.
     """
     xy, cov, kind = _arrays(recent)
+    strength = _strengths(recent)
     rot = _rotation(pose[2])
     fxy = _to_world(pose, feats.xy)
     if len(xy) and len(fxy):
@@ -321,7 +340,8 @@ def _constellation(recent, pose, feats: Features, config: AssociationConfig):
     else:
         far = np.ones(len(fxy), dtype=bool)
     return (np.concatenate((xy, fxy[far])), np.concatenate((cov, rot @ feats.cov[far] @ rot.T)),
-            np.concatenate((kind, feats.kind[far].astype(str))))
+            np.concatenate((kind, feats.kind[far].astype(str))),
+            np.concatenate((strength, feats.strength[far])))
 
 
 def _duplicates(landmarks, distance):
@@ -476,19 +496,23 @@ def run(scans, *, odometry: str = "auto", detector=None, config: SlamConfig | No
         if len(old) >= config.association.loop_min_pairs:
             recent = [lm for lm in landmarks if lm.id >= 0 and lm.last < k
                       and k - lm.last <= config.recent_keyframes]
-            fix = close_loop(*_constellation(recent, pose, feats, config.association),
-                             *_arrays(old), pose, pose_cov, config.association)
+            *constellation, strength = _constellation(recent, pose, feats, config.association)
+            fix = close_loop(*constellation, *_arrays(old), pose, pose_cov, config.association,
+                             recent_strength=strength, old_strength=_strengths(old))
             if fix is not None:
                 # Confirmed only if this keyframe's own features align with the old map too.
                 a = associate(feats.xy, feats.cov, feats.kind, *_arrays(old), fix.pose,
                               _axes(fix.pose[2], local_cov + fix.cov), config.association,
-                              drift_cov=_axes(fix.pose[2], pose_cov))
+                              drift_cov=_axes(fix.pose[2], pose_cov),
+                              feature_strength=feats.strength,
+                              landmark_strength=_strengths(old))
                 a, near = (a, old) if a.aligned else (None, near)
         looped = a is not None
         if a is None:
             a = associate(feats.xy, feats.cov, feats.kind, *_arrays(near), pose,
                           _axes(pose[2], local_cov), config.association,
-                          drift_cov=_axes(pose[2], pose_cov))
+                          drift_cov=_axes(pose[2], pose_cov), feature_strength=feats.strength,
+                          landmark_strength=_strengths(near))
         relocalisations += a.relocalised
         pose, local_cov = a.pose, _axes(a.pose[2], a.pose_cov, to_world=False)
         # iSAM2 starts the pose where the association put it: at the odometry's
@@ -501,6 +525,7 @@ def run(scans, *, odometry: str = "auto", detector=None, config: SlamConfig | No
         for f, j in a.pairs:
             lm = near[j]
             closed |= lm.id >= 0 and k - lm.last > config.loop_keyframes
+            lm.strength = _mean_strength(lm.strength, len(lm.seen), feats.strength[f], 1)
             lm.seen.append((k, i, int(index[f]), feats.xy[f], feats.cov[f]))
             lm.info = lm.info + np.linalg.inv(rot @ feats.cov[f] @ rot.T)
             lm.last = k
@@ -517,7 +542,8 @@ def run(scans, *, odometry: str = "auto", detector=None, config: SlamConfig | No
             landmarks.append(_Landmark(
                 _to_world(pose, feats.xy[f]),
                 np.linalg.inv(_world_cov(pose, local_cov, feats.xy[f], feats.cov[f])),
-                str(feats.kind[f]), [(k, i, int(index[f]), feats.xy[f], feats.cov[f])], k))
+                str(feats.kind[f]), [(k, i, int(index[f]), feats.xy[f], feats.cov[f])], k,
+                float(feats.strength[f])))
         landmarks = [lm for lm in landmarks
                      if lm.id >= 0 or k - lm.last <= config.tentative_keyframes]
 
@@ -533,6 +559,8 @@ def run(scans, *, odometry: str = "auto", detector=None, config: SlamConfig | No
                 lm.xy = graph.landmark(lm.id)
         for keep, gone in _duplicates(near, config.merge_distance):
             graph.merge(keep.id, gone.id)
+            keep.strength = _mean_strength(keep.strength, len(keep.seen), gone.strength,
+                                           len(gone.seen))
             keep.seen += gone.seen
             keep.info = keep.info + gone.info
             keep.last = max(keep.last, gone.last)
