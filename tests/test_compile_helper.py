@@ -113,3 +113,33 @@ def test_no_helper_when_turned_off(monkeypatch):
 
     monkeypatch.setenv("LIDARFEAT_COMPILE_HELPER", "0")
     assert _compile_notice._start_helper() is None
+
+
+def test_an_interrupt_kills_the_helper_at_once(monkeypatch):
+    """The interrupt handler does not wait for a helper to see its input end."""
+    from lidarfeat import _compile_notice
+    from lidarfeat.cli import interrupts
+
+    # A helper stuck where its watcher cannot run: it ignores its input's end.
+    stuck = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"],
+                             stdin=subprocess.PIPE)
+    monkeypatch.setattr(_compile_notice, "_STARTED", [stuck])
+    stuck.stdin.close()
+
+    class Exited(Exception):
+        pass
+
+    def no_exit(status):
+        raise Exited(status)
+
+    monkeypatch.setattr(interrupts.os, "_exit", no_exit)
+    monkeypatch.setattr(interrupts.os, "write", lambda fd, data: len(data))
+    try:
+        interrupts._handler(2, None)
+    except Exited:
+        pass
+    try:
+        assert stuck.wait(timeout=5) != 0
+    finally:
+        if stuck.poll() is None:
+            stuck.kill()

@@ -21,7 +21,9 @@ Run as ``python -m lidarfeat._compile_helper [--until-eof]``. With
 ``--until-eof`` it compiles only until its standard input ends: the process
 that started it holds the other end of that pipe, and closes it when it
 needs no more help, or the system closes it when that process dies, on
-every platform. The helper then exits at once, wherever the compile is;
+every platform. The helper then exits at once, wherever the compile is
+(on Linux the kernel also kills it when its parent ends:
+:mod:`lidarfeat._lifetime`);
 in the rare case that this is while numba writes a cache file, a
 ``*.tmp.*`` file stays beside the cache, which numba ignores.
 """
@@ -36,6 +38,7 @@ import threading
 import numba
 from numba import types
 
+from ._lifetime import end_with_parent
 from .config import Config
 from .contours import contour_kernel, free_ends
 from .covariance import covariance_kernel
@@ -95,8 +98,11 @@ def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if "--until-eof" in argv:
         # Ctrl-C reaches the whole process group: the parent decides, and
-        # this process ends with it.
+        # this process ends with it: at once where the kernel can see to it,
+        # else when the watcher gets Python's lock, which a compile can hold
+        # for seconds.
         signal.signal(signal.SIGINT, signal.SIG_IGN)
+        end_with_parent()
         threading.Thread(target=_exit_at_eof, daemon=True).start()
     compile_stages()
     return 0

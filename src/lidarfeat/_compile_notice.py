@@ -77,12 +77,33 @@ def _start_helper():
     code = ("import sys; sys.path[0] = sys.argv[1]; "
             "from lidarfeat._compile_helper import main; sys.exit(main(['--until-eof']))")
     try:
-        return subprocess.Popen([sys.executable, "-c", code, root],
-                                env={**os.environ, "LIDARFEAT_COMPILE_HELPER": "0"},
-                                stdin=subprocess.PIPE, stdout=subprocess.DEVNULL,
-                                stderr=subprocess.DEVNULL)
+        helper = subprocess.Popen([sys.executable, "-c", code, root],
+                                  env={**os.environ, "LIDARFEAT_COMPILE_HELPER": "0"},
+                                  stdin=subprocess.PIPE, stdout=subprocess.DEVNULL,
+                                  stderr=subprocess.DEVNULL)
     except OSError:
         return None  # the compile goes on in this process alone
+    _STARTED.append(helper)
+    return helper
+
+
+#: Every helper started, for :func:`kill_helpers`.
+_STARTED: list = []
+
+
+def kill_helpers() -> None:
+    """Kill every helper still running, at once.
+
+    For an interrupted command, which ends with ``os._exit``: a helper
+    told to stop, or orphaned, ends only when its watcher thread gets
+    Python's lock, and LLVM can hold that for seconds of one compile.
+    """
+    for helper in _STARTED:
+        if helper.poll() is None:
+            try:
+                helper.kill()
+            except OSError:
+                pass
 
 
 def _stop_helper(helper) -> None:

@@ -18,6 +18,7 @@ from pathlib import Path
 
 from .. import datasets, writers
 from .._extras import require
+from .._lifetime import end_with_parent
 from ..config import Config
 from ..ros import BAG_FORMATS, FeatureBagWriter
 from . import fleet
@@ -478,13 +479,16 @@ def _report_skipped(log, failed) -> None:
 _worker_config = None
 
 
-def _init_worker(config) -> None:
+def _init_worker(config, parent: int) -> None:
     global _worker_config
     _worker_config = config
     # The parent alone handles Ctrl-C and SIGTERM (lidarfeat.cli.interrupts):
     # it kills the workers, which must not run the handler inherited through fork.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    # A worker the pool started after the handler's sweep would wait for work
+    # for ever: the kernel ends it with the parent.
+    end_with_parent(parent)
 
 
 def _extract_batch(batch, config=None):
@@ -534,7 +538,8 @@ def _extract_all(scans, config, workers: int):
     batches = _batches(scans, CHUNK)
     # apply_async with a bounded queue rather than Pool.imap: imap reads its
     # whole input ahead, which would pull a long log into memory.
-    with multiprocessing.get_context().Pool(workers, _init_worker, (config,)) as pool:
+    with multiprocessing.get_context().Pool(workers, _init_worker,
+                                            (config, os.getpid())) as pool:
         pending = collections.deque()
         for batch in batches:
             pending.append(pool.apply_async(_extract_batch, (batch,)))

@@ -5,7 +5,8 @@ compiler, inside a compiled kernel's call (where an exception raised by
 the handler comes out of numba as a ``SystemError``), or inside the worker
 pool's bookkeeping. Raising an exception there can leave that machinery
 half-done, so the handler raises nothing: it stops the worker processes
-(a pool's, a local Dask cluster's), removes the temporary files of the
+(a pool's, a local Dask cluster's) and the compile helper
+(:mod:`lidarfeat._compile_helper`), removes the temporary files of the
 outputs being written (:data:`lidarfeat.writers.PARTIAL`, and those of
 :data:`lidarfeat.writers.PLANNED` that workers were writing), prints one
 line and ends the process.
@@ -39,6 +40,9 @@ def _handler(signum, frame) -> None:
         for child in multiprocessing.active_children():
             child.kill()
             child.join(timeout=5)
+    notice = sys.modules.get("lidarfeat._compile_notice")
+    if notice is not None:
+        notice.kill_helpers()
     writers = sys.modules.get("lidarfeat.writers")
     partial = set(writers.PARTIAL) if writers else set()
     for planned in list(writers.PLANNED) if writers else ():
