@@ -146,3 +146,32 @@ def test_a_failed_chunk_names_its_log_and_scans(tmp_path, logs, monkeypatch, cap
                                         "the worker ran out of memory") in err, err
     # The other log's output is written, the failed log's is not, nor any part of it.
     assert sorted(_outputs(out)) == ["run0.csv", "run0.csv.meta.json"]
+
+
+def test_an_interrupt_tells_the_nannies_not_to_restart_their_workers(monkeypatch):
+    """Else a nanny would start a worker that the command's end leaves half-started."""
+    from lidarfeat.cli import fleet
+
+    class Nanny:
+        reasons: list = []
+
+        def close_gracefully(self, reason):
+            self.reasons.append(reason)
+
+    class Local:
+        workers = {"a": Nanny(), "b": Nanny()}
+
+    monkeypatch.setattr(fleet, "_RUNNING", {Local()})
+    fleet.stop_restarts()
+    assert Nanny.reasons == ["interrupted", "interrupted"]
+
+
+def test_a_local_cluster_is_known_while_its_block_runs(tmp_path):
+    pytest.importorskip("distributed")
+    from lidarfeat.cli import fleet
+
+    with fleet.cluster(("local", 1)) as client:
+        assert client is not None and len(fleet._RUNNING) == 1
+        (running,) = fleet._RUNNING
+        assert len(running.workers) == 1
+    assert not fleet._RUNNING

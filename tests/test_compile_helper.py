@@ -3,10 +3,13 @@ what the pipeline calls, and does not outlive the process that started it."""
 
 from __future__ import annotations
 
+import logging
 import os
 import subprocess
 import sys
 import time
+
+import pytest
 
 _EXTRACT = """
 from numba.core import event
@@ -116,15 +119,17 @@ def test_no_helper_when_turned_off(monkeypatch):
 
 
 def test_an_interrupt_kills_the_helper_at_once(monkeypatch):
-    """The interrupt handler does not wait for a helper to see its input end."""
+    """The interrupt handler kills a helper rather than wait for it to see its input end."""
     from lidarfeat import _compile_notice
     from lidarfeat.cli import interrupts
 
     # A helper stuck where its watcher cannot run: it ignores its input's end.
     stuck = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"],
                              stdin=subprocess.PIPE)
-    monkeypatch.setattr(_compile_notice, "_STARTED", [stuck])
     stuck.stdin.close()
+    monkeypatch.setattr(_compile_notice, "_STARTED", [stuck])
+    # This test's process holds no workers of the command's to sweep.
+    monkeypatch.delitem(sys.modules, "multiprocessing", raising=False)
 
     class Exited(Exception):
         pass
@@ -133,13 +138,11 @@ def test_an_interrupt_kills_the_helper_at_once(monkeypatch):
         raise Exited(status)
 
     monkeypatch.setattr(interrupts.os, "_exit", no_exit)
-    monkeypatch.setattr(interrupts.os, "write", lambda fd, data: len(data))
     try:
-        interrupts._handler(2, None)
-    except Exited:
-        pass
-    try:
+        with pytest.raises(Exited):
+            interrupts._handler(2, None)
         assert stuck.wait(timeout=5) != 0
     finally:
+        logging.disable(logging.NOTSET)  # the handler silences logging for good
         if stuck.poll() is None:
             stuck.kill()

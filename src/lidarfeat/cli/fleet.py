@@ -121,6 +121,24 @@ def _outcome(task, job):
         return False, str(exc) or type(exc).__name__
 
 
+#: The local clusters of the ``with`` blocks running now, for :func:`stop_restarts`.
+_RUNNING: set = set()
+
+
+def stop_restarts() -> None:
+    """Tell the nannies of every local cluster running not to restart a worker that ends.
+
+    For an interrupt (:mod:`lidarfeat.cli.interrupts`): it kills the workers,
+    and a nanny would start a new one from its own thread, which the end of
+    this process would leave half-started, printing a traceback of its own.
+    """
+    for local in list(_RUNNING):
+        for nanny in list(getattr(local, "workers", {}).values()):
+            stop = getattr(nanny, "close_gracefully", None)
+            if stop is not None:
+                stop(reason="interrupted")
+
+
 class cluster:
     """A Dask client for :func:`parse_dask`'s value, for a ``with`` block; None for None.
 
@@ -162,6 +180,7 @@ class cluster:
                 finally:
                     if main:
                         signal.signal(signal.SIGINT, previous)
+                _RUNNING.add(self.cluster)
                 self.client = d.Client(self.cluster)
             else:
                 self.client = d.Client(self.value, timeout="30s")
@@ -175,4 +194,5 @@ class cluster:
             return
         self.client.close()
         if self.cluster is not None:
+            _RUNNING.discard(self.cluster)
             self.cluster.close()

@@ -34,7 +34,12 @@ _written_before = 0
 def _handler(signum, frame) -> None:
     # Other threads (a Dask client's) would log the workers' end: say nothing more.
     logging.disable(logging.CRITICAL)
-    # The workers first, so that none of them writes a file after the sweep.
+    # The workers first, so that none of them writes a file after the sweep;
+    # a local Dask cluster's nannies told first not to start new ones. A pool's
+    # replacements end with this process (lidarfeat._lifetime).
+    fleet = sys.modules.get("lidarfeat.cli.fleet")
+    if fleet is not None:
+        fleet.stop_restarts()
     multiprocessing = sys.modules.get("multiprocessing")
     if multiprocessing is not None:
         for child in multiprocessing.active_children():
