@@ -152,18 +152,19 @@ def test_an_interrupt_tells_the_nannies_not_to_restart_their_workers(monkeypatch
     """Else a nanny would start a worker that the command's end leaves half-started."""
     from lidarfeat.cli import fleet
 
-    class Nanny:
-        reasons: list = []
+    reasons = []
 
+    class Nanny:
         def close_gracefully(self, reason):
-            self.reasons.append(reason)
+            reasons.append(reason)
 
     class Local:
-        workers = {"a": Nanny(), "b": Nanny()}
+        def __init__(self):
+            self.workers = {"a": Nanny(), "b": Nanny()}
 
     monkeypatch.setattr(fleet, "_RUNNING", {Local()})
     fleet.stop_restarts()
-    assert Nanny.reasons == ["interrupted", "interrupted"]
+    assert reasons == ["interrupted", "interrupted"]
 
 
 def test_a_local_cluster_is_known_while_its_block_runs(tmp_path):
