@@ -8,6 +8,7 @@ import sys
 import time
 
 import pytest
+from test_compile_helper import _alive
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"),
                                 reason="the kernel's parent-death signal is Linux's")
@@ -23,16 +24,6 @@ time.sleep(1.0)
 print(g.pid, flush=True)
 time.sleep(60)
 """
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    # A zombie awaiting its reaper counts as gone.
-    with open(f"/proc/{pid}/stat") as f:
-        return f.read().split(")")[-1].split()[0] != "Z"
 
 
 def test_the_grandchild_ends_with_its_parent():
