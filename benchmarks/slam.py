@@ -441,7 +441,13 @@ LIMITS = """## Known limits
   0.24 m. Whole runs of scans in Intel's corridors hold 0-3 features:
   there the heading drifts with the odometry (13 degrees within the first
   75 keyframes on seed 1 before tuning step 14), and only a loop closure
-  can take it back.
+  can take it back. On seed 1 the robot is back at its start near
+  keyframe 190 1.7 m and 11 degrees off, while the pose's marginal, which
+  bounds the loop closure's search, claims 0.11-0.30 m (it holds neither
+  the wrong associations nor the odometry's biases): the loop is not
+  closed there, and the error grows to 4.2 m before a later one. Searching wider with the distance driven takes this
+  detector's seed 1 to 0.14-0.27 m but FALKO's keypoints from 0.18 to
+  5.2-7.6 m (tuning log, step 28).
 - Every shared log with reference poses ends below odometry alone on every
   seed, but the outdoor Freiburg campus (35 m against 218 m) and the MIT
   infinite corridor (37 m against 143 m) are far from usable maps, with
