@@ -470,16 +470,15 @@ LIMITS = """## Known limits
   degrees, more than the odometry covariance allows (it leaves out the
   biases); the loop is found on the way back (12 cm and 2 degrees from
   the truth) but closes only in part: 41 % of the landmarks are mapped
-  twice, ATE 6 cm. In the frame of the first pose the landmarks lie 8.2 /
-  3.8 / 13.4 cm RMS from the true corners (seeds 1 and 3: the whole map a
+  twice, ATE 6 cm. In the frame of the first pose the landmarks lie 7.9 /
+  3.8 / 13.5 cm RMS from the true corners (seeds 1 and 3: the whole map a
   few degrees off, which the corridor's corners do not observe well); in
   the frame that lays the trajectory onto the reference, as the aligned
-  ATE is read, 2.4 / 31.6 / 2.0 cm.
+  ATE is read, 2.4 / 31.6 / 2.1 cm.
 - The tree and line-corner baselines give 1-2 features per scan indoors:
-  through the same back-end Intel ends at 5.07 m (tree) and 1.67 m
-  (line-corner) over seeds 1-3, with 2-4 % false associations; on CSAIL
-  seed 1 the tree run ends worse than odometry alone (13.7 against 12.4
-  m).
+  through the same back-end Intel ends at 3.30 m (tree) and 2.08 m
+  (line-corner) over seeds 1-3, with 2-6 % false associations; on CSAIL
+  seed 1 the tree run ends at 10.75 m, near odometry alone (12.43 m).
 - `features` odometry (no wheel odometry: each keyframe registered to the
   previous one) diverges on every log and on both simulated drives: aligned
   ATE 8-103 m against 0.01-37 m with `noisy-reference` odometry, 6-39 %
