@@ -14,7 +14,11 @@ where the peers have them. Victoria Park with the car's dead reckoning
 share of consecutive keyframe pairs that
 :func:`lidarfeat.registration.register` gets within 5 cm and 1 degree of
 the reference, and how often it reports failure when it is wrong by more
-than 0.5 m. Results go to ``docs/slam.json`` as they come
+than 0.5 m. The runs are chaotic (a small change moves single runs by
+metres), so on Intel, ACES and CSAIL this detector, its isotropic variant and
+FALKO's keypoints also run over seeds 1-12 (``--many-seeds``), summarised in
+a table of their own; the other tables show seeds 1-3. Results go to
+``docs/slam.json`` as they come
 (a re-run skips the runs already there, so ``--logs`` and ``--front-ends``
 add rows and leave the others as they are), the tables and map figures to
 ``docs/slam.md`` and ``docs/figures/``.
@@ -23,6 +27,7 @@ Usage::
 
     python benchmarks/slam.py [--data DIR] [--peers DIR] [--logs intel,aces,victoria-park]
                               [--front-ends features,sparse] [--seeds 1,2,3]
+                              [--many-seeds 12]
                               [--victoria-park aa3_lsr2.mat] [--gps aa3_gpsx.mat]
                               [--workers 2] [--render-only]
 """
@@ -65,6 +70,10 @@ KEYPOINT_SIGMA = 0.05
 LOGS = ("intel", "aces", "csail", "freiburg-079", "freiburg-campus", "infinite-corridor",
         "intel-lab-flirt", "seattle")
 COMPARED = ("intel", "aces", "csail")
+#: Seeds the per-log tables show (the README quotes them).
+HEADLINE_SEEDS = (1, 2, 3)
+#: Front-ends that also run over seeds 1..--many-seeds on the COMPARED logs.
+MANY_FRONTS = ("structure-tensor", "isotropic", "falko")
 #: Built-in baselines run as front-ends on the compared logs.
 BASELINES = ("line-corner", "tree")
 
@@ -528,6 +537,40 @@ laser's position is scored. The same code runs on the whole `aa3_lsr2.mat`
 (`--victoria-park PATH`, with `aa3_dr.mat` and `aa3_gpsx.mat` beside it)."""
 
 
+def _many_seeds_section(rows):
+    """Lines of the table over every seed run on the COMPARED logs (MANY_FRONTS)."""
+    lines = []
+    for log in COMPARED:
+        by = {f: {r["seed"]: r for r in rows if r["log"] == log and r["front"] == f
+                  and r["seed"] is not None} for f in MANY_FRONTS}
+        seeds = sorted(by["structure-tensor"])
+        if len(seeds) <= len(HEADLINE_SEEDS):
+            continue
+        if not lines:
+            lines = ["## Over more seeds", "",
+                     ("The same runs over every seed in docs/slam.json: single runs are "
+                      "chaotic, so differences smaller than the spread below say little. "
+                      "*Lower on*: seeds on which this detector's aligned ATE is below the "
+                      "front-end's, of the seeds both ran."), "",
+                     ("| log | front-end | seeds | ATE aligned, mean | median | min-max | "
+                      "false assoc. | duplicates | this detector lower on |"),
+                     "|---|---|---|---|---|---|---|---|---|"]
+        mine = by["structure-tensor"]
+        for f in MANY_FRONTS:
+            g = [by[f][s] for s in sorted(by[f])]
+            if not g:
+                continue
+            a = np.array([r["ate"] for r in g])
+            both = [s for s in by[f] if s in mine]
+            lower = "-" if f == "structure-tensor" else (
+                f"{sum(mine[s]['ate'] < by[f][s]['ate'] for s in both)} of {len(both)}")
+            lines.append(f"| {log} | {FRONTS[f]} | {min(by[f])}-{max(by[f])} | "
+                         f"{np.mean(a):.2f} | {np.median(a):.2f} | {a.min():.2f}-{a.max():.2f} | "
+                         f"{np.mean([r['false_rate'] for r in g]):.3f} | "
+                         f"{np.mean([r['duplicate_rate'] for r in g]):.3f} | {lower} |")
+    return lines + [""] if lines else []
+
+
 def _victoria_park_section(rows):
     if not rows:
         return []
@@ -574,7 +617,9 @@ def render(results, out_md):
              "(`lidarfeat.slam.quality`), time of the whole run on one core of a shared "
              "machine. Mean over seeds, spread (min-max) of the aligned ATE in brackets.", ""]
     for log in logs:
-        mine = sorted((r for r in rows if r["log"] == log), key=lambda r: r["seed"] or 0)
+        mine = sorted((r for r in rows if r["log"] == log
+                       and (r["seed"] is None or r["seed"] in HEADLINE_SEEDS)),
+                      key=lambda r: r["seed"] or 0)
         sim = log in ("office", "park")
         lines += [f"## {log}", "",
                   "| front-end | seeds | ATE aligned | ATE unaligned | RPE 1 m | RPE 10 m | "
@@ -611,6 +656,7 @@ def render(results, out_md):
             if fig.is_file():
                 what = "" if front == "structure-tensor" else f", {FRONTS[front]}"
                 lines += [f"![{log} map{what}](figures/{fig.name})", ""]
+    lines += _many_seeds_section(rows)
     lines += _victoria_park_section(results["victoria-park"])
     lines += [METHOD, ""]
     if results["odometry"]:
@@ -648,7 +694,9 @@ def main(argv=None):
                    help="the CSV slice, or aa3_lsr2.mat with aa3_dr.mat beside it")
     p.add_argument("--gps", default=None,
                    help="aa3_gpsx.mat (default: beside the Victoria Park file)")
-    p.add_argument("--seeds", default="1,2,3")
+    p.add_argument("--seeds", default=",".join(map(str, HEADLINE_SEEDS)))
+    p.add_argument("--many-seeds", type=int, default=12,
+                   help="also run MANY_FRONTS on the COMPARED logs over seeds 1..N (0: no)")
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--front-ends", default="",
                    help="run only these front-ends (comma-separated names of FRONTS or "
@@ -688,7 +736,10 @@ def main(argv=None):
                      for front, peer in FEATURES_ODOMETRY.items()
                      if peer not in PEERS
                      or (log in COMPARED and _peer(log, args.peers, peer).is_file())]
-        jobs = [j for j in jobs if j[1] in wanted]
+        jobs += [(log, front, seed, args.data, args.peers) for log in logs if log in COMPARED
+                 for seed in range(1, args.many_seeds + 1) for front in MANY_FRONTS
+                 if front not in PEERS or _peer(log, args.peers, front).is_file()]
+        jobs = list(dict.fromkeys(j for j in jobs if j[1] in wanted))
         done = {(r["log"], r["front"], r["seed"]) for r in results["slam"]}
         # The longest runs first, so that no worker is left with one at the end.
         jobs = sorted((j for j in jobs if j[:3] not in done), key=lambda j: 0 if j[0] in (

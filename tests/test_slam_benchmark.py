@@ -136,3 +136,23 @@ def test_features_odometry_rows_stand_apart_from_the_seeded_ones(tmp_path, monke
     assert "Aligned ATE by seed: seed 1: structure-tensor 0.80" in lines
     assert any("registration failed on 7 of 10 keyframes" in line
                and "stays within 1 m" in line for line in lines)
+
+
+def test_seeds_beyond_the_headline_go_to_their_own_table(tmp_path, monkeypatch):
+    monkeypatch.setattr(bench, "FIGURES", tmp_path)
+    ours = [0.2, 0.3, 0.4, 5.0, 0.1]
+    falko = [0.5, 0.1, 0.6, 1.0, 0.2]
+    results = {"slam": [_row("structure-tensor", s, a, 12.0) for s, a in enumerate(ours, 1)]
+               + [_row("falko", s, a, 12.0) for s, a in enumerate(falko, 1)],
+               "odometry": [], "victoria-park": []}
+    out = tmp_path / "slam.md"
+    bench.render(results, out)
+    lines = out.read_text().splitlines()
+    # The per-log table keeps to seeds 1-3 ...
+    assert any(line.startswith("| this detector, its covariances | 1,2,3 | 0.30 (0.20-0.40)")
+               for line in lines)
+    # ... and the table over every seed reads all five, and counts the seeds won.
+    assert "| intel | this detector, its covariances | 1-5 | 1.20 | 0.30 | 0.10-5.00 | " \
+        "0.100 | 0.200 | - |" in lines
+    assert "| intel | FALKO tuned (isotropic 5 cm) | 1-5 | 0.48 | 0.50 | 0.10-1.00 | " \
+        "0.100 | 0.200 | 3 of 5 |" in lines
