@@ -16,8 +16,9 @@ share of consecutive keyframe pairs that
 the reference, and how often it reports failure when it is wrong by more
 than 0.5 m. The runs are chaotic (a small change moves single runs by
 metres), so on Intel, ACES and CSAIL this detector, its isotropic variant and
-FALKO's keypoints also run over seeds 1-12 (``--many-seeds``), summarised in
-a table of their own; the other tables show seeds 1-3. Results go to
+FALKO's keypoints also run over seeds 1-12 (``--many-seeds``), as does this
+detector on the simulated drives, summarised in tables of their own; the
+other tables show seeds 1-3. Results go to
 ``docs/slam.json`` as they come
 (a re-run skips the runs already there, so ``--logs`` and ``--front-ends``
 add rows and leave the others as they are), the tables and map figures to
@@ -74,6 +75,8 @@ COMPARED = ("intel", "aces", "csail")
 HEADLINE_SEEDS = (1, 2, 3)
 #: Front-ends that also run over seeds 1..--many-seeds on the COMPARED logs.
 MANY_FRONTS = ("structure-tensor", "isotropic", "falko")
+#: The simulated drives, which also run over seeds 1..--many-seeds with this detector.
+SIMULATED = ("office", "park")
 #: Built-in baselines run as front-ends on the compared logs.
 BASELINES = ("line-corner", "tree")
 
@@ -483,7 +486,9 @@ LIMITS = """## Known limits
   3.8 / 13.5 cm RMS from the true corners (seeds 1 and 3: the whole map a
   few degrees off, which the corridor's corners do not observe well); in
   the frame that lays the trajectory onto the reference, as the aligned
-  ATE is read, 2.4 / 31.6 / 2.1 cm.
+  ATE is read, 2.4 / 31.6 / 2.1 cm. Over seeds 1-12 (above) the pose NEES
+  averages 4.04, with 8 of the 12 seeds within 1.5-6, and the aligned
+  landmark RMSE 4.7 cm; in the park the NEES is below 1.5 on every seed.
 - The tree and line-corner baselines give 1-2 features per scan indoors:
   through the same back-end Intel ends at 3.30 m (tree) and 2.08 m
   (line-corner) over seeds 1-3, with 2-6 % false associations; on CSAIL
@@ -568,6 +573,29 @@ def _many_seeds_section(rows):
                          f"{np.mean(a):.2f} | {np.median(a):.2f} | {a.min():.2f}-{a.max():.2f} | "
                          f"{np.mean([r['false_rate'] for r in g]):.3f} | "
                          f"{np.mean([r['duplicate_rate'] for r in g]):.3f} | {lower} |")
+    sim = []
+    for log in SIMULATED:
+        g = sorted((r for r in rows if r["log"] == log and r["front"] == "structure-tensor"
+                    and r["seed"] is not None), key=lambda r: r["seed"])
+        if len(g) <= len(HEADLINE_SEEDS):
+            continue
+        if not sim:
+            sim = ["", ("Simulated drives, this detector: the pose NEES (3 when consistent) "
+                        "and the landmarks' RMS distance from the truth in the frame that "
+                        "lays the trajectory onto it, per seed."), "",
+                   ("| drive | seeds | ATE aligned, mean | odometry alone | pose NEES, mean | "
+                    "seeds with NEES in 1.5-6 | landmark RMSE aligned, mean / largest (cm) |"),
+                   "|---|---|---|---|---|---|---|"]
+        nees = np.array([r["nees"] for r in g])
+        lm = 100 * np.array([r["landmark_rmse_aligned"] for r in g])
+        sim.append(f"| {log} | {g[0]['seed']}-{g[-1]['seed']} | "
+                   f"{np.mean([r['ate'] for r in g]):.3f} | "
+                   f"{np.mean([r['odometry_ate'] for r in g]):.2f} | {nees.mean():.2f} | "
+                   f"{int(((nees >= 1.5) & (nees <= 6)).sum())} of {len(g)} | "
+                   f"{lm.mean():.1f} / {lm.max():.1f} |")
+    if sim and not lines:
+        lines = ["## Over more seeds"]
+    lines += sim
     return lines + [""] if lines else []
 
 
@@ -739,6 +767,8 @@ def main(argv=None):
         jobs += [(log, front, seed, args.data, args.peers) for log in logs if log in COMPARED
                  for seed in range(1, args.many_seeds + 1) for front in MANY_FRONTS
                  if front not in PEERS or _peer(log, args.peers, front).is_file()]
+        jobs += [(log, "structure-tensor", seed, args.data, args.peers) for log in SIMULATED
+                 for seed in range(1, args.many_seeds + 1)]
         jobs = list(dict.fromkeys(j for j in jobs if j[1] in wanted))
         done = {(r["log"], r["front"], r["seed"]) for r in results["slam"]}
         # The longest runs first, so that no worker is left with one at the end.

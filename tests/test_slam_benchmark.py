@@ -156,3 +156,16 @@ def test_seeds_beyond_the_headline_go_to_their_own_table(tmp_path, monkeypatch):
         "0.100 | 0.200 | - |" in lines
     assert "| intel | FALKO tuned (isotropic 5 cm) | 1-5 | 0.48 | 0.50 | 0.10-1.00 | " \
         "0.100 | 0.200 | 3 of 5 |" in lines
+
+
+def test_simulated_drives_over_more_seeds_count_the_consistent_ones(tmp_path, monkeypatch):
+    monkeypatch.setattr(bench, "FIGURES", tmp_path)
+    rows = []
+    for seed, nees, rmse in ((1, 2.0, 0.01), (2, 14.0, 0.30), (3, 1.0, 0.02), (4, 3.0, 0.01)):
+        r = _row("structure-tensor", seed, 0.02, 1.0)
+        r.update(log="office", nees=nees, landmark_rmse=rmse, landmark_rmse_aligned=rmse)
+        rows.append(r)
+    out = tmp_path / "slam.md"
+    bench.render({"slam": rows, "odometry": [], "victoria-park": []}, out)
+    assert "| office | 1-4 | 0.020 | 1.00 | 5.00 | 2 of 4 | 8.5 / 30.0 |" in \
+        out.read_text().splitlines()
