@@ -75,7 +75,8 @@ COMPARED = ("intel", "aces", "csail")
 HEADLINE_SEEDS = (1, 2, 3)
 #: Front-ends that also run over seeds 1..--many-seeds on the COMPARED logs.
 MANY_FRONTS = ("structure-tensor", "isotropic", "falko")
-#: The simulated drives, which also run over seeds 1..--many-seeds with this detector.
+#: The simulated drives (exact truth); they also run over seeds 1..--many-seeds with this
+#: detector.
 SIMULATED = ("office", "park")
 #: Built-in baselines run as front-ends on the compared logs.
 BASELINES = ("line-corner", "tree")
@@ -95,7 +96,7 @@ def _peer(log, peers, front="falko"):
 
 
 def _scans(log, data):
-    if log in ("office", "park"):
+    if log in SIMULATED:
         return slam.simulated_drive(log, n_scans=150 if log == "park" else 100)[0]
     return list(datasets.open(_log_file(log, data)))
 
@@ -152,7 +153,7 @@ def _one(job):
            "odometry_failures": r.odometry_failures}
     if front in FEATURES_ODOMETRY:
         row["off"] = _first_off(r)
-    if log in ("office", "park"):
+    if log in SIMULATED:
         from lidarfeat.evaluate.truth import match_points
 
         world = slam.simulated_drive(log, n_scans=2)[1]
@@ -457,9 +458,10 @@ LIMITS = """## Known limits
   keyframe 190 1.7 m and 11 degrees off, while the pose's marginal, which
   bounds the loop closure's search, claims 0.11-0.30 m (it holds neither
   the wrong associations nor the odometry's biases): the loop is not
-  closed there, and the error grows to 4.2 m before a later one. Searching wider with the distance driven takes this
-  detector's seed 1 to 0.14-0.27 m but FALKO's keypoints from 0.18 to
-  5.2-7.6 m (tuning log, step 28).
+  closed there, and the error grows to 4.2 m before a later one.
+  Searching wider with the distance driven takes this detector's seed 1
+  to 0.14-0.27 m but FALKO's keypoints from 0.18 to 5.2-7.6 m (tuning
+  log, step 28).
 - Every shared log with reference poses ends below odometry alone on every
   seed, but the outdoor Freiburg campus (35 m against 218 m) and the MIT
   infinite corridor (37 m against 143 m) are far from usable maps, with
@@ -542,14 +544,19 @@ laser's position is scored. The same code runs on the whole `aa3_lsr2.mat`
 (`--victoria-park PATH`, with `aa3_dr.mat` and `aa3_gpsx.mat` beside it)."""
 
 
+def _by_seed(rows, log, front):
+    """The seeded runs of `front` on `log`, by seed, in the order of the seeds."""
+    return dict(sorted((r["seed"], r) for r in rows if r["log"] == log
+                       and r["front"] == front and r["seed"] is not None))
+
+
 def _many_seeds_section(rows):
-    """Lines of the table over every seed run on the COMPARED logs (MANY_FRONTS)."""
+    """Lines of the tables over every seed run: MANY_FRONTS on the COMPARED logs, this
+    detector on the SIMULATED drives."""
     lines = []
     for log in COMPARED:
-        by = {f: {r["seed"]: r for r in rows if r["log"] == log and r["front"] == f
-                  and r["seed"] is not None} for f in MANY_FRONTS}
-        seeds = sorted(by["structure-tensor"])
-        if len(seeds) <= len(HEADLINE_SEEDS):
+        by = {f: _by_seed(rows, log, f) for f in MANY_FRONTS}
+        if len(by["structure-tensor"]) <= len(HEADLINE_SEEDS):
             continue
         if not lines:
             lines = ["## Over more seeds", "",
@@ -562,7 +569,7 @@ def _many_seeds_section(rows):
                      "|---|---|---|---|---|---|---|---|---|"]
         mine = by["structure-tensor"]
         for f in MANY_FRONTS:
-            g = [by[f][s] for s in sorted(by[f])]
+            g = list(by[f].values())
             if not g:
                 continue
             a = np.array([r["ate"] for r in g])
@@ -575,8 +582,7 @@ def _many_seeds_section(rows):
                          f"{np.mean([r['duplicate_rate'] for r in g]):.3f} | {lower} |")
     sim = []
     for log in SIMULATED:
-        g = sorted((r for r in rows if r["log"] == log and r["front"] == "structure-tensor"
-                    and r["seed"] is not None), key=lambda r: r["seed"])
+        g = list(_by_seed(rows, log, "structure-tensor").values())
         if len(g) <= len(HEADLINE_SEEDS):
             continue
         if not sim:
@@ -628,7 +634,7 @@ def _victoria_park_section(rows):
 
 def render(results, out_md):
     rows = results["slam"]
-    order = ["office", "park", *LOGS]
+    order = [*SIMULATED, *LOGS]
     logs = sorted(dict.fromkeys(r["log"] for r in rows),
                   key=lambda log: order.index(log) if log in order else len(order))
     lines = ["# Landmark SLAM: every front-end through the same back-end", "",
@@ -648,7 +654,7 @@ def render(results, out_md):
         mine = sorted((r for r in rows if r["log"] == log
                        and (r["seed"] is None or r["seed"] in HEADLINE_SEEDS)),
                       key=lambda r: r["seed"] or 0)
-        sim = log in ("office", "park")
+        sim = log in SIMULATED
         lines += [f"## {log}", "",
                   "| front-end | seeds | ATE aligned | ATE unaligned | RPE 1 m | RPE 10 m | "
                   "keyframes | landmarks | loop closures | false assoc. | duplicates | "
@@ -724,7 +730,8 @@ def main(argv=None):
                    help="aa3_gpsx.mat (default: beside the Victoria Park file)")
     p.add_argument("--seeds", default=",".join(map(str, HEADLINE_SEEDS)))
     p.add_argument("--many-seeds", type=int, default=12,
-                   help="also run MANY_FRONTS on the COMPARED logs over seeds 1..N (0: no)")
+                   help="also run MANY_FRONTS on the COMPARED logs, and this detector on "
+                   "the SIMULATED drives, over seeds 1..N (0: no)")
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--front-ends", default="",
                    help="run only these front-ends (comma-separated names of FRONTS or "
@@ -745,9 +752,9 @@ def main(argv=None):
             p.error(f"unknown front-end(s) {', '.join(unknown)}: expected "
                     f"{', '.join(dict.fromkeys((*FRONTS, *VP_FRONTS)))}")
         jobs = []
-        for log in ["office", "park"] + logs:
+        for log in [*SIMULATED, *logs]:
             fronts = ["structure-tensor"]
-            if log in ("office", "park") + COMPARED:
+            if log in SIMULATED + COMPARED:
                 fronts.append("isotropic")
             fronts += [f for f in PEERS if log in COMPARED and _peer(log, args.peers, f).is_file()]
             if log == "intel":
@@ -772,8 +779,8 @@ def main(argv=None):
         jobs = list(dict.fromkeys(j for j in jobs if j[1] in wanted))
         done = {(r["log"], r["front"], r["seed"]) for r in results["slam"]}
         # The longest runs first, so that no worker is left with one at the end.
-        jobs = sorted((j for j in jobs if j[:3] not in done), key=lambda j: 0 if j[0] in (
-            "office", "park") else -_log_file(j[0], args.data).stat().st_size)
+        jobs = sorted((j for j in jobs if j[:3] not in done), key=lambda j: (
+            0 if j[0] in SIMULATED else -_log_file(j[0], args.data).stat().st_size))
         odo_jobs = [(log, f, args.data, args.peers) for log in logs
                     for f in ("structure-tensor", "falko")
                     if (f != "falko" or _peer(log, args.peers).is_file())
