@@ -121,7 +121,9 @@ def draw_lost(scans, feats, rows, gap, path, band=(0.5, np.inf), seed=0):
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("log", nargs="?", default=str(DATA / "intel-corrected.log.gz"))
+    parser.add_argument("log", nargs="?", default=str(DATA / "intel-corrected.log.gz"),
+                        help="a log, or the name of one in LIDARFEAT_DATA "
+                             "(default: Intel)")
     parser.add_argument("--gap", type=int, default=1, help="scan gap k (default 1)")
     parser.add_argument("--epsilon", type=float, default=0.3, help="metres (default 0.3)")
     parser.add_argument("--figure", default=None, help="PNG of failure cases")
@@ -129,9 +131,15 @@ def main(argv=None):
                         help="draw features found between epsilon and twice epsilon away "
                              "instead of those lost by more than 0.5 m")
     args = parser.parse_args(argv)
-    scans = list(lidarfeat.datasets.open(args.log))
+    log = Path(args.log)
+    if not log.exists() and (DATA / log).exists():
+        log = DATA / log
+    try:
+        scans = list(lidarfeat.datasets.open(log))
+    except (OSError, ValueError) as error:
+        parser.error(str(error))
     feats = [lidarfeat.extract(s) for s in scans]
-    print(f"{Path(args.log).name}: {len(scans)} scans, "
+    print(f"{log.name}: {len(scans)} scans, "
           f"{np.mean([len(f) for f in feats]):.2f} features per scan, k = {args.gap}, "
           f"epsilon = {args.epsilon} m")
     rows = outcomes(scans, feats, args.gap, args.epsilon)
