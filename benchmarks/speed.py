@@ -5,10 +5,15 @@ Measures, in one run and under the same conditions:
 1. every scan of the Intel Research Lab log (the paper's indoor dataset):
    median and 90th percentile microseconds per scan;
 2. how the time grows with the beams per scan: simulated scans of the demo
-   world, 180 degree field of view, at 180, 360, 720, 1440 and 2880 beams;
+   world, 180 degree field of view, at 180 to 100,000 beams;
 3. how it grows with the number of scales: 1 to 6 window radii an octave
    apart from 0.2 m, on every fifth Intel scan;
-4. the fixed cost of a call: ``extract`` on a scan without returns against
+4. where the time goes: each stage's median on the Intel scans, its kernels
+   called one at a time from Python (``benchmarks/stages.py``). Each call
+   from Python costs one to a few microseconds that the compiled pipeline
+   does not pay, so the stages add up to more than the whole, and the
+   small stages read high;
+5. the fixed cost of a call: ``extract`` on a scan without returns against
    the compiled core (``pipeline._detect``) on the same scan, in
    alternating blocks of calls, the fastest block of each kept (the
    machine's load only ever adds time).
@@ -51,10 +56,11 @@ import numpy as np  # noqa: E402
 import lidarfeat  # noqa: E402
 import lidarfeat.datasets  # noqa: E402
 from lidarfeat import simulate  # noqa: E402
+from stages import STAGES, stage_times  # noqa: E402  (beside this script)
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared"
-BEAMS = (180, 360, 720, 1440, 2880)
+BEAMS = (180, 360, 720, 1440, 2880, 10000, 100000)
 N_SCALES = (1, 2, 3, 4, 5, 6)
 SIMULATED_SCANS = 40
 
@@ -172,6 +178,7 @@ def main(argv=None) -> int:
     beams = {n: stats(time_scans(by_beams[n], default, args.repeats)) for n in BEAMS}
     subset = scans[::5]
     scales = {k: stats(time_scans(subset, scale_configs[k], args.repeats)) for k in N_SCALES}
+    by_stage = stage_times(scans, default, args.repeats)
     peers = peer_times(args.peers)
     fixed = fixed_cost()
 
@@ -200,6 +207,12 @@ def main(argv=None) -> int:
         print(f"  {k:>6}{scale_configs[k].scales[-1]:>11.1f}{s['median_us']:>11.1f}"
               f"{s['p90_us']:>10.1f}{s['median_us'] / scales[1]['median_us']:>6.1f}x")
 
+    print(f"\nStages, {args.log.name}: median us per scan, each kernel called on its own")
+    for name in STAGES:
+        print(f"  {name:<16}{by_stage[name]:>8.1f}")
+    print(f"  {'sum':<16}{sum(by_stage.values()):>8.1f}  (whole pipeline "
+          f"{intel['median_us']:.1f}: each call from Python adds its own cost)")
+
     print("\nFixed cost per call, a scan of 180 beams without returns "
           "(fastest of 30 blocks of 2,000 calls)")
     print(f"  compiled core {fixed['core_us']:.2f} us, extract {fixed['extract_us']:.2f} us: "
@@ -211,6 +224,7 @@ def main(argv=None) -> int:
             "pinning": pinning, "repeats": args.repeats,
             "intel": {"log": args.log.name, "scans": len(scans), **intel},
             "beams": {str(n): beams[n] for n in BEAMS},
+            "stages_us": by_stage,
             "scales": {str(k): {"radii_m": list(scale_configs[k].scales), **scales[k]}
                        for k in N_SCALES},
             "peers_measured_elsewhere": [

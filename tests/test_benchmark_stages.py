@@ -1,0 +1,56 @@
+"""benchmarks/stages.py: the stage-by-stage replay gives exactly what lidarfeat.extract gives."""
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import lidarfeat
+from lidarfeat import simulate
+
+_SPEC = importlib.util.spec_from_file_location(
+    "stages_benchmark", Path(__file__).resolve().parents[1] / "benchmarks" / "stages.py")
+stages = importlib.util.module_from_spec(_SPEC)
+sys.modules[_SPEC.name] = stages  # its dataclass looks its module up
+_SPEC.loader.exec_module(stages)
+
+
+def _scans():
+    # Offices, parks and corridors with recesses: every rule of localization
+    # (isolated objects, the surface test) applies somewhere in these.
+    out = [simulate.square_room_scan(side=4.0, resolution=np.radians(0.5), noise=0.01, rng=1)]
+    for make, noise in ((simulate.office_world, 0.01), (simulate.park_world, 0.03)):
+        world = make(0)
+        for k, pose in enumerate(simulate.free_poses(world, 4, seed=7, clearance=0.8)):
+            out.append(simulate.scan(world, pose, resolution=np.radians(0.5), noise=noise,
+                                     rng=k))
+    world = simulate.corridor_world(0)
+    for k, pose in enumerate(simulate.corridor_poses(world, 12, seed=50)):
+        out.append(simulate.scan(world, pose, resolution=np.radians(1.0), noise=0.01, rng=k,
+                                 range_max=5.6))
+    return out
+
+
+@pytest.mark.parametrize("config", [lidarfeat.Config(), lidarfeat.Config(sparse_objects=True),
+                                    lidarfeat.Config(min_isotropy=0.0, min_information=0.0)],
+                         ids=["default", "sparse objects", "no thresholds"])
+def test_the_replay_gives_the_features_of_extract(config):
+    for scan in _scans():
+        want = lidarfeat.extract(scan, config)
+        got = stages.replay(scan, config).features
+        for field in ("xy", "scale", "strength", "cov", "kind"):
+            assert np.array_equal(getattr(got, field), getattr(want, field)), field
+
+
+def test_every_stage_is_timed_and_the_intermediates_agree():
+    scan = _scans()[1]
+    times = {}
+    run = stages.replay(scan, times=times)
+    assert set(times) == set(stages.STAGES) and all(t > 0 for t in times.values())
+    # Survivors are valid candidates; the precise ones among them are the features.
+    assert run.valid[run.survivors].all()
+    assert np.array_equal(run.position[run.survivors][run.precise[:len(run.survivors)]],
+                          run.features.xy)
+    assert len(run.returns) <= scan.ranges.shape[0]
