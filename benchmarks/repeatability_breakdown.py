@@ -13,12 +13,29 @@ Run::
     python benchmarks/repeatability_breakdown.py                       # Intel
     python benchmarks/repeatability_breakdown.py LOG --figure lost.png --gap 5
     python benchmarks/repeatability_breakdown.py --moved --figure moved.png
+    python benchmarks/repeatability_breakdown.py csail-corrected.log.gz --gap 5 --stages
+
+With ``--stages`` it also replays the later scan stage by stage
+(``benchmarks/stages.py``) and says where each lost feature is lost: no
+returns there, no window there that is a local maximum at any isotropy,
+only windows below ``min_isotropy``, rejected by localization, suppressed
+by a better neighbour placed elsewhere, dropped by the precision filter, or
+kept but placed more than epsilon away. With ``--peer FILE`` (a peer's
+keypoints of the same log, as in ``shared/peers``) it takes the peer's
+keypoints that the peer finds again k scans later and asks the same of our
+features in the first scan: which we have within epsilon, and where the
+others are lost.
+
+    python benchmarks/repeatability_breakdown.py csail-corrected.log.gz --gap 5 \\
+        --peer ../shared/peers/csail_falko_a0.3_br4.txt.gz
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
+import sys
 import tempfile
 from pathlib import Path
 
@@ -32,7 +49,11 @@ from scipy.spatial import cKDTree  # noqa: E402
 import lidarfeat  # noqa: E402
 import lidarfeat.datasets  # noqa: E402
 from lidarfeat.evaluate import predicted_visible, relative_pose  # noqa: E402
+from lidarfeat.baselines.external import read_detections  # noqa: E402
 from lidarfeat.features import Features  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from stages import replay  # noqa: E402  (beside this script)
 
 DATA = Path(os.environ.get("LIDARFEAT_DATA", Path(__file__).resolve().parents[2] / "shared" /
                            "datasets"))
@@ -78,6 +99,114 @@ def print_tables(rows, epsilon):
     near = (~hit) & (rows[:, 6] < 2 * epsilon)
     print(f"  lost: {np.mean(~hit):.3f} of all; {near.sum() / max((~hit).sum(), 1):.2f} of the "
           f"lost have a feature within {2 * epsilon:.1f} m (moved), the rest none")
+
+
+#: Where a lost feature is lost, in the order :func:`loss_stage` asks.
+LOSSES = ("no returns within epsilon", "no local maximum of any isotropy",
+          "below min_isotropy", "rejected by localization", "suppressed by a better neighbour",
+          "dropped by the precision filter", "kept, placed more than epsilon away")
+
+
+def loss_stage(at, run, run_any, epsilon) -> str:
+    """The first stage of the later scan's replay (:mod:`stages`) with nothing within `epsilon`
+    of `at`: `run` at the configuration, `run_any` at ``min_isotropy`` 0."""
+    def near(xy):
+        return np.hypot(*(xy - at).T) <= epsilon if len(xy) else np.zeros(0, dtype=bool)
+
+    if not near(run.returns).any():
+        return LOSSES[0]
+    if not (near(run_any.centre) | near(run_any.position)).any():
+        return LOSSES[1]
+    candidate = near(run.centre) | near(run.position)
+    if not candidate.any():
+        return LOSSES[2]
+    if not (candidate & run.valid).any():
+        return LOSSES[3]
+    survived = candidate[run.survivors]
+    if not survived.any():
+        return LOSSES[4]
+    if not run.precise[:len(run.survivors)][survived].any():
+        return LOSSES[5]
+    return LOSSES[6]
+
+
+def print_loss_stages(scans, feats, rows, gap, epsilon, config=None):
+    """Share of the lost features lost at each stage of the later scan, overall and by range."""
+    config = lidarfeat.Config() if config is None else config
+    any_isotropy = dataclasses.replace(config, min_isotropy=0.0)
+    runs = {}
+    stage = []
+    lost = rows[rows[:, 6] >= epsilon]
+    for i, q, *_rest in lost:
+        i, q = int(i), int(q)
+        j = i + gap
+        if j not in runs:
+            runs[j] = (replay(scans[j], config), replay(scans[j], any_isotropy))
+        at = feats[i][np.array([q])].transformed(relative_pose(scans[i].pose,
+                                                               scans[j].pose)).xy[0]
+        stage.append(loss_stage(at, *runs[j], epsilon))
+    stage = np.array(stage)
+    print(f"  where the {len(lost)} lost features are lost, in scan i+{gap} "
+          "(share of the lost; by range of the feature, m):")
+    edges = GROUPS["range (m)"][1]
+    print(f"    {'':36s} {'all':>5s}" + "".join(f" {f'{lo}-{hi}':>6s}"
+                                              for lo, hi in zip(edges[:-1], edges[1:])))
+    for name in LOSSES:
+        cells = [np.mean(stage == name) if len(stage) else 0.0]
+        for lo, hi in zip(edges[:-1], edges[1:]):
+            m = (lost[:, 2] >= lo) & (lost[:, 2] < hi)
+            cells.append(np.mean(stage[m] == name) if m.any() else np.nan)
+        print(f"    {name:36s}" + "".join(f" {c:5.2f}" if np.isfinite(c) else "      -"
+                                          for c in cells[:1])
+              + "".join(f" {c:6.2f}" if np.isfinite(c) else "      -" for c in cells[1:]))
+
+
+def print_peer_misses(scans, feats, peer, gap, epsilon, config=None):
+    """Of a peer's keypoints that the peer finds again `gap` scans later, the share with a
+    feature of ours within `epsilon` in the same scan, and where the others are lost."""
+    config = lidarfeat.Config() if config is None else config
+    any_isotropy = dataclasses.replace(config, min_isotropy=0.0)
+    found, stage, ranges = [], [], []
+    for i in range(min(len(scans), len(peer)) - gap):
+        j = i + gap
+        if not len(peer[i]) or not len(peer[j]):
+            continue
+        mapped = Features.from_xy(peer[i]).transformed(relative_pose(scans[i].pose,
+                                                                     scans[j].pose)).xy
+        again = predicted_visible(mapped, scans[j]) & (cKDTree(peer[j]).query(mapped)[0]
+                                                       <= epsilon)
+        if not again.any():
+            continue
+        points = peer[i][again]
+        ours = (cKDTree(feats[i].xy).query(points)[0] <= epsilon if len(feats[i])
+                else np.zeros(len(points), dtype=bool))
+        runs = None
+        for at, hit in zip(points, ours):
+            found.append(hit)
+            ranges.append(np.hypot(*at))
+            if not hit:
+                runs = runs or (replay(scans[i], config), replay(scans[i], any_isotropy))
+                stage.append(loss_stage(at, *runs, epsilon))
+    found, ranges, stage = np.array(found), np.array(ranges), np.array(stage)
+    missed = ranges[~found] if len(found) else ranges
+    print(f"  the peer's {len(found)} keypoints found again in scan i+{gap}: a feature of "
+          f"ours within {epsilon:g} m of {np.mean(found):.3f}; where the others are lost "
+          "(share of all; by range, m):")
+    edges = GROUPS["range (m)"][1]
+    print(f"    {'':36s} {'all':>5s}" + "".join(f" {f'{lo}-{hi}':>6s}"
+                                              for lo, hi in zip(edges[:-1], edges[1:])))
+    for name in ("found",) + LOSSES:
+        cells = []
+        for lo, hi in [(0, np.inf)] + list(zip(edges[:-1], edges[1:])):
+            m = (ranges >= lo) & (ranges < hi)
+            if name == "found":
+                cells.append(np.mean(found[m]) if m.any() else np.nan)
+            else:
+                mm = (missed >= lo) & (missed < hi)
+                cells.append(np.sum(stage[mm] == name) / m.sum() if m.any() else np.nan)
+        print(f"    {name:36s}" + "".join(f" {c:5.2f}" if np.isfinite(c) else "      -"
+                                          for c in cells[:1])
+              + "".join(f" {c:6.2f}" if np.isfinite(c) else "      -" for c in cells[1:]))
 
 
 def draw_lost(scans, feats, rows, gap, path, band=(0.5, np.inf), seed=0):
@@ -127,6 +256,12 @@ def main(argv=None):
     parser.add_argument("--gap", type=int, default=1, help="scan gap k (default 1)")
     parser.add_argument("--epsilon", type=float, default=0.3, help="metres (default 0.3)")
     parser.add_argument("--figure", default=None, help="PNG of failure cases")
+    parser.add_argument("--stages", action="store_true",
+                        help="also say at which stage of the later scan each lost feature "
+                             "is lost")
+    parser.add_argument("--peer", type=Path, metavar="FILE",
+                        help="a peer's keypoints of the same log (shared/peers format): "
+                             "which of those it finds again we miss, and at which stage")
     parser.add_argument("--moved", action="store_true",
                         help="draw features found between epsilon and twice epsilon away "
                              "instead of those lost by more than 0.5 m")
@@ -144,6 +279,14 @@ def main(argv=None):
           f"epsilon = {args.epsilon} m")
     rows = outcomes(scans, feats, args.gap, args.epsilon)
     print_tables(rows, args.epsilon)
+    if args.stages:
+        print_loss_stages(scans, feats, rows, args.gap, args.epsilon)
+    if args.peer:
+        try:
+            peer = read_detections(args.peer)
+        except (OSError, ValueError) as error:
+            parser.error(str(error))
+        print_peer_misses(scans, feats, peer, args.gap, args.epsilon)
     if args.figure:
         band = (args.epsilon, 2 * args.epsilon) if args.moved else (0.5, np.inf)
         draw_lost(scans, feats, rows, args.gap, args.figure, band)

@@ -54,3 +54,20 @@ def test_every_stage_is_timed_and_the_intermediates_agree():
     assert np.array_equal(run.position[run.survivors][run.precise[:len(run.survivors)]],
                           run.features.xy)
     assert len(run.returns) <= scan.ranges.shape[0]
+
+
+def test_the_breakdown_names_the_stage_of_a_loss():
+    spec = importlib.util.spec_from_file_location(
+        "breakdown_benchmark",
+        Path(__file__).resolve().parents[1] / "benchmarks" / "repeatability_breakdown.py")
+    breakdown = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(breakdown)
+    scan = simulate.square_room_scan(side=4.0, resolution=np.radians(0.5), noise=0.01, rng=1)
+    runs = (stages.replay(scan), stages.replay(scan, lidarfeat.Config(min_isotropy=0.0)))
+    corner = runs[0].features.xy[0]
+    assert breakdown.loss_stage(corner, *runs, 0.3) == breakdown.LOSSES[-1]
+    assert breakdown.loss_stage(np.array([0.0, 0.0]), *runs, 0.3) == breakdown.LOSSES[0]
+    # With the precision filter at its strictest, the corner is dropped there.
+    strict = lidarfeat.Config(max_position_std=1e-6)
+    runs = (stages.replay(scan, strict), stages.replay(scan, lidarfeat.Config(min_isotropy=0.0)))
+    assert breakdown.loss_stage(corner, *runs, 0.3) == breakdown.LOSSES[5]
