@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import itertools
 import os
 import sys
 import tempfile
@@ -48,8 +49,8 @@ from scipy.spatial import cKDTree  # noqa: E402
 
 import lidarfeat  # noqa: E402
 import lidarfeat.datasets  # noqa: E402
-from lidarfeat.evaluate import predicted_visible, relative_pose  # noqa: E402
 from lidarfeat.baselines.external import read_detections  # noqa: E402
+from lidarfeat.evaluate import predicted_visible, relative_pose  # noqa: E402
 from lidarfeat.features import Features  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -87,7 +88,7 @@ def print_tables(rows, epsilon):
     for title, (name, edges) in GROUPS.items():
         col = {"range": 2, "scale": 3, "strength": 4}[name]
         print(f"  by {title}:")
-        for lo, hi in zip(edges[:-1], edges[1:]):
+        for lo, hi in itertools.pairwise(edges):
             m = (rows[:, col] >= lo) & (rows[:, col] < hi)
             if m.any():
                 print(f"    {lo:5.2f}-{hi:<5.2f} n={m.sum():5d}  {hit[m].mean():.3f}")
@@ -150,10 +151,10 @@ def print_loss_stages(scans, feats, rows, gap, epsilon, config=None):
           "(share of the lost; by range of the feature, m):")
     edges = GROUPS["range (m)"][1]
     print(f"    {'':36s} {'all':>5s}" + "".join(f" {f'{lo}-{hi}':>6s}"
-                                              for lo, hi in zip(edges[:-1], edges[1:])))
+                                              for lo, hi in itertools.pairwise(edges)))
     for name in LOSSES:
         cells = [np.mean(stage == name) if len(stage) else 0.0]
-        for lo, hi in zip(edges[:-1], edges[1:]):
+        for lo, hi in itertools.pairwise(edges):
             m = (lost[:, 2] >= lo) & (lost[:, 2] < hi)
             cells.append(np.mean(stage[m] == name) if m.any() else np.nan)
         print(f"    {name:36s}" + "".join(f" {c:5.2f}" if np.isfinite(c) else "      -"
@@ -194,10 +195,10 @@ def print_peer_misses(scans, feats, peer, gap, epsilon, config=None):
           "(share of all; by range, m):")
     edges = GROUPS["range (m)"][1]
     print(f"    {'':36s} {'all':>5s}" + "".join(f" {f'{lo}-{hi}':>6s}"
-                                              for lo, hi in zip(edges[:-1], edges[1:])))
+                                              for lo, hi in itertools.pairwise(edges)))
     for name in ("found",) + LOSSES:
         cells = []
-        for lo, hi in [(0, np.inf)] + list(zip(edges[:-1], edges[1:])):
+        for lo, hi in [(0, np.inf)] + list(itertools.pairwise(edges)):
             m = (ranges >= lo) & (ranges < hi)
             if name == "found":
                 cells.append(np.mean(found[m]) if m.any() else np.nan)

@@ -52,11 +52,11 @@ import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
+from stages import STAGES, stage_times  # noqa: E402  (beside this script)
 
 import lidarfeat  # noqa: E402
 import lidarfeat.datasets  # noqa: E402
 from lidarfeat import simulate  # noqa: E402
-from stages import STAGES, stage_times  # noqa: E402  (beside this script)
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared"

@@ -23,7 +23,12 @@ import lidarfeat
 from lidarfeat.contours import contour_kernel, free_ends
 from lidarfeat.covariance import covariance_kernel
 from lidarfeat.features import Features
-from lidarfeat.localization import MAX_OFFSET, isolated_kernel, localize_kernel, surface_kernel
+from lidarfeat.localization import (
+    MAX_OFFSET,
+    isolated_kernel,
+    localize_kernel,
+    surface_kernel,
+)
 from lidarfeat.normals import segment_kernel
 from lidarfeat.params import params_of, scan_noise
 from lidarfeat.pipeline import _KIND_NAMES, _precise
