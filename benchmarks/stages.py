@@ -48,8 +48,8 @@ class Replay:
     """What the stages of one scan left (sensor frame, metres).
 
     ``returns`` are the returns after merging (:mod:`lidarfeat.spacing`);
-    ``centre``, ``position``, ``score`` and ``valid`` describe every window
-    candidate (local maxima of isotropy at least ``min_isotropy``), ``valid``
+    ``centre``, ``position``, ``scale``, ``score`` and ``valid`` describe every
+    window candidate (local maxima of isotropy at least ``min_isotropy``), ``valid``
     after localization and the surface test; ``survivors`` are the
     candidates suppression keeps, best first; ``precise`` says which of the
     survivors (then the sparse objects) pass the precision filter;
@@ -59,6 +59,7 @@ class Replay:
     returns: np.ndarray
     centre: np.ndarray
     position: np.ndarray
+    scale: np.ndarray
     score: np.ndarray
     valid: np.ndarray
     survivors: np.ndarray
@@ -132,8 +133,8 @@ def replay(scan: lidarfeat.Scan, config: lidarfeat.Config | None = None,
     precise[kept] = True
     features = Features(out_xy[kept], out_scale[kept], out_strength[kept], cov[kept],
                         _KIND_NAMES.take(out_corner[kept].view(np.uint8)))
-    return Replay(np.column_stack((ranges * ux, ranges * uy)), centre_xy, xy, score, valid,
-                  order, precise, features)
+    return Replay(np.column_stack((ranges * ux, ranges * uy)), centre_xy, xy, scale, score,
+                  valid, order, precise, features)
 
 
 def stage_times(scans, config=None, repeats: int = 3) -> dict:
