@@ -186,6 +186,12 @@ def test_simulated_office_drive(tmp_path):
     r.landmarks_to_csv(tmp_path / "lm.csv")
     lines = (tmp_path / "lm.csv").read_text().splitlines()
     assert lines[0].startswith("landmark,x,y,kind") and len(lines) == len(r.landmarks) + 1
+    # Plain numbers that read back to the same values, whatever NumPy's scalar repr.
+    table = np.genfromtxt(tmp_path / "lm.csv", delimiter=",", names=True, dtype=None,
+                          encoding="utf-8")
+    np.testing.assert_array_equal(np.column_stack((table["x"], table["y"])), r.landmarks)
+    np.testing.assert_array_equal(table["cov_xy"], r.landmark_cov[:, 0, 1])
+    assert set(table["kind"]) <= {"corner", "circle"}
 
 
 @pytest.mark.xfail(strict=True, reason="the map's frame drifts 8 cm sideways from the first "

@@ -326,7 +326,7 @@ def _check_increasing(a: np.ndarray, name: str) -> None:
         bad = int(np.argmin(np.diff(a) > 0))
         raise ValueError(
             f"{name} must be strictly increasing (beam {bad + 1}: "
-            f"{a[bad + 1]!r} after {a[bad]!r})"
+            f"{float(a[bad + 1])!r} after {float(a[bad])!r})"
         )
 
 

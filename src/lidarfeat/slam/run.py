@@ -220,8 +220,11 @@ class SlamResult:
         lines = ["landmark,x,y,kind,cov_xx,cov_xy,cov_yy,observations"]
         for j, (xy, c, k) in enumerate(zip(self.landmarks, self.landmark_cov,
                                            self.landmark_kind)):
-            lines.append(f"{j},{xy[0]!r},{xy[1]!r},{k},{c[0, 0]!r},{c[0, 1]!r},{c[1, 1]!r},"
-                         f"{counts[j]}")
+            # repr of a Python float: the shortest text that reads back to the same
+            # number (a NumPy scalar's repr is "np.float64(...)").
+            values = ",".join(repr(float(v)) for v in (xy[0], xy[1]))
+            spread = ",".join(repr(float(v)) for v in (c[0, 0], c[0, 1], c[1, 1]))
+            lines.append(f"{j},{values},{k},{spread},{counts[j]}")
         with atomic_file(path) as f:
             f.write(("\n".join(lines) + "\n").encode("utf-8"))
 
