@@ -41,6 +41,11 @@ def test_non_increasing_angles_are_an_error(angles):
         Scan.from_ranges([1.0] * 4, angles)
 
 
+def test_the_bearing_order_error_names_the_beam_and_its_values_as_numbers():
+    with pytest.raises(ValueError, match=r"beam 2: 0\.1 after 0\.2\)$"):
+        Scan.from_ranges([1.0] * 4, [0.0, 0.2, 0.1, 0.3])
+
+
 @pytest.mark.parametrize("increment", [0.0, -0.01, np.nan])
 def test_a_non_positive_increment_is_an_error(increment):
     with pytest.raises(ValueError, match="angle_increment"):
