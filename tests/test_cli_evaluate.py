@@ -118,7 +118,10 @@ def test_occlusion_switch(log, tmp_path):
 @pytest.mark.parametrize("args, message", [
     (["--detectors", "sift"], "unknown detector 'sift'"),
     (["--detectors", ""], "--detectors is empty"),
-    (["--json", "/no/such/folder/r.json"], "output folder does not exist"),
+    (["--json", "/no/such/folder/r.json"], "output folder /no/such/folder does not exist"),
+    (["--json", "TMP"], "TMP: is a folder; give the name of a file to write"),
+    (["--trajectory", "TMP"], "TMP: is a folder, not a TUM trajectory"),
+    (["--trajectory", "TMP/none.tum"], "none.tum: no such file or folder"),
     (["--plot", "r.xyz"], "unknown figure format '.xyz'"),
     (["--plot", "/no/such/folder/r.png"], "does not exist"),
     (["--json", "LOG"], "is the input file"),
@@ -127,10 +130,11 @@ def test_occlusion_switch(log, tmp_path):
 ])
 def test_bad_arguments_exit_2(log, tmp_path, capsys, monkeypatch, args, message):
     path, _ = log
-    args = [{"PNG": str(tmp_path / "m.png"), "LOG": str(path)}.get(a, a) for a in args]
+    args = [{"PNG": str(tmp_path / "m.png"), "LOG": str(path)}.get(a, a).replace(
+        "TMP", str(tmp_path)) for a in args]
     monkeypatch.setattr(lidarfeat.evaluate.run, "run_detector", _must_not_run)
     assert main(["evaluate", str(path), "--gaps", "1", "-q", "--detectors", "tree", *args]) == 2
-    assert message in capsys.readouterr().err
+    assert message.replace("TMP", str(tmp_path)) in capsys.readouterr().err
     assert not (tmp_path / "m.png").exists()
 
 

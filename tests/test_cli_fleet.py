@@ -36,7 +36,7 @@ def test_several_logs_need_an_output_folder(tmp_path, logs, capsys):
     assert main(["extract", *map(str, logs)]) == 2
     assert "several logs need -o FOLDER" in capsys.readouterr().err
     assert main(["extract", *map(str, logs), "-o", str(tmp_path / "nowhere")]) == 2
-    assert "output folder does not exist" in capsys.readouterr().err
+    assert "nowhere: several logs need -o FOLDER, a folder that exists" in capsys.readouterr().err
     twin = tmp_path / "other"
     twin.mkdir()
     (twin / "run0.log").write_text(logs[0].read_text())

@@ -47,6 +47,8 @@ def test_default_run_writes_trajectory_landmarks_and_map(tmp_path):
     (["--detector", "harris"], "unknown detector 'harris'"),
     (["--map", "m.xyz"], "unknown figure format"),
     (["-o", "/no/such/folder/t.tum"], "output folder"),
+    (["--landmarks", "/"], "/: is a folder; give the name of a file to write"),
+    (["-o", "/tmp/t.tum", "--landmarks", "/tmp/t.tum"], "/tmp/t.tum: given for two outputs"),
     (["/no/such/log.log"], "no such file"),
 ])
 def test_bad_input_exits_2_with_one_line(argv, message):

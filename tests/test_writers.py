@@ -155,6 +155,23 @@ def test_atomic_file_replaces_only_on_success(tmp_path):
     assert (target.stat().st_mode & 0o777) == (0o666 & ~_umask())
 
 
+def test_atomic_file_writes_a_pipe_in_place_and_refuses_a_folder(tmp_path):
+    # Renaming over a device or a pipe would replace it: such a path is written to directly.
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    read = os.open(fifo, os.O_RDONLY | os.O_NONBLOCK)
+    try:
+        with atomic_file(fifo) as f:
+            f.write(b"streamed")
+        assert os.read(read, 100) == b"streamed"
+    finally:
+        os.close(read)
+    assert sorted(os.listdir(tmp_path)) == ["pipe"]  # still a pipe, no temporary file left
+    with pytest.raises(ValueError, match="is a folder; give the name of a file to write"):
+        with atomic_file(tmp_path) as f:
+            f.write(b"x")
+
+
 def _umask():
     mask = os.umask(0)
     os.umask(mask)

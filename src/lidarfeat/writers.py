@@ -57,7 +57,7 @@ from .features import Features
 
 __all__ = ["COLUMNS", "WORLD_COLUMNS", "DECIMALS", "SIGNIFICANT", "WRITERS", "CsvWriter",
            "JsonlWriter", "NpzWriter", "ParquetWriter", "atomic_file", "atomic_path",
-           "feature_output",
+           "check_output_file", "feature_output",
            "json_ready", "sidecar_path", "writer_for"]
 
 COLUMNS = ("scan", "stamp", "x", "y", "scale", "strength", "kind", "cov_xx", "cov_xy", "cov_yy")
@@ -479,8 +479,9 @@ def writer_for(path) -> type[FeatureWriter]:
     try:
         return WRITERS[suffix]
     except KeyError:
-        raise ValueError(f"{path}: unknown output format {suffix!r}; use one of "
-                         f"{', '.join(WRITERS)}") from None
+        what = (f"unknown output format {suffix!r}" if suffix else
+                "no extension to tell the output format by (nor a folder that exists)")
+        raise ValueError(f"{path}: {what}; use one of {', '.join(WRITERS)}") from None
 
 
 #: Temporary files being written by :func:`atomic_file`, and the files it
@@ -508,7 +509,9 @@ def atomic_file(path):
     On any exception, KeyboardInterrupt included, the temporary file is
     removed and `path` is left as it was. While it is written, its name is
     in :data:`PARTIAL`, so that a signal handler that ends the process at
-    once (:mod:`lidarfeat.cli.interrupts`) can remove it too.
+    once (:mod:`lidarfeat.cli.interrupts`) can remove it too. A path that
+    is a device or a pipe (``/dev/null``) is written to directly: renaming
+    over it would replace it, and a stream has no half-written state to hide.
 
     Examples
     --------
@@ -525,11 +528,17 @@ def atomic_file(path):
     >>> open(p, "rb").read(), sorted(os.listdir(os.path.dirname(p)))
     (b'complete', ['out.bin'])
     """
-    path = Path(path)
+    path = check_output_file(path)
+    if path.exists() and not path.is_file():
+        with open(path, "wb") as f:
+            yield f
+        return
     folder = path.resolve().parent
-    if not folder.is_dir():
-        raise ValueError(f"{path}: output folder {folder} does not exist")
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{path.name}.", suffix=".part")
+    try:
+        fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{path.name}.", suffix=".part")
+    except OSError as error:
+        raise ValueError(f"{path}: cannot create a file in {folder}: "
+                         f"{error.strerror or error}") from None
     PARTIAL.add(tmp)
     try:
         with os.fdopen(fd, "wb") as f:
@@ -551,6 +560,37 @@ def atomic_file(path):
         raise
     finally:
         PARTIAL.discard(tmp)
+
+
+def check_output_file(path) -> Path:
+    """`path` as a :class:`~pathlib.Path`, or ValueError naming it if no file can be written there.
+
+    For the command line to say so before any work is done: a folder, or a
+    file in a folder that does not exist or cannot be written in. A device or
+    a pipe (``/dev/null``) may be written to.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> folder = tempfile.mkdtemp()
+    >>> check_output_file(folder)  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    ValueError: ...: is a folder; give the name of a file to write
+    >>> check_output_file(folder + "/no/such/out.csv")  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    ValueError: ...out.csv: output folder ... does not exist
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"{path}: is a folder; give the name of a file to write")
+    folder = path.resolve().parent
+    if not folder.is_dir():
+        raise ValueError(f"{path}: output folder {folder} does not exist")
+    if not (path.exists() and not path.is_file()) and not os.access(folder, os.W_OK | os.X_OK):
+        raise ValueError(f"{path}: cannot write in folder {folder}")
+    return path
 
 
 @contextmanager

@@ -16,6 +16,7 @@ from ..evaluate.run import EPSILONS, GAPS, POSE_SOURCES, evaluate_log, reference
 from ..evaluate.stability import stability
 from . import fleet
 from .arguments import add_bag_options, bag_options, positive_floats, positive_int
+from ..writers import check_output_file
 from .extract import add_config_options, check_not_input, config_from, progress_bar
 
 __all__ = ["add_parser", "run"]
@@ -140,6 +141,11 @@ def run(args) -> int:
         if args.trajectory is not None:
             if len(args.log) != 1:
                 raise ValueError("--trajectory scores one trajectory against one log")
+            trajectory = Path(args.trajectory)
+            if not trajectory.exists():  # before the log is read
+                raise FileNotFoundError(f"{trajectory}: no such file or folder")
+            if trajectory.is_dir():
+                raise ValueError(f"{trajectory}: is a folder, not a TUM trajectory")
             from .trajectory import score
 
             return score(args.trajectory, list(_open(args, args.log[0])[1]))
@@ -192,8 +198,7 @@ def _jobs(args, names) -> list:
                  str(Path(args.plot) / f"{fleet.output_name(log)}.png")) for log in logs]
     for log, json_path, plot in jobs:
         if json_path is not None:
-            if not Path(json_path).resolve().parent.is_dir():
-                raise ValueError(f"{json_path}: output folder does not exist")
+            check_output_file(json_path)
             check_not_input(json_path, log, *names)
         if plot is not None:
             check_not_input(plot, log, *names)

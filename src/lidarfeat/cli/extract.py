@@ -295,7 +295,8 @@ def _jobs(args) -> list:
                              "there, named after the log")
         folder = Path(args.output)
         if not folder.is_dir():
-            raise ValueError(f"{args.output}: output folder does not exist")
+            raise ValueError(f"{args.output}: several logs need -o FOLDER, a folder that "
+                             "exists: each log's output is written there, named after the log")
         suffix = "" if args.output_format in ("ros2", "ros2-mcap") else f".{args.output_ext}"
         outputs = [str(folder / (fleet.output_name(log) + suffix)) for log in inputs]
         repeated = {o for o in outputs if outputs.count(o) > 1}
@@ -313,9 +314,12 @@ def _check_output(args, log, output) -> None:
         check_not_input(output, log)
         cls = FeatureBagWriter if bag_format else writers.writer_for(output)
         cls.check_available()  # a missing extra is said before the log is read
-        folder = Path(output).resolve().parent
-        if not folder.is_dir():
-            raise ValueError(f"{output}: output folder {folder} does not exist")
+        if bag_format:  # a ROS 2 bag is a folder
+            folder = Path(output).resolve().parent
+            if not folder.is_dir():
+                raise ValueError(f"{output}: output folder {folder} does not exist")
+        else:
+            writers.check_output_file(output)
         if cls.sidecar:
             check_not_input(writers.sidecar_path(output), log)
     elif bag_format is not None:

@@ -14,6 +14,7 @@ from pathlib import Path
 
 from .. import datasets
 from .arguments import read_toml
+from .extract import check_not_input
 
 __all__ = ["add_parser", "run", "load_slam_config"]
 
@@ -118,16 +119,21 @@ def _detector(spec: str, config, n_scans: int, log: str):
 
 
 def _check_outputs(args) -> None:
-    from matplotlib.figure import Figure
+    """Every output writable, and none of them the same file, before the run."""
+    from ..evaluate.report import figure_format
+    from ..writers import check_output_file
 
-    for path in (args.output, args.landmarks, args.map):
-        if path is not None and not Path(path).resolve().parent.is_dir():
-            raise ValueError(f"{path}: output folder {Path(path).resolve().parent} "
-                             "does not exist")
+    given = [path for path in (args.output, args.landmarks) if path is not None]
+    for path in given:
+        check_output_file(path)
     if args.map is not None:
-        fmt = Path(args.map).suffix.lower().lstrip(".")
-        if fmt not in Figure().canvas.get_supported_filetypes():
-            raise ValueError(f"{args.map}: unknown figure format {Path(args.map).suffix!r}")
+        figure_format(args.map)
+        given.append(args.map)
+    for i, path in enumerate(given):
+        if args.log is not None:
+            check_not_input(path, args.log)
+        if any(Path(path).resolve() == Path(other).resolve() for other in given[:i]):
+            raise ValueError(f"{path}: given for two outputs")
 
 
 def run(args) -> int:

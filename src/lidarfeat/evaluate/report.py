@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..writers import atomic_file, json_ready
+from ..writers import atomic_file, check_output_file, json_ready
 from .repeatability import epsilon_key
 
 __all__ = ["map_axes", "write_json", "write_text", "figure_format", "save_figure", "format_table",
@@ -66,13 +66,14 @@ def figure_format(path) -> str:
     from matplotlib.figure import Figure
 
     path = Path(path)
+    if path.is_dir():
+        check_output_file(path)  # names the folder
     fmt = path.suffix.lower().lstrip(".")
     supported = Figure().canvas.get_supported_filetypes()
     if fmt not in supported:
         raise ValueError(f"{path}: unknown figure format {path.suffix!r}; use one of "
                          f"{', '.join('.' + k for k in sorted(supported))}")
-    if not path.resolve().parent.is_dir():
-        raise ValueError(f"{path}: output folder {path.resolve().parent} does not exist")
+    check_output_file(path)
     return fmt
 
 
