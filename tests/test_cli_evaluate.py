@@ -221,3 +221,29 @@ def test_revisit_radii_option(log, tmp_path, capsys):
         "2.5": 0}
     assert main(["evaluate", str(path), "--revisit-radii", "0", "-q"]) == 2
     assert "--revisit-radii" in capsys.readouterr().err
+
+
+def test_the_default_detectors_leave_out_one_whose_extra_is_missing(log, tmp_path, capsys,
+                                                                    monkeypatch):
+    # As on a core install: scikit-image, which the Kanade-Tomasi baseline needs, is absent.
+    path, _ = log
+    monkeypatch.setitem(sys.modules, "skimage", None)
+    monkeypatch.setitem(sys.modules, "skimage.feature", None)
+    out = tmp_path / "r.json"
+    assert main(["evaluate", str(path), "--gaps", "1", "-q", "--json", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "kanade-tomasi left out: the Kanade-Tomasi baseline needs scikit-image" in err
+    assert "lidarfeat[eval]" in err
+    assert "kanade-tomasi" not in json.loads(out.read_text())["detectors"]
+    # Asked for by name, it is an error.
+    assert main(["evaluate", str(path), "--gaps", "1", "-q", "--detectors", "kanade-tomasi"]) == 2
+    assert "needs scikit-image" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("spec, message", [("missing.txt", "missing.txt: no such detections file"),
+                                           ("TMP", "TMP: not a detections file")])
+def test_a_detections_file_that_is_not_there_is_named(log, tmp_path, capsys, spec, message):
+    path, _ = log
+    spec = spec.replace("TMP", str(tmp_path))
+    assert main(["evaluate", str(path), "-q", "--detectors", f"tree,{spec}"]) == 2
+    assert message.replace("TMP", str(tmp_path)) in capsys.readouterr().err

@@ -45,6 +45,7 @@ def test_default_run_writes_trajectory_landmarks_and_map(tmp_path):
 @pytest.mark.parametrize("argv, message", [
     (["--odometry", "gps"], "unknown odometry 'gps'"),
     (["--detector", "harris"], "unknown detector 'harris'"),
+    (["--detector", "missing.txt"], "missing.txt: no such detections file"),
     (["--map", "m.xyz"], "unknown figure format"),
     (["-o", "/no/such/folder/t.tum"], "output folder"),
     (["--landmarks", "/"], "/: is a folder; give the name of a file to write"),

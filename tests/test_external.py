@@ -88,9 +88,11 @@ def test_scan_count_must_match_the_log(tmp_path):
     assert [len(f) for f in feats] == [2, 0] and np.isnan(seconds).all()
 
 
-def test_missing_file_is_not_a_detector(tmp_path):
-    with pytest.raises(ValueError, match="unknown detector"):
+def test_missing_file_is_named_as_a_missing_file(tmp_path):
+    with pytest.raises(FileNotFoundError, match="absent.txt: no such detections file"):
         make_detector(str(tmp_path / "absent.txt"))
+    with pytest.raises(ValueError, match="unknown detector 'harris'"):
+        make_detector("harris")
 
 
 def test_peer_files_parse(peers_dir):

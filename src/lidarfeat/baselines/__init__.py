@@ -42,7 +42,9 @@ def make_detector(spec: str, config=None):
     Raises
     ------
     ValueError
-        If `spec` is neither a known name nor an existing file.
+        If `spec` is neither a known name nor a file (or is a folder).
+    FileNotFoundError
+        If `spec` names a file (it has an extension or a folder) that does not exist.
 
     Examples
     --------
@@ -63,7 +65,12 @@ def make_detector(spec: str, config=None):
                 "kanade-tomasi": KanadeTomasiDetector}
     if spec in built_in:
         return built_in[spec]()
-    if Path(spec).is_file():
+    path = Path(spec)
+    if path.is_file():
         return ExternalDetections(spec)
+    if path.exists():
+        raise ValueError(f"{spec}: not a detections file")
+    if path.suffix or len(path.parts) > 1:  # meant as a file
+        raise FileNotFoundError(f"{spec}: no such detections file")
     raise ValueError(f"unknown detector {spec!r}: expected one of {', '.join(BUILT_IN)}, "
                      "or a detections file")

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from .. import __version__, datasets
+from .._extras import MissingExtra
 from ..baselines import BUILT_IN, make_detector
 from ..evaluate import report
 from ..evaluate.repeatability import OCCLUSION_TOLERANCE
@@ -56,9 +57,9 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--dask", metavar="ADDRESS",
                    help="evaluate the logs as tasks on a Dask cluster: a scheduler address "
                    "(tcp://host:8786) or local[:N] (needs lidarfeat[dask])")
-    p.add_argument("--detectors", default=",".join(BUILT_IN), metavar="LIST",
+    p.add_argument("--detectors", default=None, metavar="LIST",
                    help="comma-separated: any of " + ", ".join(BUILT_IN) + ", or files of "
-                   "external detections (default: all built in)")
+                   "external detections (default: all built in whose extras are installed)")
     p.add_argument("--json", metavar="FILE", help="write every figure to this JSON file")
     p.add_argument("--plot", metavar="FILE", help="write repeatability against epsilon and "
                    "a map of one scan with every detector's features (PNG, SVG, PDF)")
@@ -135,7 +136,9 @@ def run(args) -> int:
     """Run ``lidarfeat evaluate``; returns the exit status (2 on bad input)."""
     try:
         config = config_from(args)
-        names = [n.strip() for n in args.detectors.split(",") if n.strip()]
+        chosen = args.detectors is not None
+        names = ([n.strip() for n in args.detectors.split(",") if n.strip()] if chosen
+                 else list(BUILT_IN))
         if not names:
             raise ValueError("--detectors is empty")
         if args.trajectory is not None:
@@ -149,8 +152,15 @@ def run(args) -> int:
             from .trajectory import score
 
             return score(args.trajectory, list(_open(args, args.log[0])[1]))
-        for name in names:  # a bad name or a missing extra, before any log is read
-            make_detector(name, config)
+        for name in list(names):  # a bad name or a missing extra, before any log is read
+            try:
+                make_detector(name, config)
+            except MissingExtra as missing:
+                if chosen:
+                    raise
+                # The default compares what the installed extras allow.
+                names.remove(name)
+                print(f"lidarfeat evaluate: {name} left out: {missing}", file=sys.stderr)
         dask = fleet.parse_dask(args.dask)
         jobs = _jobs(args, names)
     except (ValueError, ImportError, OSError) as exc:

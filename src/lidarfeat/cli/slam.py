@@ -109,7 +109,12 @@ def load_slam_config(path):
 def _detector(spec: str, config, n_scans: int, log: str):
     from ..baselines import make_detector
 
-    if spec not in DETECTORS and not Path(spec).is_file():
+    path = Path(spec)
+    if spec not in DETECTORS and not path.is_file():
+        if path.exists():
+            raise ValueError(f"{spec}: not a detections file")
+        if path.suffix or len(path.parts) > 1:  # meant as a file
+            raise FileNotFoundError(f"{spec}: no such detections file")
         raise ValueError(f"unknown detector {spec!r}: expected one of {', '.join(DETECTORS)}, "
                          "or a detections file")
     detector = make_detector(spec, config)
