@@ -69,3 +69,21 @@ def test_bad_config_key_is_named(tmp_path):
     cfg.write_text("keyframe_distanse = 0.5\n")
     status, _, err = _run(["slam", "-q", "--config", str(cfg)])
     assert status == 2 and "keyframe_distanse" in err and "s.toml" in err
+
+
+@pytest.mark.parametrize("line, message", [
+    ("robust_k = -5", "SlamConfig.robust_k must be a finite number > 0, got -5"),
+    ('keyframe_distance = "abc"', "SlamConfig.keyframe_distance must be a finite number"),
+    ("merge_distance = -1", "SlamConfig.merge_distance must be a finite number >= 0"),
+    ("confirm_observations = 0", "SlamConfig.confirm_observations must be an integer >= 1"),
+    ("max_range = 0", "SlamConfig.max_range must be a finite number > 0"),
+    ('factor = "xyz"', "SlamConfig.factor must be one of 'point', 'bearing-range'"),
+    ("features_odometry_sigma = [0.3, 0.3]",
+     "SlamConfig.features_odometry_sigma must be three finite numbers > 0"),
+])
+def test_bad_top_level_values_name_the_file_and_field(tmp_path, line, message):
+    cfg = tmp_path / "s.toml"
+    cfg.write_text(line + "\n")
+    status, out, err = _run(["slam", "-q", "--config", str(cfg)])
+    assert status == 2 and out == "" and len(err.strip().splitlines()) == 1
+    assert f"{cfg}: the top level: {message}" in err

@@ -55,7 +55,7 @@ from ..evaluate.repeatability import relative_pose
 from ..features import Features
 from ..registration import register
 from .association import AssociationConfig, associate, close_loop
-from .graph import PRIOR_SIGMAS, Graph
+from .graph import FACTORS, PRIOR_SIGMAS, ROBUST, Graph
 from .odometry import (OdometryCalibration, OdometryModel, compose, increments, log_odometry,
                        noisy_reference, parse_source)
 
@@ -149,6 +149,46 @@ class SlamConfig:
     calibrate_odometry: bool = True
     association: AssociationConfig = field(default_factory=AssociationConfig)
     features_odometry_sigma: tuple = (0.3, 0.3, 0.2)
+
+    def __post_init__(self):
+        def number(value):
+            return (isinstance(value, (int, float)) and not isinstance(value, bool)
+                    and math.isfinite(value))
+
+        for name, low, strict in (("keyframe_distance", 0.0, False),
+                                  ("keyframe_angle", 0.0, False),
+                                  ("merge_distance", 0.0, False), ("robust_k", 0.0, True),
+                                  ("default_sigma", 0.0, True), ("min_sigma", 0.0, False),
+                                  ("max_range", 0.0, True)):
+            value = getattr(self, name)
+            if not (number(value) and (value > low if strict else value >= low)):
+                raise ValueError(f"SlamConfig.{name} must be a finite number "
+                                 f"{'>' if strict else '>='} {low:g}, got {value!r}")
+        if self.isotropic_sigma is not None and not (number(self.isotropic_sigma)
+                                                     and self.isotropic_sigma > 0):
+            raise ValueError("SlamConfig.isotropic_sigma must be None or a finite number > 0, "
+                             f"got {self.isotropic_sigma!r}")
+        for name in ("confirm_observations", "tentative_keyframes", "loop_keyframes",
+                     "recent_keyframes"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and not isinstance(value, bool) and value >= 1):
+                raise ValueError(f"SlamConfig.{name} must be an integer >= 1, got {value!r}")
+        for name, allowed in (("factor", FACTORS), ("robust", ROBUST)):
+            if getattr(self, name) not in allowed:
+                raise ValueError(f"SlamConfig.{name} must be one of "
+                                 f"{', '.join(map(repr, allowed))}, got {getattr(self, name)!r}")
+        if not isinstance(self.calibrate_odometry, bool):
+            raise ValueError("SlamConfig.calibrate_odometry must be true or false, "
+                             f"got {self.calibrate_odometry!r}")
+        sigmas = tuple(self.features_odometry_sigma) if isinstance(
+            self.features_odometry_sigma, (tuple, list)) else ()
+        if len(sigmas) != 3 or not all(number(v) and v > 0 for v in sigmas):
+            raise ValueError("SlamConfig.features_odometry_sigma must be three finite numbers "
+                             f"> 0 (m, m, rad), got {self.features_odometry_sigma!r}")
+        for name, cls in (("odometry_model", OdometryModel), ("association", AssociationConfig)):
+            if not isinstance(getattr(self, name), cls):
+                raise ValueError(f"SlamConfig.{name} must be an {cls.__name__}, "
+                                 f"got {type(getattr(self, name)).__name__}")
 
 
 @dataclass
