@@ -400,3 +400,12 @@ def test_help_has_examples(capsys):
     out = capsys.readouterr().out
     assert "examples:\n  lidarfeat extract intel.log.gz -o intel.csv" in out
     assert "--sparse-objects" in out and "--max-scans" in out and "--start" in out
+
+
+def test_a_log_that_fails_before_its_first_scan_writes_nothing_to_standard_output(
+        tmp_path, capsysbinary):
+    bad = tmp_path / "notes.log"
+    bad.write_text("hello\nworld\n")
+    assert main(["extract", str(bad)]) == 2
+    out, err = capsysbinary.readouterr()
+    assert out == b"" and b"notes.log:1:" in err

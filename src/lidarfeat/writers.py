@@ -267,9 +267,21 @@ class CsvWriter(_TextWriter):
 
     def __init__(self, file, **options):
         super().__init__(file, **options)
-        self.text.write(",".join(self.columns) + "\n")
+        # The header waits for the first row (or the end): a log that fails before
+        # its first scan writes nothing, also to standard output.
+        self._header = False
+
+    def _head(self):
+        if not self._header:
+            self.text.write(",".join(self.columns) + "\n")
+            self._header = True
+
+    def close(self):
+        self._head()
+        super().close()
 
     def _write(self, scan, stamp, f, pose):
+        self._head()
         cols = self._rows(scan, stamp, f, pose)
         head = f"{scan},{_csv_cell('stamp', stamp)},"
         for i in range(len(f)):
