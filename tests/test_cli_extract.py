@@ -8,6 +8,7 @@ import math
 import multiprocessing
 import os
 import re
+import subprocess
 import sys
 
 import numpy as np
@@ -402,10 +403,11 @@ def test_help_has_examples(capsys):
     assert "--sparse-objects" in out and "--max-scans" in out and "--start" in out
 
 
-def test_a_log_that_fails_before_its_first_scan_writes_nothing_to_standard_output(
-        tmp_path, capsysbinary):
+def test_a_log_that_fails_before_its_first_scan_writes_nothing_to_standard_output(tmp_path):
+    # In a process of its own: what a stream buffered reaches the terminal at exit.
     bad = tmp_path / "notes.log"
     bad.write_text("hello\nworld\n")
-    assert main(["extract", str(bad)]) == 2
-    out, err = capsysbinary.readouterr()
-    assert out == b"" and b"notes.log:1:" in err
+    done = subprocess.run([sys.executable, "-m", "lidarfeat", "extract", str(bad)],
+                          capture_output=True, timeout=120)
+    assert done.returncode == 2 and b"notes.log:1:" in done.stderr
+    assert done.stdout == b""
