@@ -411,3 +411,14 @@ def test_a_log_that_fails_before_its_first_scan_writes_nothing_to_standard_outpu
                           capture_output=True, timeout=120)
     assert done.returncode == 2 and b"notes.log:1:" in done.stderr
     assert done.stdout == b""
+
+
+def test_a_reader_that_closes_standard_output_early_ends_it_with_success(data_dir):
+    # `lidarfeat extract LOG | head -1`: Intel's rows are far more than a pipe holds.
+    child = subprocess.Popen([sys.executable, "-m", "lidarfeat", "extract",
+                              str(data_dir / "intel-corrected.log.gz"), "-q"],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    assert child.stdout.readline().startswith(b"scan,stamp,x,y")
+    child.stdout.close()
+    assert child.wait(timeout=300) == 0
+    assert child.stderr.read() == b""

@@ -133,7 +133,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
         "complete and replaces an existing file of that name; every output carries the\n"
         "provenance (version, input, config) and a table of the scans written, so a scan\n"
         "with no features is told from one that is missing. Exit status 2 on bad input,\n"
-        "1 when the detector fails on a scan (see --skip-bad).")
+        "1 when the detector fails on a scan (see --skip-bad), 0 when the reader of\n"
+        "standard output closes it early (| head).")
     p.add_argument("input", nargs="+", help="log file, or rosbag2 folder; several logs "
                    "write one output each into the folder -o names")
     p.add_argument("-o", "--output", help="output file (.csv, .jsonl, .parquet, .npz, .bag) "
@@ -371,10 +372,12 @@ def _run_one(args, config, log, output) -> int:
         out, source, failed, _ = _extract_log(args, config, log, output, workers=args.workers,
                                            quiet=args.quiet)
     except BrokenPipeError:
-        # The reader of standard output went away (e.g. ``| head``): stop quietly,
-        # and keep Python from failing again when it flushes stdout at exit.
+        # The reader of standard output went away (e.g. ``| head``): it has what it
+        # wanted, so stop quietly with success (a script under ``set -o pipefail``
+        # would fail otherwise), and keep Python from failing again when it flushes
+        # stdout at exit.
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return 1
+        return 0
     except (ValueError, ImportError, OSError) as exc:  # FormatError is a ValueError
         return _fail(exc)
     except ExtractError as exc:
