@@ -422,3 +422,15 @@ def test_a_reader_that_closes_standard_output_early_ends_it_with_success(data_di
     child.stdout.close()
     assert child.wait(timeout=300) == 0
     assert child.stderr.read() == b""
+
+
+@pytest.mark.parametrize("argv, line", [
+    (["extract", "x.log", "--min-isotropy", "-1"],
+     "lidarfeat extract: error: argument --min-isotropy: must be >= 0, got -1"),
+    (["extract"], "lidarfeat extract: error: the following arguments are required: input"),
+    (["nosuchcommand"], "lidarfeat: error: argument COMMAND: invalid choice: 'nosuchcommand'"),
+])
+def test_a_usage_error_is_one_line_with_the_way_to_help(capsys, argv, line):
+    assert main(argv) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(line) and lines[0].endswith("--help')")

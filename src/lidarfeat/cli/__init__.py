@@ -48,13 +48,20 @@ def main(argv=None) -> int:
         return _main(argv)
 
 
+class _Parser(argparse.ArgumentParser):
+    """A parser whose usage errors are one line (the sub-commands' parsers are of its class)."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+
+
 def _main(argv) -> int:
     import importlib
 
     from .. import __version__
     from .._extras import MissingExtra
 
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="lidarfeat",
         description="Stable, precisely located features in 2D LIDAR scans "
         "(structure tensors of surface normals, Li & Olson 2011).",
