@@ -434,3 +434,16 @@ def test_a_usage_error_is_one_line_with_the_way_to_help(capsys, argv, line):
     assert main(argv) == 2
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith(line) and lines[0].endswith("--help')")
+
+
+def test_a_log_without_scans_is_an_error_and_writes_nothing(tmp_path, capsys):
+    # Odometry and parameters only: the wrong file far more often than an empty log.
+    log = tmp_path / "odometry.log"
+    log.write_text("PARAM robot_frontlaser_offset 0.0 nohost 0\n"
+                   "ODOM 0.0 0.0 0.0 0 0 0 1.0 nohost 1.0\n")
+    out = tmp_path / "f.csv"
+    assert main(["extract", str(log), "-o", str(out), "-q"]) == 2
+    assert "odometry.log: no scans in the log" in capsys.readouterr().err
+    assert not out.exists()
+    assert main(["extract", "/dev/null", "-q"]) == 2
+    assert "/dev/null: not a regular file" in capsys.readouterr().err

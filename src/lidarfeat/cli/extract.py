@@ -443,6 +443,10 @@ def _extract_log(args, config, path, output, *, workers: int, quiet: bool,
                 raise ValueError(f"{path}: scan {index} has no reference pose; "
                                  "--frame world needs a log with poses")
             out.write(index, stamp, feats, pose)
+        if not (out.n_scans or out.skipped or split):
+            # Before the output is committed: a file without scans (only odometry,
+            # another format) is the wrong input far more often than an empty log.
+            raise ValueError(f"{path}: no scans in the log")
         out.provenance["skipped_records"] = {"count": log.n_bad,
                                              "first": [str(e) for e in log.bad]}
     # Every scan read is a row of a chunk, written or skipped.

@@ -96,7 +96,8 @@ def guess_format(path) -> str:
     if name.endswith((".log", ".log.gz", ".clf", ".clf.gz", ".carmen", ".carmen.gz")):
         return "carmen"
     if not path.is_file():
-        raise ValueError(f"{path}: no such file")
+        raise ValueError(f"{path}: not a regular file" if path.exists() else
+                         f"{path}: no such file")
     head = _head(path)
     if name.endswith((".csv", ".csv.gz")):
         first = head.lstrip().split(",", 1)[0].strip().strip('"')
