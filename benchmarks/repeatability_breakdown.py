@@ -250,7 +250,7 @@ def draw_lost(scans, feats, rows, gap, path, band=(0.5, np.inf), seed=0):
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("log", nargs="?", default=str(DATA / "intel-corrected.log.gz"),
                         help="a log, or the name of one in LIDARFEAT_DATA "
                              "(default: Intel)")

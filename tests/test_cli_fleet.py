@@ -63,6 +63,9 @@ def test_bad_dask_options(tmp_path, logs, capsys):
     assert main(["extract", str(logs[0]), "-o", str(tmp_path / "f.csv"), "--dask",
                  "local:0"]) == 2
     assert "--dask local:N needs" in capsys.readouterr().err
+    assert main(["extract", str(logs[0]), "-o", str(tmp_path / "f.csv"), "--dask",
+                 "bogus"]) == 2
+    assert "--dask bogus: a scheduler's address with its port" in capsys.readouterr().err
 
 
 def test_each_log_note_is_said_once(tmp_path, logs, capsys):

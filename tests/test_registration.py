@@ -169,6 +169,8 @@ def test_strength_ratio_is_checked(value):
 def test_bad_input_is_named():
     with pytest.raises(ValueError, match="source must be Features or an"):
         register(np.zeros((3, 3)), np.zeros((3, 2)))
+    with pytest.raises(TypeError, match=r"target must be Features or an \(N, 2\) array, got NoneType"):
+        register(np.zeros((3, 2)), None)
     with pytest.raises(ValueError, match="prior_cov is required"):
         register(np.zeros((3, 2)), np.zeros((3, 2)), prior=[0, 0, 0])
 

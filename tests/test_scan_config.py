@@ -86,6 +86,7 @@ def test_stage_functions_estimate_or_ask_for_the_noise_when_sigma_r_is_unset():
     ("join_min", 0.0), ("join_min", math.nan),
     ("min_contour_points", 0),
     ("scales", ()), ("scales", (0.2, -0.4)), ("scales", (0.2, math.inf)), ("scales", "0.2"),
+    ("scales", (0.2, 0.4, 0.2)),
     ("min_isotropy", -0.1), ("min_isotropy", math.nan),
     ("min_information", -1.0), ("min_information", math.nan), ("min_information", math.inf),
     ("min_window_points", 0), ("min_arc", -1.0), ("min_arc", math.nan),

@@ -193,8 +193,9 @@ class Config:
             scales = tuple(float(s) for s in self.scales)
         except (TypeError, ValueError):
             scales = ()
-        need("scales", len(scales) > 0 and all(s > 0 and math.isfinite(s) for s in scales),
-             "a non-empty sequence of positive radii in metres")
+        need("scales", len(scales) > 0 and all(s > 0 and math.isfinite(s) for s in scales)
+             and len(set(scales)) == len(scales),
+             "a non-empty sequence of distinct positive radii in metres")
         object.__setattr__(self, "scales", tuple(sorted(scales)))
 
     @classmethod

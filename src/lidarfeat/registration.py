@@ -213,7 +213,13 @@ def _as_set(features, config: RegistrationConfig, name: str) -> _Set:
         xy, cov, kind = features.xy, features.cov.copy(), features.kind
         strength = features.strength
     else:
-        xy = np.asarray(features, dtype=np.float64)
+        try:
+            xy = np.asarray(features, dtype=np.float64)
+        except (TypeError, ValueError):
+            xy = np.empty(())
+        if xy.ndim == 0:
+            raise TypeError(f"{name} must be Features or an (N, 2) array, got "
+                            f"{type(features).__name__}")
         if xy.ndim != 2 or xy.shape[1] != 2:
             raise ValueError(f"{name} must be Features or an (N, 2) array, got shape {xy.shape}")
         cov = np.full((len(xy), 2, 2), np.nan)

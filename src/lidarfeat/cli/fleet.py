@@ -59,6 +59,10 @@ def parse_dask(text: str | None):
     Traceback (most recent call last):
     ...
     ValueError: --dask local:N needs a whole number of workers N >= 1, got 'zero'
+    >>> parse_dask("bogus")
+    Traceback (most recent call last):
+    ...
+    ValueError: --dask bogus: a scheduler's address with its port (tcp://host:8786, host:8786), or local[:N]
     """
     if text is None:
         return None
@@ -69,6 +73,11 @@ def parse_dask(text: str | None):
         if not n.isdigit() or int(n) < 1:
             raise ValueError(f"--dask local:N needs a whole number of workers N >= 1, got {n!r}")
         return ("local", int(n))
+    scheme, sep, rest = text.partition("://")
+    host, _, port = text.rpartition(":")
+    if not ((sep and scheme and rest) or (not sep and host and port.isdigit())):
+        raise ValueError(f"--dask {text}: a scheduler's address with its port "
+                         "(tcp://host:8786, host:8786), or local[:N]")
     return ("address", text)
 
 
