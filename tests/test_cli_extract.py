@@ -408,7 +408,7 @@ def test_a_log_that_fails_before_its_first_scan_writes_nothing_to_standard_outpu
     bad = tmp_path / "notes.log"
     bad.write_text("hello\nworld\n")
     done = subprocess.run([sys.executable, "-m", "lidarfeat", "extract", str(bad)],
-                          capture_output=True, timeout=120)
+                          capture_output=True, timeout=120, check=False)
     assert done.returncode == 2 and b"notes.log:1:" in done.stderr
     assert done.stdout == b""
 

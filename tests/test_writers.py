@@ -167,9 +167,9 @@ def test_atomic_file_writes_a_pipe_in_place_and_refuses_a_folder(tmp_path):
     finally:
         os.close(read)
     assert sorted(os.listdir(tmp_path)) == ["pipe"]  # still a pipe, no temporary file left
-    with pytest.raises(ValueError, match="is a folder; give the name of a file to write"):
-        with atomic_file(tmp_path) as f:
-            f.write(b"x")
+    with pytest.raises(ValueError, match="is a folder; give the name of a file to write"), \
+            atomic_file(tmp_path) as f:
+        f.write(b"x")
 
 
 def _umask():

@@ -15,9 +15,9 @@ from ..evaluate.repeatability import OCCLUSION_TOLERANCE
 from ..evaluate.revisit import MIN_GAP, REVISIT_RADII
 from ..evaluate.run import EPSILONS, GAPS, POSE_SOURCES, evaluate_log, reference_poses
 from ..evaluate.stability import stability
+from ..writers import check_output_file
 from . import fleet
 from .arguments import add_bag_options, bag_options, positive_floats, positive_int
-from ..writers import check_output_file
 from .extract import add_config_options, check_not_input, config_from, progress_bar
 
 __all__ = ["add_parser", "run"]

@@ -178,7 +178,7 @@ class SlamConfig:
                 raise ValueError(f"SlamConfig.{name} must be one of "
                                  f"{', '.join(map(repr, allowed))}, got {getattr(self, name)!r}")
         if not isinstance(self.calibrate_odometry, bool):
-            raise ValueError("SlamConfig.calibrate_odometry must be true or false, "
+            raise TypeError("SlamConfig.calibrate_odometry must be true or false, "
                              f"got {self.calibrate_odometry!r}")
         sigmas = tuple(self.features_odometry_sigma) if isinstance(
             self.features_odometry_sigma, (tuple, list)) else ()
@@ -187,7 +187,7 @@ class SlamConfig:
                              f"> 0 (m, m, rad), got {self.features_odometry_sigma!r}")
         for name, cls in (("odometry_model", OdometryModel), ("association", AssociationConfig)):
             if not isinstance(getattr(self, name), cls):
-                raise ValueError(f"SlamConfig.{name} must be an {cls.__name__}, "
+                raise TypeError(f"SlamConfig.{name} must be an {cls.__name__}, "
                                  f"got {type(getattr(self, name)).__name__}")
 
 
