@@ -211,13 +211,14 @@ def log_odometry(scans) -> np.ndarray:
     missing = [i for i, s in enumerate(scans) if s.odometry is None]
     if missing:
         raise ValueError(f"scan {missing[0]} has no odometry (and {len(missing) - 1} more); "
-                         "use --odometry features or noisy-reference")
+                         "use the odometry source 'features' or 'noisy-reference[:SEED]'")
     odo = np.array([s.odometry for s in scans])
     if all(s.pose is not None for s in scans):
         ref = np.array([s.pose for s in scans])
         if np.allclose(odo, ref, atol=1e-6):
             raise ValueError("the log's odometry equals its reference poses, so it is not a "
-                             "measurement; use --odometry noisy-reference[:SEED] or features")
+                             "measurement; use the odometry source 'noisy-reference[:SEED]' "
+                             "or 'features'")
     return odo
 
 
