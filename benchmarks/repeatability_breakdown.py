@@ -167,7 +167,7 @@ def print_peer_misses(scans, feats, peer, gap, epsilon, config=None):
     feature of ours within `epsilon` in the same scan, and where the others are lost."""
     config = lidarfeat.Config() if config is None else config
     any_isotropy = dataclasses.replace(config, min_isotropy=0.0)
-    found, stage, ranges = [], [], []
+    found, stage, ranges, misses = [], [], [], []
     for i in range(min(len(scans), len(peer)) - gap):
         j = i + gap
         if not len(peer[i]) or not len(peer[j]):
@@ -188,6 +188,7 @@ def print_peer_misses(scans, feats, peer, gap, epsilon, config=None):
             if not hit:
                 runs = runs or (replay(scans[i], config), replay(scans[i], any_isotropy))
                 stage.append(loss_stage(at, *runs, epsilon))
+                misses.append((i, at, stage[-1]))
     found, ranges, stage = np.array(found), np.array(ranges), np.array(stage)
     missed = ranges[~found] if len(found) else ranges
     print(f"  the peer's {len(found)} keypoints found again in scan i+{gap}: a feature of "
@@ -208,6 +209,43 @@ def print_peer_misses(scans, feats, peer, gap, epsilon, config=None):
         print(f"    {name:36s}" + "".join(f" {c:5.2f}" if np.isfinite(c) else "      -"
                                           for c in cells[:1])
               + "".join(f" {c:6.2f}" if np.isfinite(c) else "      -" for c in cells[1:]))
+    return misses
+
+
+def draw_peer_misses(scans, feats, misses, path, ranges=(2.0, 8.0), seed=0):
+    """Twelve of a peer's repeated keypoints, `ranges` metres away, that we miss."""
+    far = [m for m in misses if ranges[0] <= np.hypot(*m[1]) < ranges[1]]
+    if not far:
+        return
+    pick = np.random.default_rng(seed).choice(len(far), min(12, len(far)), replace=False)
+    fig, axes = plt.subplots(3, 4, figsize=(13, 10.5))
+    for ax, k in zip(axes.flat, pick):
+        i, at, stage = far[k]
+        ax.plot(scans[i].xy[:, 0], scans[i].xy[:, 1], ".", ms=3, color="k", label=f"scan {i}")
+        if len(feats[i]):
+            ax.plot(feats[i].xy[:, 0], feats[i].xy[:, 1], "b+", ms=10, label="our features")
+        ax.plot(*at, "x", ms=12, mew=2, color="tab:red", label="peer keypoint")
+        ax.set_xlim(at[0] - 0.8, at[0] + 0.8)
+        ax.set_ylim(at[1] - 0.8, at[1] + 0.8)
+        ax.set_aspect("equal")
+        ax.set_title(f"scan {i}, {np.hypot(*at):.1f} m away:\n{stage}", fontsize=8)
+    for ax in axes.flat[len(pick):]:
+        ax.axis("off")
+    axes.flat[0].legend(fontsize=7, loc="lower left")
+    fig.suptitle(f"The peer's keypoints found again k scans later that we miss, "
+                 f"{ranges[0]:g}-{ranges[1]:g} m away (why, in each title)")
+    fig.tight_layout()
+    _save(fig, path)
+
+
+def _save(fig, path):
+    tmp = tempfile.NamedTemporaryFile(dir=Path(path).parent, suffix=Path(path).suffix,
+                                      delete=False)
+    tmp.close()
+    fig.savefig(tmp.name, dpi=60)
+    plt.close(fig)
+    os.replace(tmp.name, path)
+    print(f"figure: {path}")
 
 
 def draw_lost(scans, feats, rows, gap, path, band=(0.5, np.inf), seed=0):
@@ -240,13 +278,7 @@ def draw_lost(scans, feats, rows, gap, path, band=(0.5, np.inf), seed=0):
             f"found {band[0]:g}-{band[1]:g} m away in scan i+{gap}")
     fig.suptitle(f"Features of scan i (red circle: window) {what}")
     fig.tight_layout()
-    tmp = tempfile.NamedTemporaryFile(dir=Path(path).parent, suffix=Path(path).suffix,
-                                      delete=False)
-    tmp.close()
-    fig.savefig(tmp.name, dpi=60)
-    plt.close(fig)
-    os.replace(tmp.name, path)
-    print(f"figure: {path}")
+    _save(fig, path)
 
 
 def main(argv=None):
@@ -263,6 +295,9 @@ def main(argv=None):
     parser.add_argument("--peer", type=Path, metavar="FILE",
                         help="a peer's keypoints of the same log (shared/peers format): "
                              "which of those it finds again we miss, and at which stage")
+    parser.add_argument("--peer-figure", metavar="PNG",
+                        help="with --peer: twelve of its repeated keypoints 2-8 m away that "
+                             "we miss, with the scan's returns and our features")
     parser.add_argument("--moved", action="store_true",
                         help="draw features found between epsilon and twice epsilon away "
                              "instead of those lost by more than 0.5 m")
@@ -287,7 +322,9 @@ def main(argv=None):
             peer = read_detections(args.peer)
         except (OSError, ValueError) as error:
             parser.error(str(error))
-        print_peer_misses(scans, feats, peer, args.gap, args.epsilon)
+        misses = print_peer_misses(scans, feats, peer, args.gap, args.epsilon)
+        if args.peer_figure:
+            draw_peer_misses(scans, feats, misses, args.peer_figure)
     if args.figure:
         band = (args.epsilon, 2 * args.epsilon) if args.moved else (0.5, np.inf)
         draw_lost(scans, feats, rows, args.gap, args.figure, band)

@@ -71,3 +71,18 @@ def test_the_breakdown_names_the_stage_of_a_loss():
     strict = lidarfeat.Config(max_position_std=1e-6)
     runs = (stages.replay(scan, strict), stages.replay(scan, lidarfeat.Config(min_isotropy=0.0)))
     assert breakdown.loss_stage(corner, *runs, 0.3) == breakdown.LOSSES[5]
+
+
+def test_the_breakdown_draws_a_peers_missed_keypoints(tmp_path):
+    spec = importlib.util.spec_from_file_location(
+        "breakdown_benchmark_figure",
+        Path(__file__).resolve().parents[1] / "benchmarks" / "repeatability_breakdown.py")
+    breakdown = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(breakdown)
+    scan = simulate.square_room_scan(side=8.0, resolution=np.radians(0.5), noise=0.01, rng=1)
+    feats = [lidarfeat.extract(scan)]
+    misses = [(0, np.array([3.0, 0.5]), breakdown.LOSSES[2]),
+              (0, np.array([0.5, 0.2]), breakdown.LOSSES[0])]  # too near: left out
+    out = tmp_path / "missed.png"
+    breakdown.draw_peer_misses([scan], feats, misses, out)
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
