@@ -247,6 +247,9 @@ def _evaluate_log(args, config, names, path, json_path, plot, *, quiet: bool) ->
     if plot and args.map_scan is not None and not 0 <= args.map_scan < len(scans):
         raise ValueError(f"--map-scan {args.map_scan}: the log has scans "
                          f"0..{len(scans) - 1}")
+    for detector in detectors:  # a detections file of another log, before any detector runs
+        if hasattr(detector, "check_scans"):
+            detector.check_scans(log_scans, path)
     try:  # before the detectors run, naming the log
         reference_poses(scans, args.poses)
     except ValueError as exc:
