@@ -150,12 +150,15 @@ def test_bad_detections_file_names_file_and_line(log, tmp_path, capsys):
     assert f"{bad}:2: K line: y is not a number" in capsys.readouterr().err
 
 
-def test_wrong_scan_count_is_reported(log, tmp_path, capsys):
+def test_wrong_scan_count_is_reported_before_any_detector_runs(log, tmp_path, capsys,
+                                                              monkeypatch):
     path, _ = log
     short = tmp_path / "short.txt"
     short.write_text("S 0 0\nS 1 0\n")
-    assert main(["evaluate", str(path), "--detectors", str(short), "-q"]) == 2
-    assert f"keypoints for 2 scans but the log has {N_SCANS}" in capsys.readouterr().err
+    monkeypatch.setattr(lidarfeat.evaluate.run, "run_detector", _must_not_run)
+    assert main(["evaluate", str(path), "--detectors", f"tree,{short}", "-q"]) == 2
+    assert f"short.txt: has keypoints for 2 scans but {path} has {N_SCANS}" in \
+        capsys.readouterr().err
 
 
 def test_missing_log(tmp_path, capsys):
@@ -248,13 +251,3 @@ def test_a_detections_file_that_is_not_there_is_named(log, tmp_path, capsys, spe
     assert main(["evaluate", str(path), "-q", "--detectors", f"tree,{spec}"]) == 2
     assert message.replace("TMP", str(tmp_path)) in capsys.readouterr().err
 
-
-def test_a_detections_file_of_another_log_is_refused_before_any_detector_runs(
-        log, tmp_path, capsys, monkeypatch):
-    path, _ = log
-    other = tmp_path / "other.txt"
-    other.write_text("# keypoints of a two-scan log\nS 0 1 1.0\nK 1.0 2.0\nS 1 0 1.0\n")
-    monkeypatch.setattr(lidarfeat.evaluate.run, "run_detector", _must_not_run)
-    assert main(["evaluate", str(path), "-q", "--detectors", f"tree,{other}"]) == 2
-    assert f"other.txt: has keypoints for 2 scans but {path} has {N_SCANS}" in \
-        capsys.readouterr().err
