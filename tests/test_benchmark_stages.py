@@ -10,11 +10,17 @@ import pytest
 import lidarfeat
 from lidarfeat import simulate
 
-_SPEC = importlib.util.spec_from_file_location(
-    "stages_benchmark", Path(__file__).resolve().parents[1] / "benchmarks" / "stages.py")
-stages = importlib.util.module_from_spec(_SPEC)
-sys.modules[_SPEC.name] = stages  # its dataclass looks its module up
-_SPEC.loader.exec_module(stages)
+def _benchmark(name):
+    spec = importlib.util.spec_from_file_location(
+        f"{name}_benchmark", Path(__file__).resolve().parents[1] / "benchmarks" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # a dataclass in it looks its module up
+    spec.loader.exec_module(module)
+    return module
+
+
+stages = _benchmark("stages")
+breakdown = _benchmark("repeatability_breakdown")
 
 
 def _scans():
@@ -57,11 +63,6 @@ def test_every_stage_is_timed_and_the_intermediates_agree():
 
 
 def test_the_breakdown_names_the_stage_of_a_loss():
-    spec = importlib.util.spec_from_file_location(
-        "breakdown_benchmark",
-        Path(__file__).resolve().parents[1] / "benchmarks" / "repeatability_breakdown.py")
-    breakdown = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(breakdown)
     scan = simulate.square_room_scan(side=4.0, resolution=np.radians(0.5), noise=0.01, rng=1)
     runs = (stages.replay(scan), stages.replay(scan, lidarfeat.Config(min_isotropy=0.0)))
     corner = runs[0].features.xy[0]
@@ -74,11 +75,6 @@ def test_the_breakdown_names_the_stage_of_a_loss():
 
 
 def test_the_breakdown_draws_a_peers_missed_keypoints(tmp_path):
-    spec = importlib.util.spec_from_file_location(
-        "breakdown_benchmark_figure",
-        Path(__file__).resolve().parents[1] / "benchmarks" / "repeatability_breakdown.py")
-    breakdown = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(breakdown)
     scan = simulate.square_room_scan(side=8.0, resolution=np.radians(0.5), noise=0.01, rng=1)
     feats = [lidarfeat.extract(scan)]
     misses = [(0, np.array([3.0, 0.5]), breakdown.LOSSES[2]),
