@@ -447,3 +447,16 @@ def test_a_log_without_scans_is_an_error_and_writes_nothing(tmp_path, capsys):
     assert not out.exists()
     assert main(["extract", "/dev/null", "-q"]) == 2
     assert "/dev/null: not a regular file" in capsys.readouterr().err
+
+
+def test_a_pipe_given_as_output_whose_reader_goes_away_is_a_failure(data_dir, tmp_path):
+    # Unlike standard output under `| head`, the output asked for was not written.
+    fifo = tmp_path / "f.csv"
+    os.mkfifo(fifo)
+    child = subprocess.Popen([sys.executable, "-m", "lidarfeat", "extract",
+                              str(data_dir / "intel-corrected.log.gz"), "-q", "-o", str(fifo)],
+                             stderr=subprocess.PIPE)
+    with open(fifo, "rb") as reader:
+        assert reader.read(100)
+    assert child.wait(timeout=300) == 1
+    assert b"the reader of an output pipe went away" in child.stderr.read()

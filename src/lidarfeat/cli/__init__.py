@@ -48,6 +48,18 @@ def main(argv=None) -> int:
         return _main(argv)
 
 
+def _reader_gone(stream) -> bool:
+    """Whether `stream` is a pipe whose reading end is closed."""
+    import select
+
+    try:
+        poll = select.poll()
+        poll.register(stream.fileno(), select.POLLOUT)
+        return any(events & select.POLLERR for _, events in poll.poll(0))
+    except (AttributeError, OSError, ValueError):  # no poll, or no file descriptor
+        return False
+
+
 class _Parser(argparse.ArgumentParser):
     """A parser whose usage errors are one line (the sub-commands' parsers are of its class)."""
 
@@ -89,6 +101,17 @@ def _main(argv) -> int:
     except MissingExtra as exc:
         print(f"lidarfeat: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        if _reader_gone(sys.stdout):
+            # The reader of standard output went away (``| head``): it has what it
+            # wanted, so stop quietly with success (a script under ``set -o pipefail``
+            # would fail otherwise), and keep Python from failing again when it
+            # flushes stdout at exit.
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+            return 0
+        print("lidarfeat: error: the reader of an output pipe went away before the output "
+              "was complete", file=sys.stderr)
+        return 1
     except Exception as exc:  # a bug: one line for the user, the traceback on request
         if os.environ.get("LIDARFEAT_DEBUG"):
             raise

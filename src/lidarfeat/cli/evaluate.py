@@ -188,6 +188,8 @@ def run(args) -> int:
 
 
 def _fail(exc) -> int:
+    if isinstance(exc, BrokenPipeError):
+        raise exc  # the command line's own handler (the reader went away)
     print(f"lidarfeat evaluate: error: {exc}", file=sys.stderr)
     return 2
 

@@ -372,12 +372,7 @@ def _run_one(args, config, log, output) -> int:
         out, source, failed, _ = _extract_log(args, config, log, output, workers=args.workers,
                                            quiet=args.quiet)
     except BrokenPipeError:
-        # The reader of standard output went away (e.g. ``| head``): it has what it
-        # wanted, so stop quietly with success (a script under ``set -o pipefail``
-        # would fail otherwise), and keep Python from failing again when it flushes
-        # stdout at exit.
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return 0
+        raise  # the command line's own handler tells standard output from a pipe given -o
     except (ValueError, ImportError, OSError) as exc:  # FormatError is a ValueError
         return _fail(exc)
     except ExtractError as exc:

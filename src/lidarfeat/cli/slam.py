@@ -168,6 +168,8 @@ def run(args) -> int:
         result = slam.run(scans, odometry=str(source), detector=detector, config=slam_config,
                           progress=not args.quiet)
         seconds = time.perf_counter() - start
+    except BrokenPipeError:
+        raise  # the command line's own handler (the reader went away)
     except (ValueError, OSError) as exc:  # FormatError is a ValueError
         print(f"lidarfeat slam: error: {exc}", file=sys.stderr)
         return 2
@@ -190,6 +192,8 @@ def run(args) -> int:
 
             plot_map(result, scans, args.map, title=f"{name}: {result.odometry_source} "
                      f"odometry, {args.detector}")
+    except BrokenPipeError:
+        raise  # the command line's own handler (the reader went away)
     except (ValueError, OSError) as exc:
         print(f"lidarfeat slam: error: {exc}", file=sys.stderr)
         return 1
