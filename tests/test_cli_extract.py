@@ -447,6 +447,13 @@ def test_a_log_without_scans_is_an_error_and_writes_nothing(tmp_path, capsys):
     assert not out.exists()
     assert main(["extract", "/dev/null", "-q"]) == 2
     assert "/dev/null: not a regular file" in capsys.readouterr().err
+    # Scans that are all damaged, with --skip-bad: each is listed, and the run succeeds.
+    damaged = tmp_path / "damaged.log"
+    damaged.write_text(("FLASER 180 " + " ".join(["1.0"] * 170) + " 0 0 0 0 0 0 1.0 h 1.0\n")
+                       * 3)
+    assert main(["extract", str(damaged), "--skip-bad", "-o", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "skipped 3 bad record(s)" in err and "damaged.log:3:" in err and out.exists()
 
 
 def test_a_pipe_given_as_output_whose_reader_goes_away_is_a_failure(data_dir, tmp_path):

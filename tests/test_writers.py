@@ -4,6 +4,7 @@ import csv
 import json
 import os
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -170,6 +171,19 @@ def test_atomic_file_writes_a_pipe_in_place_and_refuses_a_folder(tmp_path):
     with pytest.raises(ValueError, match="is a folder; give the name of a file to write"), \
             atomic_file(tmp_path) as f:
         f.write(b"x")
+
+
+def test_atomic_file_through_a_link_replaces_the_file_it_points_to(tmp_path):
+    (tmp_path / "b").mkdir()
+    (tmp_path / "a").mkdir()
+    target = tmp_path / "b" / "real.csv"
+    target.write_bytes(b"old")
+    link = tmp_path / "a" / "link.csv"
+    link.symlink_to(Path("..") / "b" / "real.csv")
+    with atomic_file(link) as f:
+        f.write(b"new")
+    assert link.is_symlink() and target.read_bytes() == b"new"
+    assert sorted(os.listdir(tmp_path / "b")) == ["real.csv"]
 
 
 def _umask():

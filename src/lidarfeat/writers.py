@@ -524,6 +524,7 @@ def atomic_file(path):
     once (:mod:`lidarfeat.cli.interrupts`) can remove it too. A path that
     is a device or a pipe (``/dev/null``) is written to directly: renaming
     over it would replace it, and a stream has no half-written state to hide.
+    A symbolic link stays: the file it points to is the one replaced.
 
     Examples
     --------
@@ -545,7 +546,9 @@ def atomic_file(path):
         with open(path, "wb") as f:
             yield f
         return
-    folder = path.resolve().parent
+    if path.is_symlink():  # the file it points to is replaced, not the link
+        path = path.resolve()
+    folder = path.parent
     try:
         fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{path.name}.", suffix=".part")
     except OSError as error:

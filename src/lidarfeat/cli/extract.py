@@ -438,9 +438,10 @@ def _extract_log(args, config, path, output, *, workers: int, quiet: bool,
                 raise ValueError(f"{path}: scan {index} has no reference pose; "
                                  "--frame world needs a log with poses")
             out.write(index, stamp, feats, pose)
-        if not (out.n_scans or out.skipped or split):
+        if not (out.n_scans or out.skipped or split or log.n_bad):
             # Before the output is committed: a file without scans (only odometry,
             # another format) is the wrong input far more often than an empty log.
+            # (With --skip-bad, a log whose every scan is damaged says so below.)
             raise ValueError(f"{path}: no scans in the log")
         out.provenance["skipped_records"] = {"count": log.n_bad,
                                              "first": [str(e) for e in log.bad]}
