@@ -76,7 +76,7 @@ def test_bad_config_key_is_named(tmp_path):
     ('keyframe_distance = "abc"', "SlamConfig.keyframe_distance must be a finite number"),
     ("merge_distance = -1", "SlamConfig.merge_distance must be a finite number >= 0"),
     ("confirm_observations = 0", "SlamConfig.confirm_observations must be an integer >= 1"),
-    ("max_range = 0", "SlamConfig.max_range must be a finite number > 0"),
+    ("max_range = 0", "SlamConfig.max_range must be a number > 0 (inf for no limit)"),
     ('factor = "xyz"', "SlamConfig.factor must be one of 'point', 'bearing-range'"),
     ("features_odometry_sigma = [0.3, 0.3]",
      "SlamConfig.features_odometry_sigma must be three finite numbers > 0"),

@@ -351,3 +351,15 @@ def test_needs_two_scans():
     scans, _ = slam.simulated_drive("office", n_scans=2)
     with pytest.raises(ValueError, match="at least 2 scans"):
         slam.run(scans[:1])
+
+
+def test_the_config_takes_numpy_numbers_and_stores_python_ones():
+    c = slam.SlamConfig(confirm_observations=np.int64(3), keyframe_distance=np.float32(0.25),
+                        calibrate_odometry=np.bool_(False), max_range=np.inf,
+                        features_odometry_sigma=np.array([0.3, 0.3, 0.2]))
+    assert type(c.confirm_observations) is int and type(c.keyframe_distance) is float
+    assert c.calibrate_odometry is False and c.max_range == np.inf
+    assert c.features_odometry_sigma == (0.3, 0.3, 0.2)
+    assert slam.SlamConfig(robust="none", robust_k=0).robust == "none"  # no kernel, no k
+    with pytest.raises(ValueError, match="confirm_observations must be an integer >= 1"):
+        slam.SlamConfig(confirm_observations=True)

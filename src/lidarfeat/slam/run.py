@@ -46,6 +46,7 @@ in the same keyframe are merged (:meth:`.graph.Graph.merge`).
 from __future__ import annotations
 
 import math
+import numbers
 import time
 from dataclasses import dataclass, field
 
@@ -109,7 +110,7 @@ class SlamConfig:
         covariance says (the re-detection RMS on real logs is several
         centimetres), and without this floor the gates reject its return.
     max_range : float, default 20.0
-        Features farther from the sensor (metres) are not used.
+        Features farther from the sensor (metres) are not used (``inf``: every one).
     odometry_model : OdometryModel
         Noise of the odometry: the covariance of every odometry factor, and
         the corruption of the ``noisy-reference`` source.
@@ -151,44 +152,59 @@ class SlamConfig:
     features_odometry_sigma: tuple = (0.3, 0.3, 0.2)
 
     def __post_init__(self):
-        def number(value):
-            return (isinstance(value, (int, float)) and not isinstance(value, bool)
-                    and math.isfinite(value))
+        # Checked like Config's fields: any real number or integer (NumPy's too) is
+        # taken and stored as a Python float or int; a bool is not a number here.
+        def real(value, infinite=False):
+            return (isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+                    and not math.isnan(value) and (infinite or math.isfinite(value)))
 
-        for name, low, strict in (("keyframe_distance", 0.0, False),
-                                  ("keyframe_angle", 0.0, False),
-                                  ("merge_distance", 0.0, False), ("robust_k", 0.0, True),
-                                  ("default_sigma", 0.0, True), ("min_sigma", 0.0, False),
-                                  ("max_range", 0.0, True)):
+        for name, strict, infinite in (("keyframe_distance", False, False),
+                                       ("keyframe_angle", False, False),
+                                       ("merge_distance", False, False),
+                                       ("robust_k", True, False), ("default_sigma", True, False),
+                                       ("min_sigma", False, False), ("max_range", True, True)):
             value = getattr(self, name)
-            if not (number(value) and (value > low if strict else value >= low)):
-                raise ValueError(f"SlamConfig.{name} must be a finite number "
-                                 f"{'>' if strict else '>='} {low:g}, got {value!r}")
-        if self.isotropic_sigma is not None and not (number(self.isotropic_sigma)
-                                                     and self.isotropic_sigma > 0):
-            raise ValueError("SlamConfig.isotropic_sigma must be None or a finite number > 0, "
-                             f"got {self.isotropic_sigma!r}")
+            if name == "robust_k" and self.robust == "none":
+                continue  # no kernel, no threshold
+            if not (real(value, infinite) and (value > 0 if strict else value >= 0)):
+                raise ValueError(f"SlamConfig.{name} must be a {'' if infinite else 'finite '}"
+                                 f"number {'>' if strict else '>='} 0"
+                                 f"{' (inf for no limit)' if infinite else ''}, got {value!r}")
+            object.__setattr__(self, name, float(value))
+        if self.isotropic_sigma is not None:
+            if not (real(self.isotropic_sigma) and self.isotropic_sigma > 0):
+                raise ValueError("SlamConfig.isotropic_sigma must be None or a finite number > 0, "
+                                 f"got {self.isotropic_sigma!r}")
+            object.__setattr__(self, "isotropic_sigma", float(self.isotropic_sigma))
         for name in ("confirm_observations", "tentative_keyframes", "loop_keyframes",
                      "recent_keyframes"):
             value = getattr(self, name)
-            if not (isinstance(value, int) and not isinstance(value, bool) and value >= 1):
+            if not (isinstance(value, numbers.Integral)
+                    and not isinstance(value, (bool, np.bool_)) and value >= 1):
                 raise ValueError(f"SlamConfig.{name} must be an integer >= 1, got {value!r}")
+            object.__setattr__(self, name, int(value))
         for name, allowed in (("factor", FACTORS), ("robust", ROBUST)):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"SlamConfig.{name} must be one of "
                                  f"{', '.join(map(repr, allowed))}, got {getattr(self, name)!r}")
-        if not isinstance(self.calibrate_odometry, bool):
+        if not isinstance(self.calibrate_odometry, (bool, np.bool_)):
             raise TypeError("SlamConfig.calibrate_odometry must be true or false, "
-                             f"got {self.calibrate_odometry!r}")
-        sigmas = tuple(self.features_odometry_sigma) if isinstance(
-            self.features_odometry_sigma, (tuple, list)) else ()
-        if len(sigmas) != 3 or not all(number(v) and v > 0 for v in sigmas):
+                            f"got {self.calibrate_odometry!r}")
+        object.__setattr__(self, "calibrate_odometry", bool(self.calibrate_odometry))
+        try:
+            sigmas = tuple(float(v) for v in np.asarray(self.features_odometry_sigma,
+                                                        dtype=object).ravel()
+                           if real(v))
+        except TypeError:
+            sigmas = ()
+        if len(sigmas) != 3 or np.size(self.features_odometry_sigma) != 3 or min(sigmas) <= 0:
             raise ValueError("SlamConfig.features_odometry_sigma must be three finite numbers "
                              f"> 0 (m, m, rad), got {self.features_odometry_sigma!r}")
+        object.__setattr__(self, "features_odometry_sigma", sigmas)
         for name, cls in (("odometry_model", OdometryModel), ("association", AssociationConfig)):
             if not isinstance(getattr(self, name), cls):
                 raise TypeError(f"SlamConfig.{name} must be an {cls.__name__}, "
-                                 f"got {type(getattr(self, name)).__name__}")
+                                f"got {type(getattr(self, name)).__name__}")
 
 
 @dataclass
