@@ -189,8 +189,11 @@ def print_peer_misses(scans, feats, peer, gap, epsilon, config=None):
                 runs = runs or (replay(scans[i], config), replay(scans[i], any_isotropy))
                 stage.append(loss_stage(at, *runs, epsilon))
                 misses.append((i, at, stage[-1]))
+    if not found:
+        print(f"  none of the peer's keypoints is found again in scan i+{gap}")
+        return misses
     found, ranges, stage = np.array(found), np.array(ranges), np.array(stage)
-    missed = ranges[~found] if len(found) else ranges
+    missed = ranges[~found]
     print(f"  the peer's {len(found)} keypoints found again in scan i+{gap}: a feature of "
           f"ours within {epsilon:g} m of {np.mean(found):.3f}; where the others are lost "
           "(share of all; by range, m):")
@@ -216,6 +219,7 @@ def draw_peer_misses(scans, feats, misses, path, ranges=(2.0, 8.0), seed=0):
     """Twelve of a peer's repeated keypoints, `ranges` metres away, that we miss."""
     far = [m for m in misses if ranges[0] <= np.hypot(*m[1]) < ranges[1]]
     if not far:
+        print(f"no missed keypoint {ranges[0]:g}-{ranges[1]:g} m away: no figure {path}")
         return
     pick = np.random.default_rng(seed).choice(len(far), min(12, len(far)), replace=False)
     fig, axes = plt.subplots(3, 4, figsize=(13, 10.5))
@@ -317,11 +321,16 @@ def main(argv=None):
     print_tables(rows, args.epsilon)
     if args.stages:
         print_loss_stages(scans, feats, rows, args.gap, args.epsilon)
+    if args.peer_figure and not args.peer:
+        parser.error("--peer-figure needs --peer")
     if args.peer:
         try:
             peer = read_detections(args.peer)
         except (OSError, ValueError) as error:
             parser.error(str(error))
+        if len(peer) != len(scans):
+            parser.error(f"{args.peer}: keypoints of {len(peer)} scans, but {log.name} has "
+                         f"{len(scans)}: another log's")
         misses = print_peer_misses(scans, feats, peer, args.gap, args.epsilon)
         if args.peer_figure:
             draw_peer_misses(scans, feats, misses, args.peer_figure)

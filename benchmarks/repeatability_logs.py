@@ -63,7 +63,8 @@ def measure(data: Path, config: lidarfeat.Config, max_scans: int) -> dict:
         blocks = {b: np.column_stack((i, i + 5))
                   for b, i in enumerate(np.array_split(first, BLOCKS)) if len(i)}
         by_block = repeatability(features, poses, scans, epsilons=(0.3,), pairs=blocks)
-        out[log] = {"features_per_scan": float(np.mean([len(f) for f in features])),
+        out[log] = {"scans": len(scans),
+                    "features_per_scan": float(np.mean([len(f) for f in features])),
                     "k1": float(rate[0, 0]), "k5": float(rate[1, 0]),
                     "k5_blocks": np.column_stack((by_block.visible,
                                                   by_block.matched[:, 0])).tolist()}
@@ -81,8 +82,8 @@ def change_noise(old: dict, new: dict, rounds: int = 2000, seed: int = 0) -> flo
     blocks together measures how much of the change the choice of scans could make.
     """
     a, b = np.asarray(old.get("k5_blocks", [])), np.asarray(new.get("k5_blocks", []))
-    if a.shape != b.shape or len(a) < 2:
-        return float("nan")
+    if a.shape != b.shape or len(a) < 2 or old.get("scans") != new.get("scans"):
+        return float("nan")  # not the same scans (another --max-scans)
     pick = np.random.default_rng(seed).integers(0, len(a), (rounds, len(a)))
     va, ma, vb, mb = a[pick, 0].sum(1), a[pick, 1].sum(1), b[pick, 0].sum(1), b[pick, 1].sum(1)
     return float(np.std(mb / vb - ma / va))

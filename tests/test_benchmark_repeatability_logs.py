@@ -12,8 +12,8 @@ bench = importlib.util.module_from_spec(_SPEC)
 _SPEC.loader.exec_module(bench)
 
 
-def _run(blocks):
-    return {"k5_blocks": np.asarray(blocks).tolist()}
+def _run(blocks, scans=100):
+    return {"scans": scans, "k5_blocks": np.asarray(blocks).tolist()}
 
 
 def test_the_same_run_twice_has_no_noise_and_a_scattered_change_has_some():
@@ -29,5 +29,7 @@ def test_the_same_run_twice_has_no_noise_and_a_scattered_change_has_some():
     assert bench.change_noise(_run(old), _run(mixed)) > 0.01
 
 
-def test_runs_without_blocks_have_no_noise_figure():
+def test_runs_without_blocks_or_of_other_scans_have_no_noise_figure():
     assert np.isnan(bench.change_noise({}, _run([[10, 5], [10, 6]])))
+    assert np.isnan(bench.change_noise(_run([[10, 5], [10, 6]], scans=400),
+                                       _run([[10, 5], [10, 6]], scans=900)))

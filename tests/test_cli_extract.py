@@ -429,6 +429,7 @@ def test_a_reader_that_closes_standard_output_early_ends_it_with_success(data_di
      "lidarfeat extract: error: argument --min-isotropy: must be >= 0, got -1"),
     (["extract"], "lidarfeat extract: error: the following arguments are required: input"),
     (["nosuchcommand"], "lidarfeat: error: argument COMMAND: invalid choice: 'nosuchcommand'"),
+    (["slam", "--bogus"], "lidarfeat slam: error: unrecognized arguments: --bogus"),
 ])
 def test_a_usage_error_is_one_line_with_the_way_to_help(capsys, argv, line):
     assert main(argv) == 2

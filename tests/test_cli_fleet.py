@@ -179,3 +179,15 @@ def test_a_local_cluster_is_known_while_its_block_runs(tmp_path):
         (running,) = fleet._RUNNING
         assert len(running.workers) == 1
     assert not fleet._RUNNING
+
+
+def test_a_failed_log_of_many_is_named_once(tmp_path, logs, capsys):
+    bad = tmp_path / "odometry.log"
+    bad.write_text("ODOM 0.0 0.0 0.0 0 0 0 1.0 nohost 1.0\n")
+    out = tmp_path / "out"
+    out.mkdir()
+    assert main(["extract", str(logs[0]), str(bad), "-o", str(out), "-q"]) == 1
+    err = capsys.readouterr().err
+    assert f"lidarfeat: error: {bad}: no scans in the log" in err and f"{bad}: {bad}" not in err
+    assert sorted(p.name for p in out.iterdir()) == sorted(
+        [f"{logs[0].name.split('.')[0]}.csv", f"{logs[0].name.split('.')[0]}.csv.meta.json"])

@@ -49,13 +49,15 @@ def test_default_run_writes_trajectory_landmarks_and_map(tmp_path):
     (["--map", "m.xyz"], "unknown figure format"),
     (["-o", "/no/such/folder/t.tum"], "output folder"),
     (["--landmarks", "/"], "/: is a folder; give the name of a file to write"),
-    (["-o", "/tmp/t.tum", "--landmarks", "/tmp/t.tum"], "/tmp/t.tum: given for two outputs"),
+    (["-o", "TMP/t.tum", "--landmarks", "TMP/t.tum"], "TMP/t.tum: given for two outputs"),
     (["/no/such/log.log"], "no such file"),
 ])
-def test_bad_input_exits_2_with_one_line(argv, message):
-    status, out, err = _run(["slam", "-q", *argv])
+def test_bad_input_exits_2_with_one_line(tmp_path, argv, message):
+    status, out, err = _run(["slam", "-q", *(a.replace("TMP", str(tmp_path)) for a in argv)])
     assert status == 2 and out == ""
-    assert message in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+    assert message.replace("TMP", str(tmp_path)) in err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1
+    assert not any(tmp_path.iterdir())
 
 
 def test_log_odometry_that_is_the_reference_is_refused(data_dir):

@@ -215,8 +215,10 @@ def _as_set(features, config: RegistrationConfig, name: str) -> _Set:
     else:
         try:
             xy = np.asarray(features, dtype=np.float64)
-        except (TypeError, ValueError):
+        except TypeError:
             xy = np.empty(())
+        except ValueError as error:  # ragged, or not numbers
+            raise ValueError(f"{name} must be Features or an (N, 2) array: {error}") from None
         if xy.ndim == 0:
             raise TypeError(f"{name} must be Features or an (N, 2) array, got "
                             f"{type(features).__name__}")

@@ -81,10 +81,12 @@ def _main(argv) -> int:
     parser.add_argument("--version", action="version", version=f"lidarfeat {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
-    for name in _COMMANDS:
-        importlib.import_module(f".{name}", __name__).add_parser(sub)
+    commands = {name: importlib.import_module(f".{name}", __name__).add_parser(sub)
+                for name in _COMMANDS}
     try:
-        args = parser.parse_args(argv)
+        args, unknown = parser.parse_known_args(argv)
+        if unknown:  # the command's own parser says so, and points to its help
+            commands[args.command].error(f"unrecognized arguments: {' '.join(unknown)}")
     except SystemExit as exc:  # --help, --version, or a usage error (status 2)
         return int(exc.code or 0)
     # While a command runs, the library's notes are its lines on stderr; with --quiet

@@ -183,7 +183,7 @@ def run(args) -> int:
     for task, text in results:
         print(f"{task[3]}:\n{text}\n")
     for task, message in failures:
-        print(f"lidarfeat evaluate: error: {task[3]}: {message}", file=sys.stderr)
+        print(f"lidarfeat evaluate: error: {fleet.about(task[3], message)}", file=sys.stderr)
     return 1 if failures else 0
 
 

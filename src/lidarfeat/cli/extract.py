@@ -266,7 +266,7 @@ def run(args) -> int:
         for line in notes:
             print(f"lidarfeat: {line}", file=sys.stderr)
     for (_, _, log, *_), message in failures:
-        print(f"lidarfeat: error: {log}: {message}", file=sys.stderr)
+        print(f"lidarfeat: error: {fleet.about(log, message)}", file=sys.stderr)
     if not args.quiet:
         n_scans = sum(r[0] for _, r in results)
         n_features = sum(r[1] for _, r in results)
@@ -315,14 +315,17 @@ def _check_output(args, log, output) -> None:
         check_not_input(output, log)
         cls = FeatureBagWriter if bag_format else writers.writer_for(output)
         cls.check_available()  # a missing extra is said before the log is read
-        if bag_format:  # a ROS 2 bag is a folder
+        if bag_format:
             folder = Path(output).resolve().parent
             if not folder.is_dir():
                 raise ValueError(f"{output}: output folder {folder} does not exist")
+            if bag_format != "ros1" and Path(output).exists() and not Path(output).is_dir():
+                raise ValueError(f"{output}: exists and is a file; a ROS 2 bag is a folder")
         else:
             writers.check_output_file(output)
         if cls.sidecar:
             check_not_input(writers.sidecar_path(output), log)
+            writers.check_output_file(writers.sidecar_path(output))
     elif bag_format is not None:
         raise ValueError("--output-format needs -o: the bag's file or folder")
 

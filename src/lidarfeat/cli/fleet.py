@@ -26,7 +26,7 @@ from pathlib import Path
 
 from .._extras import require
 
-__all__ = ["cluster", "output_name", "parse_dask", "run_tasks"]
+__all__ = ["about", "cluster", "output_name", "parse_dask", "run_tasks"]
 
 #: File name endings that name a log's format, not the log, in output names.
 _LOG_SUFFIXES = (".log.gz", ".clf.gz", ".carmen.gz", ".csv.gz", ".log", ".clf", ".carmen",
@@ -74,11 +74,24 @@ def parse_dask(text: str | None):
             raise ValueError(f"--dask local:N needs a whole number of workers N >= 1, got {n!r}")
         return ("local", int(n))
     scheme, sep, rest = text.partition("://")
-    host, _, port = text.rpartition(":")
-    if not ((sep and scheme and rest) or (not sep and host and port.isdigit())):
+    if sep and scheme == "inproc":  # a scheduler in this process
+        return ("address", text)
+    host, _, port = (rest if sep else text).rpartition(":")
+    if not ((not sep or scheme) and host and not host.endswith(":") and port.isdigit()):
         raise ValueError(f"--dask {text}: a scheduler's address with its port "
                          "(tcp://host:8786, host:8786), or local[:N]")
     return ("address", text)
+
+
+def about(log, message: str) -> str:
+    """`message` about `log`, named once: many messages start with the file already.
+
+    Examples
+    --------
+    >>> about("a.log", "a.log: no scans in the log"), about("a.log", "out of memory")
+    ('a.log: no scans in the log', 'a.log: out of memory')
+    """
+    return message if message.startswith(f"{log}:") else f"{log}: {message}"
 
 
 def run_tasks(task, jobs: list, *, client=None, bar=None) -> tuple[list, list]:

@@ -107,17 +107,18 @@ def load_slam_config(path):
 
 
 def _detector(spec: str, config, n_scans: int, log: str):
-    from ..baselines import make_detector
+    from ..baselines import BUILT_IN, make_detector
 
-    path = Path(spec)
-    if spec not in DETECTORS and not path.is_file():
-        if path.exists():
-            raise ValueError(f"{spec}: not a detections file")
-        if path.suffix or len(path.parts) > 1:  # meant as a file
-            raise FileNotFoundError(f"{spec}: no such detections file")
+    if spec in BUILT_IN and spec not in DETECTORS:
+        raise ValueError(f"{spec}: not a front-end of lidarfeat slam; use one of "
+                         f"{', '.join(DETECTORS)}, or a detections file")
+    try:
+        detector = make_detector(spec, config)
+    except ValueError as exc:
+        if not str(exc).startswith("unknown detector"):
+            raise
         raise ValueError(f"unknown detector {spec!r}: expected one of {', '.join(DETECTORS)}, "
-                         "or a detections file")
-    detector = make_detector(spec, config)
+                         "or a detections file") from None
     if hasattr(detector, "check_scans"):
         detector.check_scans(n_scans, log)
     return detector
@@ -137,7 +138,9 @@ def _check_outputs(args) -> None:
     for i, path in enumerate(given):
         if args.log is not None:
             check_not_input(path, args.log)
-        if any(Path(path).resolve() == Path(other).resolve() for other in given[:i]):
+        stream = Path(path).exists() and not Path(path).is_file()  # /dev/null takes both
+        if not stream and any(Path(path).resolve() == Path(other).resolve()
+                              for other in given[:i]):
             raise ValueError(f"{path}: given for two outputs")
 
 
