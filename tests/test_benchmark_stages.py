@@ -10,6 +10,7 @@ import pytest
 import lidarfeat
 from lidarfeat import simulate
 
+
 def _benchmark(name):
     spec = importlib.util.spec_from_file_location(
         f"{name}_benchmark", Path(__file__).resolve().parents[1] / "benchmarks" / f"{name}.py")
