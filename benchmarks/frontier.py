@@ -4,9 +4,10 @@ Density is not a free variable: a detector that fires more often repeats
 more often by chance. So the structure-tensor detector is run with one of
 its density thresholds swept, each a curve of repeatability against
 features per scan: ``Config.min_isotropy`` over ``ISOTROPY`` (the other
-fields at their defaults), and ``Config.min_information`` over
-``INFORMATION`` at ``min_isotropy`` 0.005, which reaches denser settings.
-Both at k = 5 scans apart and over the revisit pairs within 1.5 m
+fields at their defaults), ``Config.min_information`` over
+``INFORMATION`` at ``min_isotropy`` 0.005, which reaches denser settings,
+and the default's first N features of each scan (``FIRST``; the most
+isotropic first), which reaches sparser ones. All at k = 5 scans apart and over the revisit pairs within 1.5 m
 (:mod:`lidarfeat.evaluate.revisit`), at epsilon 0.3 m. Every other
 detector of ``benchmarks/revisit.py``'s run (the baselines and the FALKO /
 FLIRT keypoints of ``../shared/peers``) is a point on the same axes, read
@@ -50,10 +51,16 @@ ISOTROPY = (0.005, 0.01, 0.02, 0.03, 0.05, 0.08, 0.12, 0.2, 0.3, 0.45)
 #: The values of ``Config.min_information`` swept at ``min_isotropy`` ``LOW_ISOTROPY``.
 INFORMATION = (0.0, 5.0, 10.0, 20.0, 40.0, 80.0, 160.0, 320.0, 640.0, 1280.0, 2560.0)
 LOW_ISOTROPY = 0.005
-#: The curves: name -> (the Config field swept, its values, the other fields set).
+#: The numbers of features kept per scan, the default's first (most isotropic) ones, for
+#: the densities below the other curves' (the line-corner baseline fires 1-2 times a scan).
+FIRST = (1, 2, 3, 4)
+#: The curves: name -> (the Config field swept, its values, the other fields set); the
+#: field ``FIRST_N`` keeps the first N features of each scan of the default instead.
+FIRST_N = "first N"
 CURVES = {"min_isotropy swept": ("min_isotropy", ISOTROPY, {}),
           f"min_information swept, min_isotropy {LOW_ISOTROPY}":
-              ("min_information", INFORMATION, {"min_isotropy": LOW_ISOTROPY})}
+              ("min_information", INFORMATION, {"min_isotropy": LOW_ISOTROPY}),
+          "the first N features of each scan": (FIRST_N, FIRST, {})}
 EPSILON = "0.3"
 GAP = "5"
 RADIUS = "1.5"
@@ -64,14 +71,23 @@ END = "<!-- /frontier -->"
 
 def sweep(scans, poses, field: str, values, fixed: dict) -> list[dict]:
     """Features per scan, k = 5 and revisit repeatability at each value of Config `field`,
-    the fields `fixed` set and the others at their defaults."""
+    the fields `fixed` set and the others at their defaults (or, for ``FIRST_N``, of the
+    first N features of each scan)."""
     out = []
+    default = None
     for value in values:
-        config = lidarfeat.Config(**fixed, **{field: value})
-        features = lidarfeat.extract_many(scans, config).features
+        if field == FIRST_N:
+            config = lidarfeat.Config(**fixed)
+            default = default or lidarfeat.extract_many(scans, config).features
+            features = [f[:value] for f in default]
+            config = None  # not a configuration of its own
+        else:
+            config = lidarfeat.Config(**fixed, **{field: value})
+            features = lidarfeat.extract_many(scans, config).features
         short = repeatability(features, poses, scans, gaps=(int(GAP),), epsilons=(0.3,))
         again = revisit(features, poses, scans, radii=(float(RADIUS),), epsilons=(0.3,))
-        out.append({"value": value, "default": config == lidarfeat.Config(),
+        is_default = config is not None and config == lidarfeat.Config()
+        out.append({"value": value, "default": is_default,
                     "features_per_scan": float(np.mean([len(f) for f in features])),
                     "k5": float(short.rate[0, 0]), "revisit": float(again.rate[0, 0])})
     return out
@@ -155,14 +171,16 @@ def main(argv=None) -> int:
              f"Written by `python benchmarks/frontier.py`. The structure-tensor detector "
              f"traces repeatability at epsilon {EPSILON} m against features per scan, at "
              f"k = {GAP} and over the revisit pairs within {RADIUS} m, on the scans of the "
-             f"revisit run above, along two curves: `min_isotropy` swept over "
+             f"revisit run above, along three curves: `min_isotropy` swept over "
              f"{', '.join(map(str, ISOTROPY))} (default {lidarfeat.Config().min_isotropy}), "
-             f"and `min_information` swept over {', '.join(f'{v:g}' for v in INFORMATION)} "
+             f"`min_information` swept over {', '.join(f'{v:g}' for v in INFORMATION)} "
              f"(default {lidarfeat.Config().min_information:g}) at `min_isotropy` "
-             f"{LOW_ISOTROPY}, which reaches denser settings. Every other detector is a "
-             "point. `ours there`: the higher of the two curves at that detector's density, "
-             "for each measure (`-` where the density lies outside both curves); a "
-             "detector above it is better at its own density.", "",
+             f"{LOW_ISOTROPY}, which reaches denser settings, and the first "
+             f"{', '.join(map(str, FIRST))} features of each scan of the default (the most "
+             "isotropic first, as `extract` orders them), which reaches sparser ones. Every "
+             "other detector is a point. `ours there`: the highest of the curves at that "
+             "detector's density, for each measure (`-` where the density lies outside all "
+             "of them); a detector above it is better at its own density.", "",
              f"| log | detector | feat/scan | rep {GAP} | ours there | rev {RADIUS} | "
              "ours there |", "|---|---|---:|---:|---:|---:|---:|"]
 
