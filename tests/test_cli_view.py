@@ -45,7 +45,8 @@ def png_size(path):
     return struct.unpack(">II", data[16:24])
 
 
-@pytest.mark.parametrize("which", [["--scan", "3"], ["--scans", "0:8"]])
+@pytest.mark.parametrize("which", [["--scan", "3"], ["--scans", "0:8"], []],
+                         ids=["one scan", "scans accumulated", "the first scan by default"])
 def test_writes_a_figure_alone_in_its_folder(log, tmp_path, capsys, which):
     out = tmp_path / "v.png"
     assert main(["view", str(log), *which, "-o", str(out)]) == 0
@@ -83,7 +84,6 @@ def test_ellipses_are_sigma_times_the_standard_deviations():
     (["--scan", "1", "-o", "no/v.png"], "does not exist"),
     (["--scan", "1", "-o", "LOG"], "is the input file"),
     (["--scan", "1", "--scans", "0:2"], "not allowed with argument"),
-    ([], "one of the arguments --scan --scans is required"),
 ])
 def test_bad_arguments_exit_2(log, tmp_path, capsys, monkeypatch, args, message):
     monkeypatch.chdir(tmp_path)

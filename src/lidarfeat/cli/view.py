@@ -46,13 +46,15 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p = sub.add_parser(
         "view", help="draw one scan with its contours and features, or scans accumulated",
         formatter_class=argparse.RawDescriptionHelpFormatter, epilog=EXAMPLES,
-        description="Draw one scan of a log (--scan I, sensor frame) with its returns, its\n"
-        "contours and its features (scale circles, covariance ellipses), or scans I to\n"
-        "J - 1 accumulated in the world frame (--scans I:J; the log needs poses or\n"
-        "odometry). Axes in metres. Exit status 2 on bad input.")
+        description="Draw one scan of a log (--scan I, sensor frame; the first without\n"
+        "either option) with its returns, its contours and its features (scale circles,\n"
+        "covariance ellipses), or scans I to J - 1 accumulated in the world frame\n"
+        "(--scans I:J; the log needs poses or odometry). Axes in metres. Exit status 2\n"
+        "on bad input.")
     p.add_argument("log", help="log file (CARMEN, Victoria Park, ROS bag, .npz, .csv)")
-    which = p.add_mutually_exclusive_group(required=True)
-    which.add_argument("--scan", type=int, metavar="I", help="the scan to draw (0 = first)")
+    which = p.add_mutually_exclusive_group()
+    which.add_argument("--scan", type=int, default=0, metavar="I",
+                       help="the scan to draw (default 0, the first)")
     which.add_argument("--scans", type=_scan_range, metavar="I:J",
                        help="scans I to J - 1, accumulated in the world frame")
     p.add_argument("-o", "--output", default="view.png",
