@@ -28,7 +28,7 @@ __all__ = ["ExternalDetections", "KanadeTomasiDetector", "LineCornerDetector",
 BUILT_IN = ("structure-tensor", "tree", "line-corner", "kanade-tomasi")
 
 
-def make_detector(spec: str, config=None):
+def make_detector(spec: str, config=None, *, offered: tuple = BUILT_IN):
     """The detector a command-line name stands for.
 
     Parameters
@@ -38,6 +38,8 @@ def make_detector(spec: str, config=None):
         (:class:`ExternalDetections`).
     config : lidarfeat.Config, optional
         Configuration of the structure-tensor detector.
+    offered : tuple of str, default BUILT_IN
+        The names the caller offers, listed when `spec` is neither a name nor a file.
 
     Raises
     ------
@@ -72,5 +74,5 @@ def make_detector(spec: str, config=None):
         raise ValueError(f"{spec}: not a detections file")
     if path.suffix or len(path.parts) > 1:  # meant as a file
         raise FileNotFoundError(f"{spec}: no such detections file")
-    raise ValueError(f"unknown detector {spec!r}: expected one of {', '.join(BUILT_IN)}, "
+    raise ValueError(f"unknown detector {spec!r}: expected one of {', '.join(offered)}, "
                      "or a detections file")

@@ -112,13 +112,7 @@ def _detector(spec: str, config, n_scans: int, log: str):
     if spec in BUILT_IN and spec not in DETECTORS:
         raise ValueError(f"{spec}: not a front-end of lidarfeat slam; use one of "
                          f"{', '.join(DETECTORS)}, or a detections file")
-    try:
-        detector = make_detector(spec, config)
-    except ValueError as exc:
-        if not str(exc).startswith("unknown detector"):
-            raise
-        raise ValueError(f"unknown detector {spec!r}: expected one of {', '.join(DETECTORS)}, "
-                         "or a detections file") from None
+    detector = make_detector(spec, config, offered=DETECTORS)
     if hasattr(detector, "check_scans"):
         detector.check_scans(n_scans, log)
     return detector
