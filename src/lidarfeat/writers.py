@@ -57,7 +57,7 @@ from .features import Features
 
 __all__ = ["COLUMNS", "WORLD_COLUMNS", "DECIMALS", "SIGNIFICANT", "WRITERS", "CsvWriter",
            "JsonlWriter", "NpzWriter", "ParquetWriter", "atomic_file", "atomic_path",
-           "check_output_file", "feature_output",
+           "check_output_file", "feature_output", "is_stream",
            "json_ready", "sidecar_path", "writer_for"]
 
 COLUMNS = ("scan", "stamp", "x", "y", "scale", "strength", "kind", "cov_xx", "cov_xy", "cov_yy")
@@ -542,7 +542,7 @@ def atomic_file(path):
     (b'complete', ['out.bin'])
     """
     path = check_output_file(path)
-    if path.exists() and not path.is_file():
+    if is_stream(path):
         with open(path, "wb") as f:
             yield f
         return
@@ -603,9 +603,21 @@ def check_output_file(path) -> Path:
     folder = path.resolve().parent
     if not folder.is_dir():
         raise ValueError(f"{path}: output folder {folder} does not exist")
-    if not (path.exists() and not path.is_file()) and not os.access(folder, os.W_OK | os.X_OK):
+    if not is_stream(path) and not os.access(folder, os.W_OK | os.X_OK):
         raise ValueError(f"{path}: cannot write in folder {folder}")
     return path
+
+
+def is_stream(path) -> bool:
+    """Whether `path` (links followed) is a device or a pipe, which is written in place.
+
+    Examples
+    --------
+    >>> is_stream("/dev/null"), is_stream("/no/such/file")
+    (True, False)
+    """
+    path = Path(path)
+    return path.exists() and not path.is_file() and not path.is_dir()
 
 
 @contextmanager

@@ -121,7 +121,7 @@ def _detector(spec: str, config, n_scans: int, log: str):
 def _check_outputs(args) -> None:
     """Every output writable, and none of them the same file, before the run."""
     from ..evaluate.report import figure_format
-    from ..writers import check_output_file
+    from ..writers import check_output_file, is_stream
 
     given = [path for path in (args.output, args.landmarks) if path is not None]
     for path in given:
@@ -132,9 +132,8 @@ def _check_outputs(args) -> None:
     for i, path in enumerate(given):
         if args.log is not None:
             check_not_input(path, args.log)
-        stream = Path(path).exists() and not Path(path).is_file()  # /dev/null takes both
-        if not stream and any(Path(path).resolve() == Path(other).resolve()
-                              for other in given[:i]):
+        if not is_stream(path) and any(Path(path).resolve() == Path(other).resolve()
+                                       for other in given[:i]):  # /dev/null takes both
             raise ValueError(f"{path}: given for two outputs")
 
 

@@ -51,8 +51,8 @@ def figure_format(path) -> str:
     Raises
     ------
     ValueError
-        If the extension is not an image format matplotlib writes, or the
-        folder does not exist.
+        If the path cannot be written (:func:`lidarfeat.writers.check_output_file`),
+        or its extension is not an image format matplotlib writes.
 
     Examples
     --------
@@ -65,15 +65,12 @@ def figure_format(path) -> str:
     """
     from matplotlib.figure import Figure
 
-    path = Path(path)
-    if path.is_dir():
-        check_output_file(path)  # names the folder
+    path = check_output_file(path)
     fmt = path.suffix.lower().lstrip(".")
     supported = Figure().canvas.get_supported_filetypes()
     if fmt not in supported:
         raise ValueError(f"{path}: unknown figure format {path.suffix!r}; use one of "
                          f"{', '.join('.' + k for k in sorted(supported))}")
-    check_output_file(path)
     return fmt
 
 
