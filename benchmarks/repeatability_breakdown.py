@@ -131,10 +131,25 @@ def loss_stage(at, run, run_any, epsilon) -> str:
     return LOSSES[6]
 
 
+def _runs(scan, config):
+    """The replays :func:`loss_stage` compares: at `config`, and at ``min_isotropy`` 0."""
+    return replay(scan, config), replay(scan, dataclasses.replace(config, min_isotropy=0.0))
+
+
+def _print_range_table(rows) -> None:
+    """`rows`: (name, [share over all, share in each range band of ``GROUPS``]) to print."""
+    edges = GROUPS["range (m)"][1]
+    print(f"    {'':36s} {'all':>5s}" + "".join(f" {f'{lo}-{hi}':>6s}"
+                                              for lo, hi in itertools.pairwise(edges)))
+    for name, cells in rows:
+        print(f"    {name:36s}" + "".join(f" {c:5.2f}" if np.isfinite(c) else "      -"
+                                          for c in cells[:1])
+              + "".join(f" {c:6.2f}" if np.isfinite(c) else "      -" for c in cells[1:]))
+
+
 def print_loss_stages(scans, feats, rows, gap, epsilon, config=None):
     """Share of the lost features lost at each stage of the later scan, overall and by range."""
     config = lidarfeat.Config() if config is None else config
-    any_isotropy = dataclasses.replace(config, min_isotropy=0.0)
     runs = {}
     stage = []
     lost = rows[rows[:, 6] >= epsilon]
@@ -142,31 +157,27 @@ def print_loss_stages(scans, feats, rows, gap, epsilon, config=None):
         i, q = int(i), int(q)
         j = i + gap
         if j not in runs:
-            runs[j] = (replay(scans[j], config), replay(scans[j], any_isotropy))
+            runs[j] = _runs(scans[j], config)
         at = feats[i][np.array([q])].transformed(relative_pose(scans[i].pose,
                                                                scans[j].pose)).xy[0]
         stage.append(loss_stage(at, *runs[j], epsilon))
     stage = np.array(stage)
     print(f"  where the {len(lost)} lost features are lost, in scan i+{gap} "
           "(share of the lost; by range of the feature, m):")
-    edges = GROUPS["range (m)"][1]
-    print(f"    {'':36s} {'all':>5s}" + "".join(f" {f'{lo}-{hi}':>6s}"
-                                              for lo, hi in itertools.pairwise(edges)))
+    table = []
     for name in LOSSES:
         cells = [np.mean(stage == name) if len(stage) else 0.0]
-        for lo, hi in itertools.pairwise(edges):
+        for lo, hi in itertools.pairwise(GROUPS["range (m)"][1]):
             m = (lost[:, 2] >= lo) & (lost[:, 2] < hi)
             cells.append(np.mean(stage[m] == name) if m.any() else np.nan)
-        print(f"    {name:36s}" + "".join(f" {c:5.2f}" if np.isfinite(c) else "      -"
-                                          for c in cells[:1])
-              + "".join(f" {c:6.2f}" if np.isfinite(c) else "      -" for c in cells[1:]))
+        table.append((name, cells))
+    _print_range_table(table)
 
 
 def print_peer_misses(scans, feats, peer, gap, epsilon, config=None):
     """Of a peer's keypoints that the peer finds again `gap` scans later, the share with a
     feature of ours within `epsilon` in the same scan, and where the others are lost."""
     config = lidarfeat.Config() if config is None else config
-    any_isotropy = dataclasses.replace(config, min_isotropy=0.0)
     found, stage, ranges, misses = [], [], [], []
     for i in range(min(len(scans), len(peer)) - gap):
         j = i + gap
@@ -186,7 +197,7 @@ def print_peer_misses(scans, feats, peer, gap, epsilon, config=None):
             found.append(hit)
             ranges.append(np.hypot(*at))
             if not hit:
-                runs = runs or (replay(scans[i], config), replay(scans[i], any_isotropy))
+                runs = runs or _runs(scans[i], config)
                 stage.append(loss_stage(at, *runs, epsilon))
                 misses.append((i, at, stage[-1]))
     if not found:
@@ -197,21 +208,18 @@ def print_peer_misses(scans, feats, peer, gap, epsilon, config=None):
     print(f"  the peer's {len(found)} keypoints found again in scan i+{gap}: a feature of "
           f"ours within {epsilon:g} m of {np.mean(found):.3f}; where the others are lost "
           "(share of all; by range, m):")
-    edges = GROUPS["range (m)"][1]
-    print(f"    {'':36s} {'all':>5s}" + "".join(f" {f'{lo}-{hi}':>6s}"
-                                              for lo, hi in itertools.pairwise(edges)))
+    table = []
     for name in ("found",) + LOSSES:
         cells = []
-        for lo, hi in [(0, np.inf)] + list(itertools.pairwise(edges)):
+        for lo, hi in [(0, np.inf)] + list(itertools.pairwise(GROUPS["range (m)"][1])):
             m = (ranges >= lo) & (ranges < hi)
             if name == "found":
                 cells.append(np.mean(found[m]) if m.any() else np.nan)
             else:
                 mm = (missed >= lo) & (missed < hi)
                 cells.append(np.sum(stage[mm] == name) / m.sum() if m.any() else np.nan)
-        print(f"    {name:36s}" + "".join(f" {c:5.2f}" if np.isfinite(c) else "      -"
-                                          for c in cells[:1])
-              + "".join(f" {c:6.2f}" if np.isfinite(c) else "      -" for c in cells[1:]))
+        table.append((name, cells))
+    _print_range_table(table)
     return misses
 
 
