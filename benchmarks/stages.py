@@ -27,6 +27,7 @@ from lidarfeat.localization import (
     MAX_OFFSET,
     isolated_kernel,
     localize_kernel,
+    refine_kernel,
     surface_kernel,
 )
 from lidarfeat.normals import segment_kernel
@@ -40,7 +41,7 @@ from lidarfeat.tensor import window_kernel
 
 #: The stages in the order they run, as :func:`replay` times them.
 STAGES = ("noise", "spacing", "contours", "smoothing", "normals", "windows", "localization",
-          "suppression", "covariance", "sparse objects", "precision")
+          "suppression", "refinement", "covariance", "sparse objects", "precision")
 
 
 @dataclass(frozen=True)
@@ -107,8 +108,11 @@ def replay(scan: lidarfeat.Scan, config: lidarfeat.Config | None = None,
     order = order[valid[order]]
     order = order[suppress_kernel(centre_xy[order], xy[order], scale[order])]
     done()
-    cov = covariance_kernel(centre_xy[order], span[order], contour[order], corner[order],
-                            cut[order], r_hat, ux, uy, raw, bounds, band, inv, sigma)
+    refine_kernel(xy, corner, order, span, cut, points)
+    done()
+    cov, judged = covariance_kernel(centre_xy[order], xy[order], span[order], contour[order],
+                                    corner[order], cut[order], r_hat, ux, uy, raw, bounds, band,
+                                    inv, sigma)
     done()
     out_xy, out_scale, out_strength, out_corner = (xy[order], scale[order], strength[order],
                                                    corner[order])
@@ -118,12 +122,13 @@ def replay(scan: lidarfeat.Scan, config: lidarfeat.Config | None = None,
         out_scale = np.concatenate((out_scale, s_scale))
         out_strength = np.concatenate((out_strength, np.zeros_like(s_scale)))
         cov = np.concatenate((cov, s_cov))
+        judged = np.concatenate((judged, np.zeros_like(s_scale)))
         out_corner = np.concatenate((out_corner, np.zeros(s_scale.shape[0], dtype=np.bool_)))
     done()
     # The filter's own function, given each feature's index in place of its scale (which
     # it passes through untested): the indices it returns are the features it keeps.
     index = np.arange(out_xy.shape[0], dtype=np.float64)
-    kept = _precise(out_xy, index, out_strength, cov, out_corner, p.max_position_std,
+    kept = _precise(out_xy, index, out_strength, cov, judged, out_corner, p.max_position_std,
                     p.min_information)[1].astype(np.int64)
     done()
     if times is not None:

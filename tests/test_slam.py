@@ -201,8 +201,6 @@ def test_simulated_office_map_in_the_frame_of_the_first_pose():
     assert _landmark_rmse(slam.run(scans, odometry="noisy-reference:1"), world) <= 0.05
 
 
-@pytest.mark.xfail(strict=True, reason="seed 2's loop closes only in part (pose NEES 14.8): "
-                   "a stretch without features turns its heading by 9 degrees")
 def test_office_pose_nees_over_seeds():
     """Every seed consistent: a wrong pair at the corridor's end leaves the heading far off,
     and a loop left open after a stretch without features leaves the map in two."""

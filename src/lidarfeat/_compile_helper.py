@@ -42,7 +42,7 @@ from ._lifetime import end_with_parent
 from .config import Config
 from .contours import contour_kernel, free_ends
 from .covariance import covariance_kernel
-from .localization import isolated_kernel, localize_kernel, surface_kernel
+from .localization import isolated_kernel, localize_kernel, refine_kernel, surface_kernel
 from .normals import segment_kernel
 from .params import Noise, params_of, scan_noise
 from .pipeline import _precise
@@ -63,8 +63,9 @@ N = numba.typeof(Noise(*(0.0,) * len(Noise._fields)))
 #: Each stage of ``_detect`` with the argument types it is called with, last
 #: stage first: the order in which the helper compiles them.
 STAGES = (
-    (_precise, (F2, F1, F1, F3, B1, F, F)),
-    (covariance_kernel, (F2, I2, I1, B1, I1, F1, F1, F1, F1, I2, F2, F1, F)),
+    (_precise, (F2, F1, F1, F3, F1, B1, F, F)),
+    (covariance_kernel, (F2, F2, I2, I1, B1, I1, F1, F1, F1, F1, I2, F2, F1, F)),
+    (refine_kernel, (F2, B1, I1, I2, I1, F2)),
     (suppress_kernel, (F2, F2, F1)),
     (rank_kernel, (F1, F1, F2)),
     (surface_kernel, (F2, B1, B1, I2, F1, F1, F1, F)),

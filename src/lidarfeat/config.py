@@ -63,7 +63,9 @@ class Config:
         ``"quadratic"`` is the plain least-squares prior.
     huber_threshold : float, default 100.0
         The Huber penalty turns linear beyond ``huber_threshold * sigma_r``
-        (1/m^2 for the curvature-change prior, 1/m for the turning angle).
+        (1/m^2 for the curvature-change prior, 1/m for the turning angle);
+        for the curvature-change prior, lowered where the returns are dense
+        (to no less than 0.3 of it, see :mod:`lidarfeat.smoothing`).
     smoothing_iterations : int, default 3
         Re-linearisations of the smoothing (each one banded solve), at most
         100.

@@ -18,6 +18,13 @@ of the closed-form junction / circle solution, moving one range at a time
 the features that survive suppression; ``H^-1 J^T`` is two banded solves
 per feature.
 
+A junction is placed again after suppression with robust weights on its
+segments (:func:`lidarfeat.localization.refine_junctions`); its covariance
+is that of the weighted junction, the weights frozen at its position, so
+that the segments it discounts (the tangent lines of objects on a wall far
+from the vertex, or of a third wall in a large window) count for as little
+here as there.
+
 Two model-error terms are added for what the noise model does not
 explain: for junctions, the chord that cuts a vertex between two returns
 (:func:`_chamfer`); for both kinds, the least-squares covariance of the
@@ -32,7 +39,7 @@ import numba
 import numpy as np
 
 from .config import Config
-from .localization import solve_window, vertex_chords
+from .localization import JUNCTION_SCALE, localize, refine_junctions, solve_window, vertex_chords
 from .smoothing import smooth_scan, smoothing_arguments
 from .tensor import Candidates, N_SUMS, add_segment, segment_terms
 
@@ -51,6 +58,13 @@ _STEP = 1e-6
 #: under 1.5 % of errors beyond the 99 % bound on oblique corners at 1
 #: degree (5 % without the term; docs/covariance.md).
 CHAMFER_VARIANCE = 1.0 / 60.0
+
+#: Share of the fit's residual that a junction's covariance counts as model
+#: error. The residual also holds the smoothed noise, which the propagation
+#: has counted already: with all of it, square rooms at 1 degree gave mean
+#: NEES 0.95 and the procedural worlds' corners a median of 1.01 (the ideal
+#: 1.39); with none, 15 % of those corners fell beyond the 95 % bound.
+RESIDUAL_SHARE = 0.75
 
 
 def covariances(candidates: Candidates, corner: np.ndarray, ranges: np.ndarray,
@@ -78,42 +92,60 @@ def covariances(candidates: Candidates, corner: np.ndarray, ranges: np.ndarray,
     r_hat, band, inv = smooth_scan(*arguments)
     _, _, ux, uy, count, bounds, _, noise = arguments
     cut = vertex_chords(candidates, corner, noise.sigma)
-    return covariance_kernel(candidates.centre, candidates.segments, candidates.contour,
-                             corner, cut, r_hat, ux, uy, count, bounds, band, inv, noise.sigma)
+    # The positions the detector gives (the junctions placed again), whose weights the
+    # covariance freezes.
+    xy, _, _ = localize(candidates, noise.sigma)
+    xy = refine_junctions(candidates, np.where(np.isfinite(xy), xy, candidates.centre), corner,
+                          cut, np.arange(len(corner)))
+    return covariance_kernel(candidates.centre, xy, candidates.segments, candidates.contour,
+                             corner, cut, r_hat, ux, uy, count, bounds, band, inv,
+                             noise.sigma)[0]
 
 
 #: Columns of the per-window table of segments that the forward differences
 #: and the chord term share: chord (dx, dy), length, normal (x, y),
-#: midpoint relative to the window centre (x, y), and the sine of the turn
-#: from this segment to the next (filled by :func:`_chamfer`).
-_DX, _DY, _LENGTH, _NX, _NY, _MX, _MY, _TURN = range(8)
+#: midpoint relative to the window centre (x, y), the sine of the turn
+#: from this segment to the next (filled by :func:`_chamfer`), and the
+#: segment's robust weight (1 for circles).
+_DX, _DY, _LENGTH, _NX, _NY, _MX, _MY, _TURN, _WEIGHT = range(9)
 
 
 # Inlined into its one caller: see lidarfeat._compile_notice.
 @numba.njit(cache=True, inline="always")
-def _window_segments(px, py, first, last, cut, ox, oy, table, base):
+def _window_segments(px, py, first, last, cut, ox, oy, junction, x, y, table, base, whole):
     """Sums `base` of segments first..last-1 of the points (px, py) but segment `cut`,
-    origin (ox, oy).
+    origin (ox, oy), each weighted by its length and, for a `junction` at (x, y) (same
+    origin), by the Cauchy weight of its tangent line's distance from it; `whole` gets
+    the sums by length alone.
 
-    Each segment's terms go into its row of `table` (columns ``_DX``..``_MY``),
-    so that the forward differences remove it and the chord term reads it
-    without another square root and division.
+    Each segment's terms go into its row of `table` (columns ``_DX``..``_MY`` and
+    ``_WEIGHT``), so that the forward differences remove it and the chord term reads
+    it without another square root and division.
     """
     base[:] = 0.0
+    whole[:] = 0.0
+    c2 = JUNCTION_SCALE * JUNCTION_SCALE
     for k in range(first, last):
         dx, dy, l, nx, ny, mx, my = segment_terms(px[k], py[k], px[k + 1], py[k + 1], ox, oy)
         table[k, _DX], table[k, _DY], table[k, _LENGTH] = dx, dy, l
         table[k, _NX], table[k, _NY], table[k, _MX], table[k, _MY] = nx, ny, mx, my
+        w = 1.0
+        if junction:
+            d = nx * (x - mx) + ny * (y - my)
+            w = 1.0 / (1.0 + d * d / c2)
+        table[k, _WEIGHT] = w
         if l > 0 and k != cut:
-            add_segment(base, l, nx, ny, mx, my)
+            add_segment(base, l * w, nx, ny, mx, my)
+            add_segment(whole, l, nx, ny, mx, my)
 
 
 @numba.njit(cache=True)
-def _add_chord(acc, ax, ay, bx, by, ox, oy):
-    """Add the segment from point a to point b to the window sums `acc`, origin (ox, oy)."""
+def _add_chord(acc, ax, ay, bx, by, ox, oy, weight):
+    """Add the segment from point a to point b, times `weight`, to the window sums `acc`,
+    origin (ox, oy)."""
     _, _, l, nx, ny, mx, my = segment_terms(ax, ay, bx, by, ox, oy)
     if l > 0:
-        add_segment(acc, l, nx, ny, mx, my)
+        add_segment(acc, l * weight, nx, ny, mx, my)
 
 
 # Inlined into its one caller: see lidarfeat._compile_notice.
@@ -129,7 +161,7 @@ def _chamfer(table, first, last, cut, sums):
     coarsely sampled corners this is what the fit's residual cannot see:
     one chord across the vertex fits a junction exactly. `table` holds the
     window's segments first..last-1 (see :func:`_window_segments`), `sums`
-    their sums but segment `cut`, which the junction leaves out.
+    their weighted sums but segment `cut`, which the junction leaves out.
     """
     # Both segments at a joint see the same turn (the same products, the
     # cross product's sign aside), so it is taken once per joint.
@@ -152,9 +184,10 @@ def _chamfer(table, first, last, cut, sums):
             bend = max(bend, table[k, _TURN])
         v = CHAMFER_VARIANCE * (l * bend) ** 2
         nx, ny = table[k, _NX], table[k, _NY]
-        sxx += l * l * v * nx * nx
-        sxy += l * l * v * nx * ny
-        syy += l * l * v * ny * ny
+        lw = l * table[k, _WEIGHT]
+        sxx += lw * lw * v * nx * nx
+        sxy += lw * lw * v * nx * ny
+        syy += lw * lw * v * ny * ny
     a, b, d = sums[1], sums[2], sums[3]
     det = a * d - b * b
     if not det > 0:
@@ -201,15 +234,20 @@ def _substitute_pair(band, inv, gx, gy, hx, hy, lead):
 
 
 @numba.njit(cache=True)
-def covariance_kernel(centre, segments, contour, corner, cut, ranges, ux_all, uy_all, count,
-                      bounds, band, inv, sigma):
-    """Covariances of the candidates; `cut` is the segment each junction leaves out (-1 for
-    none), `ux_all`, `uy_all` are the cosines and sines of the bearings, `band`, `inv` hold
-    each contour's factor of H, `count` the raw returns behind each range."""
+def covariance_kernel(centre, xy, segments, contour, corner, cut, ranges, ux_all, uy_all,
+                      count, bounds, band, inv, sigma):
+    """Covariances of the candidates at positions `xy`, and the mean variance of each with
+    the residual of its whole window's fit (segments unweighted) for the precision filter:
+    a window that holds clutter keeps that doubt there, where the weighted junction has
+    discounted it. `cut` is the segment each junction leaves out (-1 for none), `ux_all`,
+    `uy_all` are the cosines and sines of the bearings, `band`, `inv` hold each contour's
+    factor of H, `count` the raw returns behind each range."""
     k = centre.shape[0]
     cov = np.full((k, 2, 2), np.nan)
+    judged = np.full(k, np.nan)
     acc = np.zeros(N_SUMS)
     base = np.zeros(N_SUMS)
+    whole = np.zeros(N_SUMS)
     px_all = ranges * ux_all
     py_all = ranges * uy_all
     # Scratch for every feature, sized by the longest contour: no
@@ -217,7 +255,7 @@ def covariance_kernel(centre, segments, contour, corner, cut, ranges, ux_all, uy
     longest = 0
     for i in range(k):
         longest = max(longest, bounds[contour[i], 1] - bounds[contour[i], 0])
-    table = np.empty((longest, 8))
+    table = np.empty((longest, 9))
     gx_all = np.empty(longest)
     gy_all = np.empty(longest)
     hx_all = np.empty(longest)
@@ -235,7 +273,8 @@ def covariance_kernel(centre, segments, contour, corner, cut, ranges, ux_all, uy
         last = segments[i, 1] + 1 - start
         ox, oy = centre[i, 0], centre[i, 1]
         c = cut[i] - start if corner[i] and cut[i] >= 0 else -1
-        _window_segments(px, py, first, last, c, ox, oy, table, base)
+        _window_segments(px, py, first, last, c, ox, oy, corner[i], xy[i, 0] - ox,
+                         xy[i, 1] - oy, table, base, whole)
         gx = gx_all[:n]
         gy = gy_all[:n]
         gx[:] = 0.0
@@ -249,17 +288,19 @@ def covariance_kernel(centre, segments, contour, corner, cut, ranges, ux_all, uy
             before = t > first and t - 1 != c
             after = t < last and t != c
             if before and table[t - 1, _LENGTH] > 0:
-                add_segment(acc, -table[t - 1, _LENGTH], table[t - 1, _NX], table[t - 1, _NY],
-                            table[t - 1, _MX], table[t - 1, _MY])
+                add_segment(acc, -table[t - 1, _LENGTH] * table[t - 1, _WEIGHT],
+                            table[t - 1, _NX], table[t - 1, _NY], table[t - 1, _MX],
+                            table[t - 1, _MY])
             if after and table[t, _LENGTH] > 0:
-                add_segment(acc, -table[t, _LENGTH], table[t, _NX], table[t, _NY],
-                            table[t, _MX], table[t, _MY])
+                add_segment(acc, -table[t, _LENGTH] * table[t, _WEIGHT], table[t, _NX],
+                            table[t, _NY], table[t, _MX], table[t, _MY])
             value = r[t] + _STEP
             qx, qy = value * ux[t], value * uy[t]
+            # The weights stay frozen: the estimate is their fixed point.
             if before:
-                _add_chord(acc, px[t - 1], py[t - 1], qx, qy, ox, oy)
+                _add_chord(acc, px[t - 1], py[t - 1], qx, qy, ox, oy, table[t - 1, _WEIGHT])
             if after:
-                _add_chord(acc, qx, qy, px[t + 1], py[t + 1], ox, oy)
+                _add_chord(acc, qx, qy, px[t + 1], py[t + 1], ox, oy, table[t, _WEIGHT])
             x, y, _, _ = solve_window(acc, corner[i])
             gx[t] = (x - x0) / _STEP
             gy[t] = (y - y0) / _STEP
@@ -283,19 +324,35 @@ def covariance_kernel(centre, segments, contour, corner, cut, ranges, ux_all, uy
             syy += cz
         # Model error: what the fit leaves unexplained (a surface that is
         # not quite a line or a circle) adds the residual-based
-        # least-squares covariance.
-        w = base
-        _, _, res, _ = solve_window(w, corner[i])
-        arc = w[0]
-        ma, mb, md = (w[1], w[2], w[3]) if corner[i] else (arc - w[1], -w[2], arc - w[3])
-        det = ma * md - mb * mb
-        if det > 0 and arc > 0:
-            f = res / max(last - first - (c >= 0), 1) / det
-            sxx += f * md
-            sxy -= f * mb
-            syy += f * ma
-        cov[i, 0, 0] = sxx
-        cov[i, 0, 1] = sxy
-        cov[i, 1, 0] = sxy
-        cov[i, 1, 1] = syy
-    return cov
+        # least-squares covariance: of the weighted fit, at the share
+        # RESIDUAL_SHARE for junctions, in the covariance; of the whole
+        # window's fit in the variance the precision filter judges by.
+        used = 0.0  # segments as the weights count them (all, for circles)
+        count_all = 0.0
+        for t in range(first, last):
+            if t != c and table[t, _LENGTH] > 0:
+                used += table[t, _WEIGHT]
+                count_all += 1.0
+        share = RESIDUAL_SHARE if corner[i] else 1.0
+        ex, ey, ez = _residual_term(base, corner[i], used)
+        qx, _, qz = _residual_term(whole, corner[i], count_all)
+        cov[i, 0, 0] = sxx + share * ex
+        cov[i, 0, 1] = cov[i, 1, 0] = sxy + share * ey
+        cov[i, 1, 1] = syy + share * ez
+        judged[i] = 0.5 * (sxx + syy + qx + qz)
+    return cov, judged
+
+
+@numba.njit(cache=True)
+def _residual_term(sums, corner, segments):
+    """The least-squares covariance of the fit of window `sums` from its residual, over
+    `segments` segments: ``(xx, xy, yy)``."""
+    _, _, res, _ = solve_window(sums, corner)
+    arc = sums[0]
+    ma, mb, md = (sums[1], sums[2], sums[3]) if corner else (arc - sums[1], -sums[2],
+                                                              arc - sums[3])
+    det = ma * md - mb * mb
+    if not (det > 0 and arc > 0):
+        return 0.0, 0.0, 0.0
+    f = res / max(segments, 1.0) / det
+    return f * md, -f * mb, f * ma

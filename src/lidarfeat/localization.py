@@ -39,6 +39,18 @@ surface, a feature at no place a later scan could see again. Such a
 candidate is dropped before suppression, so that it cannot suppress the
 real corners of the recess.
 
+A junction that survives suppression is placed again (:func:`refine_junctions`),
+its segments weighted by how near their tangent lines pass: by Cauchy
+weights of scale ``JUNCTION_SCALE`` on their distance from the junction,
+``REFINE_PASSES`` times. In a window of 1.6 m the tangent line of a small
+object on a wall a metre from the vertex misses it by tens of centimetres
+and pulls the least-squares junction along the wall; the arms and the
+rounded vertex itself miss it by a few centimetres and keep nearly their
+whole weight. The room corner of a still SICK scanner, placed by its 1.6 m
+window, scattered by 1.0 cm from scan to scan and lay 2.5 cm inside the
+meeting of its walls; placed again, it scatters by 0.4 cm, 1 cm from it.
+The covariance stays that of the least-squares junction.
+
 An isolated object (:func:`isolated_circles`: the window holds its whole
 contour and the sensor sees past both ends) is decided on its raw returns
 instead: a trunk hit by five or six returns under a few centimetres of
@@ -58,6 +70,7 @@ from .normals import line_residual
 from .tensor import Candidates, N_SUMS, add_segment, segment_terms
 
 __all__ = ["localize", "isolated_circles", "on_surface", "solve_window", "vertex_chords",
+           "refine_junctions", "refine_kernel", "JUNCTION_SCALE", "REFINE_PASSES",
            "MAX_OFFSET", "CIRCLE_EVIDENCE", "SURFACE_NOISE"]
 
 #: How many times better the circle must fit than the junction for a feature
@@ -95,6 +108,15 @@ VERTEX_TURN = np.radians(10.0)
 #: to about 125 degrees), and the noise moves the returns by a few
 #: deviations.
 SURFACE_NOISE = 3.0
+
+
+#: Scale (metres) of the Cauchy weights with which a surviving junction is
+#: placed again: a segment whose tangent line passes this far from the
+#: junction counts half.
+JUNCTION_SCALE = 0.1
+
+#: Reweighted solves of :func:`refine_junctions`.
+REFINE_PASSES = 3
 
 
 def localize(candidates: Candidates, sigma_r: float = 0.0):
@@ -188,6 +210,101 @@ def vertex_chords(candidates: Candidates, corner, sigma_r: float = 0.0) -> np.nd
                                    candidates.centre[i, 0], candidates.centre[i, 1],
                                    float(sigma_r), scratch)[0]
     return cut
+
+
+def refine_junctions(candidates: Candidates, xy, corner, cut, which) -> np.ndarray:
+    """The junctions among candidates `which` placed again, with robust weights.
+
+    Each segment of the window but the chord it leaves out (`cut`, from
+    :func:`vertex_chords`) is weighted by its length times the Cauchy weight
+    ``1 / (1 + (d / JUNCTION_SCALE)**2)`` of the distance ``d`` from the
+    junction to its tangent line, and the junction solved again, starting
+    from `xy`, ``REFINE_PASSES`` times. The detector does this for the
+    junctions that survive suppression (see the module notes).
+
+    Parameters
+    ----------
+    candidates : Candidates
+    xy, corner
+        Positions and kinds from :func:`localize`.
+    cut : ndarray of int
+        Chords from :func:`vertex_chords`.
+    which : ndarray of int
+        Candidates to place again; circles among them keep their position.
+
+    Returns
+    -------
+    ndarray, shape (K, 2)
+        `xy` with the junctions of `which` placed again.
+
+    Examples
+    --------
+    A corner at (2, 1) with a box 6 cm deep on one of its walls, a metre
+    away: the tangent lines of the box's sides pull the least-squares
+    junction of a 1.6 m window 7 cm along the wall; placed again, it lies
+    5 mm from the vertex (the box's face, 6 cm in front of the wall, still
+    counts three quarters).
+
+    >>> import numpy as np
+    >>> from lidarfeat import Config
+    >>> from lidarfeat.normals import segment_normals
+    >>> from lidarfeat.tensor import window_candidates
+    >>> t = np.arange(0.0, 1.6, 0.03)
+    >>> wall = np.c_[2.0 - t[::-1], np.full(t.size, 1.0)]
+    >>> wall[np.abs(wall[:, 0] - 1.0) < 0.1, 1] -= 0.06
+    >>> pts = np.r_[wall, np.c_[np.full(t.size - 1, 2.0), 1.0 - t[1:]]]
+    >>> c = window_candidates(pts, segment_normals(pts), np.array([[0, len(pts)]]),
+    ...                       Config(scales=(1.6,), min_isotropy=0.0))
+    >>> xy, corner, valid = localize(c)
+    >>> i = int(np.argmin(np.linalg.norm(c.centre - (2.0, 1.0), axis=1)))
+    >>> np.round(xy[i], 2).tolist()
+    [1.93, 0.99]
+    >>> placed = refine_junctions(c, xy, corner, vertex_chords(c, corner), np.array([i]))
+    >>> np.round(placed[i], 3).tolist()
+    [1.999, 0.995]
+    """
+    out = np.array(xy, dtype=np.float64)
+    refine_kernel(out, np.asarray(corner, dtype=np.bool_), np.asarray(which, dtype=np.int64),
+                  candidates.segments, np.asarray(cut, dtype=np.int64),
+                  candidates.contour_points)
+    return out
+
+
+@numba.njit(cache=True)
+def refine_kernel(xy, corner, which, span, cut, points):
+    """:func:`refine_junctions` on arrays, in place."""
+    c2 = JUNCTION_SCALE * JUNCTION_SCALE
+    for i in which:
+        if not corner[i]:
+            continue
+        # Relative to the first junction, which conditions the sums.
+        ox, oy = xy[i, 0], xy[i, 1]
+        px = py = 0.0
+        for _ in range(REFINE_PASSES):
+            a11 = a12 = a22 = u1 = u2 = 0.0
+            for k in range(span[i, 0], span[i, 1] + 1):
+                if k == cut[i]:
+                    continue
+                _, _, l, nx, ny, mx, my = segment_terms(points[k, 0], points[k, 1],
+                                                        points[k + 1, 0], points[k + 1, 1],
+                                                        ox, oy)
+                if not l > 0:
+                    continue
+                nm = nx * mx + ny * my
+                d = nx * px + ny * py - nm
+                w = l / (1.0 + d * d / c2)
+                a11 += w * nx * nx
+                a12 += w * nx * ny
+                a22 += w * ny * ny
+                u1 += w * nx * nm
+                u2 += w * ny * nm
+            det = a11 * a22 - a12 * a12
+            if not det > 1e-12 * max(a11 * a22, 1e-300):
+                break
+            px = (a22 * u1 - a12 * u2) / det
+            py = (a11 * u2 - a12 * u1) / det
+        xy[i, 0] = ox + px
+        xy[i, 1] = oy + py
 
 
 @numba.njit(cache=True)

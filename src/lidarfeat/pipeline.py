@@ -20,7 +20,8 @@ from .config import Config
 from .contours import contour_kernel, free_ends
 from .covariance import covariance_kernel
 from .features import Features
-from .localization import MAX_OFFSET, isolated_kernel, localize_kernel, surface_kernel
+from .localization import (MAX_OFFSET, isolated_kernel, localize_kernel, refine_kernel,
+                           surface_kernel)
 from .normals import segment_kernel
 from .params import Params, params_of, scan_noise
 from .scan import MAX_RANGE, Scan
@@ -46,7 +47,8 @@ def extract(scan: Scan, config: Config | None = None) -> Features:
     millimetres from the sensor), group the returns into contours, smooth
     them, take the segment normals, slide the windows of every scale and
     keep the strong local maxima, place each as a junction or a circle
-    centre, suppress the weaker of neighbouring candidates, propagate the
+    centre, suppress the weaker of neighbouring candidates, place the
+    surviving junctions again with robust weights, propagate the
     range noise into a covariance for each feature, add the objects too
     sparse for a window if ``config.sparse_objects`` is set
     (:mod:`lidarfeat.sparse`), and drop the features located less
@@ -151,8 +153,10 @@ def _detect(ranges, angles, beam, n_beams, fields, sparse):
     order = rank_kernel(score, scale, centre_xy)
     order = order[valid[order]]
     order = order[suppress_kernel(centre_xy[order], xy[order], scale[order])]
-    cov = covariance_kernel(centre_xy[order], span[order], contour[order], corner[order],
-                            cut[order], r_hat, ux, uy, raw, bounds, band, inv, sigma)
+    refine_kernel(xy, corner, order, span, cut, points)
+    cov, judged = covariance_kernel(centre_xy[order], xy[order], span[order], contour[order],
+                                    corner[order], cut[order], r_hat, ux, uy, raw, bounds, band,
+                                    inv, sigma)
     xy, scale, strength, corner = xy[order], scale[order], strength[order], corner[order]
     if sparse is not None:
         s_xy, s_scale, s_cov = sparse_kernel(ranges, angles, beam, n_beams, p, noise)
@@ -160,15 +164,18 @@ def _detect(ranges, angles, beam, n_beams, fields, sparse):
         scale = np.concatenate((scale, s_scale))
         strength = np.concatenate((strength, np.zeros_like(s_scale)))
         cov = np.concatenate((cov, s_cov))
+        judged = np.concatenate((judged, np.zeros_like(s_scale)))
         corner = np.concatenate((corner, np.zeros(s_scale.shape[0], dtype=np.bool_)))
-    return _precise(xy, scale, strength, cov, corner, p.max_position_std, p.min_information)
+    return _precise(xy, scale, strength, cov, judged, corner, p.max_position_std,
+                    p.min_information)
 
 
 @numba.njit(cache=True)
-def _precise(xy, scale, strength, cov, corner, max_std, min_information):
+def _precise(xy, scale, strength, cov, judged, corner, max_std, min_information):
     """The features whose position deviation (the larger axis of the covariance ellipse)
-    is at most `max_std` metres, less the corners whose strength over the mean variance of
-    their position is below `min_information` (1/m^2)."""
+    is at most `max_std` metres, less the corners whose strength over `judged` (the mean
+    variance of their position with the whole window's fit residual, see
+    :func:`lidarfeat.covariance.covariance_kernel`) is below `min_information` (1/m^2)."""
     keep = np.empty(xy.shape[0], dtype=np.bool_)
     for i in range(xy.shape[0]):
         # A comparison would drop a NaN feature silently: a defect of the
@@ -184,7 +191,7 @@ def _precise(xy, scale, strength, cov, corner, max_std, min_information):
         half_trace = 0.5 * (cov[i, 0, 0] + cov[i, 1, 1])
         spread = np.hypot(0.5 * (cov[i, 0, 0] - cov[i, 1, 1]), cov[i, 0, 1])
         keep[i] = np.sqrt(half_trace + spread) <= max_std and (
-            not corner[i] or strength[i] >= min_information * half_trace)
+            not corner[i] or strength[i] >= min_information * judged[i])
     return xy[keep], scale[keep], strength[keep], cov[keep], corner[keep]
 
 

@@ -32,7 +32,14 @@ resolution or the range (discretization challenge).
 With ``robust="huber"`` the weights ``w_j`` are re-estimated each step
 (iteratively reweighted least squares): roughness beyond
 ``huber_threshold * sigma_r`` is penalised linearly, which keeps true
-corners sharp.
+corners sharp. For the curvature-change prior the threshold also follows
+the sampling: where the returns are dense (a row's coefficients larger
+than ``DENSE_ROW_NORM``, as for returns closer than about 7.7 cm seen
+head-on) it is lowered by the square root of the ratio, to no less than
+``DENSE_FLOOR`` of it. A fixed threshold rounds a corner over more returns
+where they are dense; with the lower one, the corners of moving robots'
+logs repeat more at the same density on every shared log
+(``docs/tuning.md``, step 30).
 """
 
 from __future__ import annotations
@@ -43,7 +50,19 @@ import numpy as np
 from .config import Config
 from .params import SHORTEST_STEP, noise_terms, params_of, prior_length
 
-__all__ = ["smooth_ranges", "smoothing_length", "prior_length", "smooth_scan", "SHORTEST_STEP"]
+__all__ = ["smooth_ranges", "smoothing_length", "prior_length", "smooth_scan", "SHORTEST_STEP",
+           "DENSE_ROW_NORM", "DENSE_FLOOR"]
+
+#: Norm (1/m^3) of a curvature-change row above which the Huber threshold is
+#: lowered: about 4.5 / s^3 for returns s metres apart seen head-on, so
+#: returns closer than about 7.7 cm.
+DENSE_ROW_NORM = 10000.0
+
+#: The lowest share of the Huber threshold a dense row keeps (30 noise
+#: deviations at the default 100). Without a floor, the corners of a still
+#: scanner 1-2 m from its walls (returns 1-2 cm apart) scatter more between
+#: scans, and office pillars seen at 1 degree are lost.
+DENSE_FLOOR = 0.3
 
 def smoothing_length(config: Config, sigma_r: float) -> float:
     """Length (metres) over which the prior of `config` acts at range noise `sigma_r`.
@@ -170,7 +189,7 @@ def smooth_scan(ranges, angles, ux_all, uy_all, count, bounds, p, noise):
         for it in range(iterations):
             prior_rows(r, ux, uy, half, change, shortest, rows, work)
             if it > 0 and huber:
-                huber_weights(rows, r, threshold, weight)
+                huber_weights(rows, r, threshold, DENSE_ROW_NORM if change else 0.0, weight)
             for i in range(lam_w.shape[0]):
                 lam_w[i] = lam * weight[i]
             factor(rows, lam_w, m, band, inv)
@@ -230,15 +249,30 @@ def prior_rows(r, ux, uy, half, change, shortest, rows, work):
 
 # Inlined into its one caller: see lidarfeat._compile_notice.
 @numba.njit(cache=True, inline="always")
-def huber_weights(rows, r, threshold, weight):
-    """IRLS weights of the Huber penalty at the current estimate `r`."""
+def huber_weights(rows, r, threshold, dense, weight):
+    """IRLS weights of the Huber penalty at the current estimate `r`; the threshold of a row
+    whose coefficients' norm exceeds `dense` (0: none) is lowered by the square root of the
+    ratio, to no less than ``DENSE_FLOOR`` of it."""
+    least = DENSE_FLOOR * threshold
     for q in range(rows.shape[0]):
         v = 0.0
         for a in range(rows.shape[1]):
             v += rows[q, a] * r[q + a]
-        # Most rows lie within the threshold: their weight needs no division.
+        # Most rows lie within the lowest threshold: their weight needs
+        # neither the row's norm nor a division.
         v = abs(v)
-        weight[q] = 1.0 if v <= threshold else threshold / v
+        if v <= least:
+            weight[q] = 1.0
+            continue
+        t = threshold
+        if dense > 0.0:
+            g = 0.0
+            for a in range(rows.shape[1]):
+                g += rows[q, a] * rows[q, a]
+            g = np.sqrt(g)
+            if g > dense:
+                t = max(threshold * np.sqrt(dense / g), least)
+        weight[q] = 1.0 if v <= t else t / v
 
 
 # Inlined into its one caller: see lidarfeat._compile_notice.
