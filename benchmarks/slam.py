@@ -444,61 +444,62 @@ LIMITS = """## Known limits
   29) took ACES from 0.86 to 3.06 m over seeds 1-3, but over seeds 1-16
   the two feature sets give 2.36 and 1.78 m, single runs 0.23-6.62 m
   either way.
-- Intel: 0.40 m over seeds 1-3 (0.78 / 0.08 / 0.34), false associations
-  1.0 %, and 29 % of the landmarks are duplicates of another (a place
-  mapped again after a loop that was not closed). Seed 1 ends above
-  FALKO's keypoints (0.18 m) and above the same features with one
-  isotropic covariance (0.15 m); seeds 2 and 3 below FALKO (0.44 / 0.86)
-  and level with or below the isotropic covariance (0.50 / 0.34). Over
-  seeds 1-12 the detector's covariances give 0.21 m, the isotropic one
-  0.24 m. Whole runs of scans in Intel's corridors hold 0-3 features:
-  there the heading drifts with the odometry (13 degrees within the first
-  75 keyframes on seed 1 before tuning step 14), and only a loop closure
-  can take it back. On seed 1 the robot is back at its start near
-  keyframe 190 1.7 m and 11 degrees off, while the pose's marginal, which
-  bounds the loop closure's search, claims 0.11-0.30 m (it holds neither
-  the wrong associations nor the odometry's biases): the loop is not
-  closed there, and the error grows to 4.2 m before a later one.
-  Searching wider with the distance driven takes this detector's seed 1
-  to 0.14-0.27 m but FALKO's keypoints from 0.18 to 5.2-7.6 m (tuning
-  log, step 28).
+- Intel: 0.11 m over seeds 1-3 (0.09 / 0.12 / 0.12), false associations
+  0.8 %, and 21 % of the landmarks are duplicates of another (a place
+  mapped again after a loop that was not closed). Every seed ends below
+  FALKO's keypoints (0.18 / 0.44 / 0.86 m); against the same features with
+  one isotropic covariance (0.11 / 0.33 / 0.11 m) seeds 1 and 2 end below
+  and seed 3 above, by 2 cm. Over seeds 1-12 the detector's covariances
+  give 0.49 m (median 0.12 m; seed 8 ends at 3.33 m), the isotropic one
+  0.33 m (median 0.20 m). Whole runs of scans in Intel's corridors hold
+  0-3 features: there the heading drifts with the odometry (13 degrees
+  within the first 75 keyframes on seed 1 before tuning step 14), and
+  only a loop closure can take it back. With the features before
+  docs/tuning.md step 30, seed 1 came back to its start near keyframe 190
+  1.7 m and 11 degrees off while the pose's marginal, which bounds the
+  loop closure's search, claimed 0.11-0.30 m (it holds neither the wrong
+  associations nor the odometry's biases): the loop was not closed there
+  and the run ended at 0.78 m. Searching wider with the distance driven
+  took that seed to 0.14-0.27 m but FALKO's keypoints from 0.18 to
+  5.2-7.6 m (tuning log, step 28).
 - Every shared log with reference poses ends below odometry alone on every
-  seed, but the outdoor Freiburg campus (35 m against 218 m) and the MIT
-  infinite corridor (37 m against 143 m) are far from usable maps, with
+  seed, but the outdoor Freiburg campus (33 m against 218 m) and the MIT
+  infinite corridor (29 m against 143 m) are far from usable maps, with
   few keyframes closing a loop. Of the logs outside the tuning runs,
-  Freiburg 079 ends at 0.29 m (0.09 / 0.21 / 0.57), Seattle at 0.18 m and
-  the flirtlib Intel log at 1.45 m (0.39 / 3.07 / 0.89; over seeds 1-9
-  0.98 m).
-- CSAIL ends at 4.58 / 5.11 / 2.49 m with 2.7 % false associations (over
-  seeds 1-12 2.89 m; the spread over seeds is wider than most changes);
-  FALKO's keypoints end at 11.65 m there on seed 1, the isotropic
-  covariance at 4.34 m (odometry alone: 12.4 m).
-- Pose NEES in the simulated park is below 1.5 (0.60 / 0.51 / 1.40): the
+  Freiburg 079 ends at 0.49 m (0.83 / 0.53 / 0.10), Seattle at 0.17 m and
+  the flirtlib Intel log at 0.43 m (0.44 / 0.17 / 0.67).
+- CSAIL ends at 4.74 / 6.60 / 4.50 m with 3.0 % false associations (over
+  seeds 1-12 4.23 m, against 2.89 m with the features before
+  docs/tuning.md step 30; the spread over seeds is wider than most
+  changes); FALKO's keypoints end at 11.65 m there on seed 1, the
+  isotropic covariance at 4.96 m (odometry alone: 12.4 m).
+- Pose NEES in the simulated park is below 1.5 (0.58 / 0.49 / 1.40): the
   covariances are conservative there. The detector's trunk covariances
   are (the features' own NEES in this drive is 1.0 where 2 is
   consistent), and the 3 cm floor (`SlamConfig.min_sigma`) makes them
   conservative five times over in variance (feature NEES 0.18); without
   the floor the pose NEES is 1.08 on seed 1.
-- In the simulated office the pose NEES is 2.58 / 14.75 / 4.87 (mean 7.4,
-  above 6). On seed 2 a stretch without features turns the heading by 9
-  degrees, more than the odometry covariance allows (it leaves out the
-  biases); the loop is found on the way back (12 cm and 2 degrees from
-  the truth) but closes only in part: 41 % of the landmarks are mapped
-  twice, ATE 6 cm. In the frame of the first pose the landmarks lie 7.9 /
-  3.8 / 13.5 cm RMS from the true corners (seeds 1 and 3: the whole map a
-  few degrees off, which the corridor's corners do not observe well); in
-  the frame that lays the trajectory onto the reference, as the aligned
-  ATE is read, 2.4 / 31.6 / 2.1 cm. Over seeds 1-12 (above) the pose NEES
-  averages 4.04, with 8 of the 12 seeds within 1.5-6, and the aligned
-  landmark RMSE 4.7 cm; in the park the NEES is below 1.5 on every seed.
+- In the simulated office the pose NEES is 2.53 / 1.58 / 4.86 (mean 3.0).
+  With the features before docs/tuning.md step 30 it was 14.75 on seed 2:
+  a stretch without features turned the heading by 9 degrees, more than
+  the odometry covariance allows (it leaves out the biases), and the loop
+  found on the way back closed only in part (41 % of the landmarks mapped
+  twice); now 9 % are, and the loop closes. In the frame of the first pose
+  the landmarks lie 7.7 / 4.1 / 13.4 cm RMS from the true corners (seeds 1
+  and 3: the whole map a few degrees off, which the corridor's corners do
+  not observe well); in the frame that lays the trajectory onto the
+  reference, as the aligned ATE is read, 2.5 / 2.7 / 2.1 cm. Over seeds
+  1-12 (above) the pose NEES averages 2.95, with 9 of the 12 seeds within
+  1.5-6, and the aligned landmark RMSE 2.6 cm (at most 4.3 cm); in the
+  park the NEES is below 1.5 on every seed.
 - The tree and line-corner baselines give 1-2 features per scan indoors:
   through the same back-end Intel ends at 3.30 m (tree) and 2.08 m
   (line-corner) over seeds 1-3, with 2-6 % false associations; on CSAIL
   seed 1 the tree run ends at 10.75 m, near odometry alone (12.43 m).
 - `features` odometry (no wheel odometry: each keyframe registered to the
   previous one) diverges on every log and on both simulated drives: aligned
-  ATE 8-103 m against 0.01-37 m with `noisy-reference` odometry, 6-39 %
-  false associations on the real logs. Registration fails on 43-80 % of the
+  ATE 8-182 m against 0.01-33 m with `noisy-reference` odometry, 11-41 %
+  false associations on the real logs. Registration fails on 41-78 % of the
   real logs' keyframes (ambiguous constellations, too few features or
   supporting pairs, too few candidates consistent with the prediction), and
   each such keyframe is placed on the previous step, as
@@ -509,7 +510,7 @@ LIMITS = """## Known limits
   three 90-degree turns made between two scans (keyframes 41, 75 and 116),
   which the constant-velocity prediction (0.4 rad wide) cannot reach: the
   feature odometry goes on straight, the estimate turns only in part, and
-  66 % of the landmarks are trunks mapped a second time. In the simulated
+  65 % of the landmarks are trunks mapped a second time. In the simulated
   office (2.3 features a scan) registration fails on 79 of 100 keyframes,
   most of them with fewer than three features, the 180-degree turn in place
   among them: the feature odometry runs on down the corridor. FALKO's keypoints do no better (Intel 11.8 m, ACES
@@ -520,7 +521,7 @@ LIMITS = """## Known limits
   30.4 s and 32.4 s, one lies 2 m off at 36.0 s after which a second passes
   without a fix, and between the jumps they drift against the dead
   reckoning by up to 0.3 m, also while the car stands still. All three
-  front-ends and the dead reckoning alone end at 0.78-0.79 m against GPS:
+  front-ends and the dead reckoning alone end at 0.77-0.80 m against GPS:
   the GPS's error, not theirs. The estimates bend away from the dead
   reckoning by up to 0.7 m over 7-10 landmarks and no loop; whether that is
   better or worse, GPS with metre jumps over 22 m cannot tell. What the slice

@@ -269,9 +269,10 @@ def test_the_static_sick_scanner_finds_its_room_corner_in_every_scan(data_dir):
 
     scans = list(ds.open(data_dir / "ros" / SICK[0]))
     sites = stability([lidarfeat.extract(s) for s in scans], radius=0.05)
-    # The detector finds it in 89 of 89 scans with 1.0 cm of scatter.
+    # The detector finds it in 89 of 89 scans with 0.6 cm of scatter (1.0 cm before its
+    # junction was placed again with robust weights, docs/tuning.md step 30).
     assert sites.kind[0] == "corner" and sites.stability[0] == 1.0
-    assert sites.spread[0] < 0.015 and np.hypot(*(sites.xy[0] - [1.33, 1.26])) < 0.05
+    assert sites.spread[0] < 0.01 and np.hypot(*(sites.xy[0] - [1.34, 1.26])) < 0.05
 
 
 def test_evaluate_a_static_bag(data_dir, tmp_path, capsys):

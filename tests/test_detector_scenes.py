@@ -78,14 +78,14 @@ def test_corner_rmse(scene, resolution):
     assert s["matched"] >= 5  # the park has but one building
     # Over every corner feature within 10 cm of a true corner the office
     # achieves 1.0-1.5 cm; the park's building corners, 10-22 m away under
-    # 3 cm noise, 2.5-4.4 cm over 5-10 corners on this world: the worst have
+    # 3 cm noise, 4.3-4.5 cm over 6-10 corners on this world: the worst have
     # one face seen at a grazing angle by three returns or fewer, and say so
     # through their covariance (docs/tuning.md). Held at 3 cm, the park at 4.5.
     limit = 0.045 if scene == "park" else 0.03
     assert s["rmse_m"] <= limit, (
         f"corner RMSE {100 * s['rmse_m']:.2f} cm over {s['matched']} corners")
     # Paired within the 5 cm recall radius, the RMSE the corners are judged
-    # by, every scene is held to 3 cm (park: 2.2 / 2.5 cm on this world).
+    # by, every scene is held to 3 cm (park: 2.0 / 2.7 cm on this world).
     near = scores(scene, resolution)["corners within 5 cm"]
     assert near["rmse_m"] <= 0.03, (
         f"corner RMSE within 5 cm {100 * near['rmse_m']:.2f} cm over {near['matched']} corners")

@@ -42,7 +42,12 @@ from ._lifetime import end_with_parent
 from .config import Config
 from .contours import contour_kernel, free_ends
 from .covariance import covariance_kernel
-from .localization import isolated_kernel, localize_kernel, refine_kernel, surface_kernel
+from .localization import (
+    isolated_kernel,
+    localize_kernel,
+    refine_kernel,
+    surface_kernel,
+)
 from .normals import segment_kernel
 from .params import Noise, params_of, scan_noise
 from .pipeline import _precise

@@ -20,8 +20,13 @@ from .config import Config
 from .contours import contour_kernel, free_ends
 from .covariance import covariance_kernel
 from .features import Features
-from .localization import (MAX_OFFSET, isolated_kernel, localize_kernel, refine_kernel,
-                           surface_kernel)
+from .localization import (
+    MAX_OFFSET,
+    isolated_kernel,
+    localize_kernel,
+    refine_kernel,
+    surface_kernel,
+)
 from .normals import segment_kernel
 from .params import Params, params_of, scan_noise
 from .scan import MAX_RANGE, Scan

@@ -258,8 +258,8 @@ def huber_weights(rows, r, threshold, dense, weight):
         v = 0.0
         for a in range(rows.shape[1]):
             v += rows[q, a] * r[q + a]
-        # Most rows lie within the lowest threshold: their weight needs
-        # neither the row's norm nor a division.
+        # A row within the lowest threshold needs neither its norm nor a
+        # division.
         v = abs(v)
         if v <= least:
             weight[q] = 1.0
