@@ -484,7 +484,7 @@ LIMITS = """## Known limits
   a stretch without features turned the heading by 9 degrees, more than
   the odometry covariance allows (it leaves out the biases), and the loop
   found on the way back closed only in part (41 % of the landmarks mapped
-  twice); now 9 % are, and the loop closes. In the frame of the first pose
+  twice); with the detector of step 30, 9 % are and the loop closes. In the frame of the first pose
   the landmarks lie 7.7 / 4.1 / 13.4 cm RMS from the true corners (seeds 1
   and 3: the whole map a few degrees off, which the corridor's corners do
   not observe well); in the frame that lays the trajectory onto the

@@ -51,8 +51,9 @@ class Replay:
     ``returns`` are the returns after merging (:mod:`lidarfeat.spacing`);
     ``centre``, ``position``, ``scale``, ``score`` and ``valid`` describe every
     window candidate (local maxima of isotropy at least ``min_isotropy``), ``valid``
-    after localization and the surface test; ``survivors`` are the
-    candidates suppression keeps, best first; ``precise`` says which of the
+    after localization and the surface test (``position`` holds the survivors'
+    junctions as placed again); ``survivors`` are the candidates suppression
+    keeps, best first; ``precise`` says which of the
     survivors (then the sparse objects) pass the precision filter;
     ``features`` are what ``lidarfeat.extract`` returns.
     """
@@ -108,7 +109,7 @@ def replay(scan: lidarfeat.Scan, config: lidarfeat.Config | None = None,
     order = order[valid[order]]
     order = order[suppress_kernel(centre_xy[order], xy[order], scale[order])]
     done()
-    refine_kernel(xy, corner, order, span, cut, points)
+    refine_kernel(xy, corner, order, span, cut, points, centre_xy, scale, MAX_OFFSET)
     done()
     cov, judged = covariance_kernel(centre_xy[order], xy[order], span[order], contour[order],
                                     corner[order], cut[order], r_hat, ux, uy, raw, bounds, band,

@@ -425,3 +425,37 @@ def test_min_information_drops_only_weak_and_imprecise_corners():
             dropped += int(np.sum(~stays))
     # Both branches of the rule are met in these scans.
     assert kept_circles > 0 and dropped > 0
+
+
+@pytest.mark.parametrize("resolution", RESOLUTIONS)
+def test_the_stage_functions_give_what_extract_gives_junctions_placed_again(resolution):
+    # A room corner with a small box on one of its walls a metre away, whose
+    # sides pull the least-squares junction of the large windows along the
+    # wall: the public stage functions, the junctions placed again and their
+    # covariances under the frozen weights, reproduce extract's features.
+    from lidarfeat.covariance import covariances
+    from lidarfeat.localization import refine_junctions, vertex_chords
+    from lidarfeat.smoothing import smooth_ranges
+
+    world = walls([(3.0, -3.0), (3.0, 0.4), (3.06, 0.4), (3.06, 0.6), (3.0, 0.6), (3.0, 1.5),
+                   (0.5, 1.5)])
+    scan = scan_of(world, resolution=resolution, seed=5)
+    config = lidarfeat.Config(sigma_r=NOISE)
+    feats = lidarfeat.extract(scan, config)
+    bounds = find_contours(scan, config)
+    r_hat = smooth_ranges(scan.ranges, scan.angles, bounds, config)
+    points = np.c_[r_hat * np.cos(scan.angles), r_hat * np.sin(scan.angles)]
+    candidates = window_candidates(points, segment_normals(points), bounds, config,
+                                   free=free_ends(scan.ranges, scan.beam, scan.n_beams, bounds))
+    xy, corner, valid = localize(candidates, NOISE)
+    cut = vertex_chords(candidates, corner, NOISE)
+    placed = refine_junctions(candidates, xy, corner, cut, np.flatnonzero(corner & valid))
+    cov = covariances(candidates, corner, scan.ranges, scan.angles, bounds, config)
+    moved = np.linalg.norm(placed - xy, axis=1)
+    assert np.nanmax(moved[corner & valid]) > 0.005  # the weights do move some junctions
+    assert len(feats) and np.any(np.hypot(*(feats.xy - (3.0, 1.5)).T) < 0.05)
+    for k in range(len(feats)):
+        d = np.linalg.norm(placed - feats.xy[k], axis=1)
+        i = int(np.nanargmin(d))
+        assert d[i] < 1e-9 and corner[i] == (feats.kind[k] == "corner")
+        np.testing.assert_allclose(cov[i], feats.cov[k], rtol=1e-9, atol=1e-15)

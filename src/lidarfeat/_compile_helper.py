@@ -70,7 +70,7 @@ N = numba.typeof(Noise(*(0.0,) * len(Noise._fields)))
 STAGES = (
     (_precise, (F2, F1, F1, F3, F1, B1, F, F)),
     (covariance_kernel, (F2, F2, I2, I1, B1, I1, F1, F1, F1, F1, I2, F2, F1, F)),
-    (refine_kernel, (F2, B1, I1, I2, I1, F2)),
+    (refine_kernel, (F2, B1, I1, I2, I1, F2, F2, F1, F)),
     (suppress_kernel, (F2, F2, F1)),
     (rank_kernel, (F1, F1, F2)),
     (surface_kernel, (F2, B1, B1, I2, F1, F1, F1, F)),

@@ -101,8 +101,10 @@ class Config:
         are not located precisely enough to be landmarks. ``inf`` keeps all.
     min_information : float, default 20.0
         Corners whose strength divided by the mean variance of their
-        position (half the trace of the covariance, m^2) is below this
-        (1/m^2) are not reported: corners both weak and imprecise, which
+        position (half the trace of the covariance, m^2, with the residual
+        of the whole window's fit as its model error: see
+        :mod:`lidarfeat.covariance`) is below this (1/m^2) are not
+        reported: corners both weak and imprecise, which
         come and go from scan to scan. A corner of strength 0.5 needs an
         RMS position deviation (the root of that mean variance) under 16
         cm, one of 0.05 under 5 cm. Circles are exempt: their

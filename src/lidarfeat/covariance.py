@@ -28,7 +28,8 @@ here as there.
 Two model-error terms are added for what the noise model does not
 explain: for junctions, the chord that cuts a vertex between two returns
 (:func:`_chamfer`); for both kinds, the least-squares covariance of the
-fit's residual (a surface that is not quite a line or a circle).
+fit's residual (a surface that is not quite a line or a circle), for
+junctions at the share ``RESIDUAL_SHARE``.
 ``docs/covariance.md`` shows the consistency check (NEES) on simulated
 scans.
 """
@@ -92,11 +93,14 @@ def covariances(candidates: Candidates, corner: np.ndarray, ranges: np.ndarray,
     r_hat, band, inv = smooth_scan(*arguments)
     _, _, ux, uy, count, bounds, _, noise = arguments
     cut = vertex_chords(candidates, corner, noise.sigma)
-    # The positions the detector gives (the junctions placed again), whose weights the
-    # covariance freezes.
-    xy, _, _ = localize(candidates, noise.sigma)
-    xy = refine_junctions(candidates, np.where(np.isfinite(xy), xy, candidates.centre), corner,
-                          cut, np.arange(len(corner)))
+    # The junctions placed as the detector places them, whose weights the covariance
+    # freezes: from localize()'s junction where it found one, else from the window's
+    # junction with every segment.
+    xy, kind, valid = localize(candidates, noise.sigma)
+    for i in np.flatnonzero(corner & ~(kind & valid)):
+        x, y, _, ok = solve_window(candidates.sums[i], True)
+        xy[i] = candidates.centre[i] + ((x, y) if ok else (0.0, 0.0))
+    xy = refine_junctions(candidates, xy, corner, cut, np.flatnonzero(corner))
     return covariance_kernel(candidates.centre, xy, candidates.segments, candidates.contour,
                              corner, cut, r_hat, ux, uy, count, bounds, band, inv,
                              noise.sigma)[0]
@@ -327,12 +331,13 @@ def covariance_kernel(centre, xy, segments, contour, corner, cut, ranges, ux_all
         # least-squares covariance: of the weighted fit, at the share
         # RESIDUAL_SHARE for junctions, in the covariance; of the whole
         # window's fit in the variance the precision filter judges by.
-        used = 0.0  # segments as the weights count them (all, for circles)
-        count_all = 0.0
-        for t in range(first, last):
-            if t != c and table[t, _LENGTH] > 0:
-                used += table[t, _WEIGHT]
-                count_all += 1.0
+        count_all = float(max(last - first - (c >= 0), 1))
+        used = count_all  # segments as the weights count them
+        if corner[i]:
+            used = 0.0
+            for t in range(first, last):
+                if t != c and table[t, _LENGTH] > 0:
+                    used += table[t, _WEIGHT]
         share = RESIDUAL_SHARE if corner[i] else 1.0
         ex, ey, ez = _residual_term(base, corner[i], used)
         qx, _, qz = _residual_term(whole, corner[i], count_all)

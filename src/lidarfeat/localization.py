@@ -48,8 +48,9 @@ and pulls the least-squares junction along the wall; the arms and the
 rounded vertex itself miss it by a few centimetres and keep nearly their
 whole weight. The room corner of a still SICK scanner, placed by its 1.6 m
 window, scattered by 1.0 cm from scan to scan and lay 2.5 cm inside the
-meeting of its walls; placed again, it scatters by 0.4 cm, 1 cm from it.
-The covariance stays that of the least-squares junction.
+meeting of its walls; placed again, it scatters by 0.4-0.6 cm, 1 cm from
+it. The covariance is that of the weighted junction
+(:mod:`lidarfeat.covariance`).
 
 An isolated object (:func:`isolated_circles`: the window holds its whole
 contour and the sensor sees past both ends) is decided on its raw returns
@@ -266,13 +267,15 @@ def refine_junctions(candidates: Candidates, xy, corner, cut, which) -> np.ndarr
     out = np.array(xy, dtype=np.float64)
     refine_kernel(out, np.asarray(corner, dtype=np.bool_), np.asarray(which, dtype=np.int64),
                   candidates.segments, np.asarray(cut, dtype=np.int64),
-                  candidates.contour_points)
+                  candidates.contour_points, candidates.centre, candidates.scale, MAX_OFFSET)
     return out
 
 
 @numba.njit(cache=True)
-def refine_kernel(xy, corner, which, span, cut, points):
-    """:func:`refine_junctions` on arrays, in place."""
+def refine_kernel(xy, corner, which, span, cut, points, centre, scale, max_offset):
+    """:func:`refine_junctions` on arrays, in place; a junction that the weights would move
+    further than `max_offset` radii from its window's `centre` keeps its place, as
+    :func:`localize` would not have placed it there."""
     c2 = JUNCTION_SCALE * JUNCTION_SCALE
     for i in which:
         if not corner[i]:
@@ -303,8 +306,10 @@ def refine_kernel(xy, corner, which, span, cut, points):
                 break
             px = (a22 * u1 - a12 * u2) / det
             py = (a11 * u2 - a12 * u1) / det
-        xy[i, 0] = ox + px
-        xy[i, 1] = oy + py
+        x, y = ox + px, oy + py
+        if np.hypot(x - centre[i, 0], y - centre[i, 1]) <= max_offset * scale[i]:
+            xy[i, 0] = x
+            xy[i, 1] = y
 
 
 @numba.njit(cache=True)

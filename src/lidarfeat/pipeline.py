@@ -1,5 +1,5 @@
 """The whole detector: spacing, contours, smoothing, normals, structure tensor,
-localization, suppression, covariance.
+localization, suppression, refinement of the surviving junctions, covariance.
 
 Each stage lives in its own module with a plain NumPy function for use on
 its own (:func:`lidarfeat.contours.find_contours`, ...) around a compiled
@@ -158,7 +158,7 @@ def _detect(ranges, angles, beam, n_beams, fields, sparse):
     order = rank_kernel(score, scale, centre_xy)
     order = order[valid[order]]
     order = order[suppress_kernel(centre_xy[order], xy[order], scale[order])]
-    refine_kernel(xy, corner, order, span, cut, points)
+    refine_kernel(xy, corner, order, span, cut, points, centre_xy, scale, MAX_OFFSET)
     cov, judged = covariance_kernel(centre_xy[order], xy[order], span[order], contour[order],
                                     corner[order], cut[order], r_hat, ux, uy, raw, bounds, band,
                                     inv, sigma)
@@ -188,7 +188,7 @@ def _precise(xy, scale, strength, cov, judged, corner, max_std, min_information)
         if not (np.isfinite(xy[i, 0]) and np.isfinite(xy[i, 1]) and np.isfinite(strength[i])
                 and np.isfinite(cov[i, 0, 0])
                 and np.isfinite(cov[i, 0, 1]) and np.isfinite(cov[i, 1, 0])
-                and np.isfinite(cov[i, 1, 1])):
+                and np.isfinite(cov[i, 1, 1]) and np.isfinite(judged[i])):
             raise FloatingPointError("lidarfeat.extract computed a non-finite feature "
                                      "position, strength or covariance")
         # The larger eigenvalue in closed form, compared as a deviation: the
