@@ -40,7 +40,7 @@ import numba
 import numpy as np
 
 from .config import Config
-from .localization import JUNCTION_SCALE, localize, refine_junctions, solve_window, vertex_chords
+from .localization import junction_weight, localize, refine_junctions, solve_window, vertex_chords
 from .smoothing import smooth_scan, smoothing_arguments
 from .tensor import Candidates, N_SUMS, add_segment, segment_terms
 
@@ -128,15 +128,11 @@ def _window_segments(px, py, first, last, cut, ox, oy, junction, x, y, table, ba
     """
     base[:] = 0.0
     whole[:] = 0.0
-    c2 = JUNCTION_SCALE * JUNCTION_SCALE
     for k in range(first, last):
         dx, dy, l, nx, ny, mx, my = segment_terms(px[k], py[k], px[k + 1], py[k + 1], ox, oy)
         table[k, _DX], table[k, _DY], table[k, _LENGTH] = dx, dy, l
         table[k, _NX], table[k, _NY], table[k, _MX], table[k, _MY] = nx, ny, mx, my
-        w = 1.0
-        if junction:
-            d = nx * (x - mx) + ny * (y - my)
-            w = 1.0 / (1.0 + d * d / c2)
+        w = junction_weight(nx, ny, mx, my, x, y) if junction else 1.0
         table[k, _WEIGHT] = w
         if l > 0 and k != cut:
             add_segment(base, l * w, nx, ny, mx, my)

@@ -272,11 +272,20 @@ def refine_junctions(candidates: Candidates, xy, corner, cut, which) -> np.ndarr
 
 
 @numba.njit(cache=True)
+def junction_weight(nx, ny, mx, my, x, y):
+    """Cauchy weight of a segment (normal n, midpoint m) whose tangent line passes at
+    distance d from the junction (x, y), same origin: ``1 / (1 + (d / JUNCTION_SCALE)**2)``.
+    :func:`refine_kernel` places junctions with it and the covariance freezes it."""
+    d = nx * (x - mx) + ny * (y - my)
+    return 1.0 / (1.0 + d * d / (JUNCTION_SCALE * JUNCTION_SCALE))
+
+
+@numba.njit(cache=True)
 def refine_kernel(xy, corner, which, span, cut, points, centre, scale, max_offset):
     """:func:`refine_junctions` on arrays, in place; a junction that the weights would move
     further than `max_offset` radii from its window's `centre` keeps its place, as
     :func:`localize` would not have placed it there."""
-    c2 = JUNCTION_SCALE * JUNCTION_SCALE
+    acc = np.empty(N_SUMS)
     for i in which:
         if not corner[i]:
             continue
@@ -284,28 +293,20 @@ def refine_kernel(xy, corner, which, span, cut, points, centre, scale, max_offse
         ox, oy = xy[i, 0], xy[i, 1]
         px = py = 0.0
         for _ in range(REFINE_PASSES):
-            a11 = a12 = a22 = u1 = u2 = 0.0
+            acc[:] = 0.0
             for k in range(span[i, 0], span[i, 1] + 1):
                 if k == cut[i]:
                     continue
                 _, _, l, nx, ny, mx, my = segment_terms(points[k, 0], points[k, 1],
                                                         points[k + 1, 0], points[k + 1, 1],
                                                         ox, oy)
-                if not l > 0:
-                    continue
-                nm = nx * mx + ny * my
-                d = nx * px + ny * py - nm
-                w = l / (1.0 + d * d / c2)
-                a11 += w * nx * nx
-                a12 += w * nx * ny
-                a22 += w * ny * ny
-                u1 += w * nx * nm
-                u2 += w * ny * nm
-            det = a11 * a22 - a12 * a12
-            if not det > 1e-12 * max(a11 * a22, 1e-300):
+                if l > 0:
+                    add_segment(acc, l * junction_weight(nx, ny, mx, my, px, py), nx, ny, mx,
+                                my)
+            x, y, _, ok = solve_window(acc, True)
+            if not ok:
                 break
-            px = (a22 * u1 - a12 * u2) / det
-            py = (a11 * u2 - a12 * u1) / det
+            px, py = x, y
         x, y = ox + px, oy + py
         if np.hypot(x - centre[i, 0], y - centre[i, 1]) <= max_offset * scale[i]:
             xy[i, 0] = x
