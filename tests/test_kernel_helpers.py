@@ -42,17 +42,23 @@ def test_the_noise_median_is_numpys_to_the_bit(n):
 @pytest.mark.parametrize("n", [4, 5, 6, 9, 60])
 def test_the_banded_factor_and_solve_are_numpys_cholesky_and_solve(width, n):
     """The smoothing's written-out banded Cholesky: H = diag(m) + G^T diag(w) G, G's row q
-    holding `width` coefficients from column q, over contours as short as one row."""
+    holding `width` coefficients from column q, over contours as short as one row, placed
+    in the scan's arrays at an offset and leaving the rest of them as they were."""
     rng = np.random.default_rng(n * width)
-    rows = rng.standard_normal((n - width + 1, width))
-    weight = rng.uniform(0.1, 2.0, n - width + 1)
-    count = rng.integers(1, 4, n).astype(float)
-    g = np.zeros((rows.shape[0], n))
-    for q in range(rows.shape[0]):
+    o, spare = 3, 2  # the contour's offset in the scan, and returns after it
+    n_rows = n - width + 1
+    rows = np.vstack((rng.standard_normal((n_rows, width)), np.full((spare, width), np.nan)))
+    weight = np.r_[rng.uniform(0.1, 2.0, n_rows), np.full(spare, np.nan)]
+    count = np.r_[np.full(o, np.nan), rng.integers(1, 4, n).astype(float), np.full(spare, np.nan)]
+    g = np.zeros((n_rows, n))
+    for q in range(n_rows):
         g[q, q:q + width] = rows[q]
-    h = np.diag(count) + g.T @ np.diag(weight) @ g
-    band, inv = np.full((n, 4), np.nan), np.full(n, np.nan)
-    factor(rows, weight, count, band, inv)
+    h = np.diag(count[o:o + n]) + g.T @ np.diag(weight[:n_rows]) @ g
+    band, inv = np.full((o + n + spare, 4), np.nan), np.full(o + n + spare, np.nan)
+    factor(rows, n_rows, weight, count, o, band, inv)
+    assert np.isnan(band[:o]).all() and np.isnan(band[o + n:]).all()
+    assert np.isnan(inv[:o]).all() and np.isnan(inv[o + n:]).all()
+    band, inv = band[o:o + n], inv[o:o + n]
     lower = np.linalg.cholesky(h)
     # Column 0 keeps H's diagonal; column d the d-th subdiagonal of L, zero above row d.
     np.testing.assert_allclose(band[:, 0], np.diag(h), rtol=1e-15)
@@ -60,10 +66,12 @@ def test_the_banded_factor_and_solve_are_numpys_cholesky_and_solve(width, n):
         np.testing.assert_allclose(band[:, d], np.r_[np.zeros(d), np.diag(lower, -d)],
                                    rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(inv, 1.0 / np.diag(lower), rtol=1e-12)
-    rhs = rng.standard_normal(n)
-    out = np.empty(n)
-    substitute(band, inv, rhs, out)
-    np.testing.assert_allclose(out, np.linalg.solve(h, rhs), rtol=1e-10, atol=1e-12)
+    rhs = np.r_[rng.standard_normal(n), np.full(spare, np.nan)]
+    out = np.full(n + spare, np.nan)
+    substitute(np.vstack((np.full((o, 4), np.nan), band)), np.r_[np.full(o, np.nan), inv], o, n,
+               rhs, out)
+    assert np.isnan(out[n:]).all()
+    np.testing.assert_allclose(out[:n], np.linalg.solve(h, rhs[:n]), rtol=1e-10, atol=1e-12)
 
 
 @numba.njit

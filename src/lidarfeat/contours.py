@@ -26,9 +26,9 @@ real logs the rule joins about one break in six scans.
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 
+from ._kernel import kernel
 from .config import Config
 from .noise import increment_memory, recall_increment
 from .normals import line_residual
@@ -89,7 +89,7 @@ def find_contours(scan: Scan, config: Config) -> np.ndarray:
                           params.min_contour_points)
 
 
-@numba.njit(cache=True)
+@kernel
 def free_ends(r, beam, n_beams, bounds, clearance=0.0):
     """Which contour ends are free, shape (C, 2): seen past, not occluded.
 
@@ -114,7 +114,7 @@ def free_ends(r, beam, n_beams, bounds, clearance=0.0):
     return free
 
 
-@numba.njit(cache=True)
+@kernel
 def _gap_limit(near, sin_dphi, sin_rest, slack, join_min):
     """Largest distance (metres) between two returns, the nearer at `near` metres, of a
     surface seen at a grazing angle g: `sin_dphi` and `sin_rest` are the sines of the
@@ -122,14 +122,14 @@ def _gap_limit(near, sin_dphi, sin_rest, slack, join_min):
     return max(near * sin_dphi / sin_rest + slack, join_min)
 
 
-@numba.njit(cache=True)
+@kernel
 def _step(r, ux, uy, i):
     """Vector from return i-1 to return i (`ux`, `uy`: the cosines and sines of the
     bearings)."""
     return r[i] * ux[i] - r[i - 1] * ux[i - 1], r[i] * uy[i] - r[i - 1] * uy[i - 1]
 
 
-@numba.njit(cache=True)
+@kernel
 def _continues(r, ux, uy, beam, i, j):
     """Whether step j (beam-adjacent returns) runs within STEP_ALIGNMENT of step i."""
     if j < 1 or j >= r.shape[0] or beam[j] - beam[j - 1] != 1:
@@ -140,7 +140,7 @@ def _continues(r, ux, uy, beam, i, j):
     return norm > 0 and (ax * bx + ay * by) > np.cos(STEP_ALIGNMENT) * norm
 
 
-@numba.njit(cache=True)
+@kernel
 def contour_kernel(r, angles, ux, uy, beam, p, noise, min_points):
     """Contours of the returns at ranges `r` and bearings `angles` (cosines `ux`, sines
     `uy`: the pipeline takes them once for every stage), as in :func:`find_contours`."""
@@ -180,7 +180,7 @@ def contour_kernel(r, angles, ux, uy, beam, p, noise, min_points):
     return _join_corner_gaps(r, ux, uy, beam, out[:k].copy(), noise.sigma)
 
 
-@numba.njit(cache=True)
+@kernel
 def _arm(r, ux, uy, first, count):
     """Centroid, unit direction and RMS line distance of `count` returns from `first`."""
     # Loops rather than array expressions, which allocate a temporary for each
@@ -202,7 +202,7 @@ def _arm(r, ux, uy, first, count):
 
 
 # Inlined into its one caller: see lidarfeat._compile_notice.
-@numba.njit(cache=True, inline="always")
+@kernel(inline="always")
 def _corner_gap(r, ux, uy, end, start, sigma):
     """Whether the break between returns `end` and `start` is a corner's unseen vertex."""
     ex, ey = r[end] * ux[end], r[end] * uy[end]
@@ -232,7 +232,7 @@ def _corner_gap(r, ux, uy, end, start, sigma):
 
 
 # Inlined into its one caller: see lidarfeat._compile_notice.
-@numba.njit(cache=True, inline="always")
+@kernel(inline="always")
 def _join_corner_gaps(r, ux, uy, beam, bounds, sigma):
     """`bounds` with beam-adjacent contours merged across corner gaps."""
     if bounds.shape[0] < 2:

@@ -36,9 +36,9 @@ scans.
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 
+from ._kernel import kernel
 from .config import Config
 from .localization import junction_weight, localize, refine_junctions, solve_window, vertex_chords
 from .smoothing import smooth_scan, smoothing_arguments
@@ -115,7 +115,7 @@ _DX, _DY, _LENGTH, _NX, _NY, _MX, _MY, _TURN, _WEIGHT = range(9)
 
 
 # Inlined into its one caller: see lidarfeat._compile_notice.
-@numba.njit(cache=True, inline="always")
+@kernel(inline="always")
 def _window_segments(px, py, first, last, cut, ox, oy, junction, x, y, table, base, whole):
     """Sums `base` of segments first..last-1 of the points (px, py) but segment `cut`,
     origin (ox, oy), each weighted by its length and, for a `junction` at (x, y) (same
@@ -139,7 +139,7 @@ def _window_segments(px, py, first, last, cut, ox, oy, junction, x, y, table, ba
             add_segment(whole, l, nx, ny, mx, my)
 
 
-@numba.njit(cache=True)
+@kernel
 def _add_chord(acc, ax, ay, bx, by, ox, oy, weight):
     """Add the segment from point a to point b, times `weight`, to the window sums `acc`,
     origin (ox, oy)."""
@@ -149,7 +149,7 @@ def _add_chord(acc, ax, ay, bx, by, ox, oy, weight):
 
 
 # Inlined into its one caller: see lidarfeat._compile_notice.
-@numba.njit(cache=True, inline="always")
+@kernel(inline="always")
 def _chamfer(table, first, last, cut, sums):
     """Covariance of a junction from not knowing the surface between returns.
 
@@ -199,7 +199,7 @@ def _chamfer(table, first, last, cut, sums):
 
 
 # Inlined into its one caller: see lidarfeat._compile_notice.
-@numba.njit(cache=True, inline="always")
+@kernel(inline="always")
 def _substitute_pair(band, inv, gx, gy, hx, hy, lead):
     """:func:`lidarfeat.smoothing.substitute` of two right-hand sides in one pass.
 
@@ -233,7 +233,7 @@ def _substitute_pair(band, inv, gx, gy, hx, hy, lead):
         y3, y2, y1 = y2, y1, y
 
 
-@numba.njit(cache=True)
+@kernel
 def covariance_kernel(centre, xy, segments, contour, corner, cut, ranges, ux_all, uy_all,
                       count, bounds, band, inv, sigma):
     """Covariances of the candidates at positions `xy`, and the mean variance of each with
@@ -344,7 +344,7 @@ def covariance_kernel(centre, xy, segments, contour, corner, cut, ranges, ux_all
     return cov, judged
 
 
-@numba.njit(cache=True)
+@kernel
 def _residual_term(sums, corner, segments):
     """The least-squares covariance of the fit of window `sums` from its residual, over
     `segments` segments: ``(xx, xy, yy)``."""

@@ -64,9 +64,9 @@ returns span the circle's diameter, as a cylinder's silhouette does.
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 
+from ._kernel import kernel
 from .normals import line_residual
 from .tensor import Candidates, N_SUMS, add_segment, segment_terms
 
@@ -271,7 +271,7 @@ def refine_junctions(candidates: Candidates, xy, corner, cut, which) -> np.ndarr
     return out
 
 
-@numba.njit(cache=True)
+@kernel
 def junction_weight(nx, ny, mx, my, x, y):
     """Cauchy weight of a segment (normal n, midpoint m) whose tangent line passes at
     distance d from the junction (x, y), same origin: ``1 / (1 + (d / JUNCTION_SCALE)**2)``.
@@ -280,7 +280,7 @@ def junction_weight(nx, ny, mx, my, x, y):
     return 1.0 / (1.0 + d * d / (JUNCTION_SCALE * JUNCTION_SCALE))
 
 
-@numba.njit(cache=True)
+@kernel
 def refine_kernel(xy, corner, which, span, cut, points, centre, scale, max_offset):
     """:func:`refine_junctions` on arrays, in place; a junction that the weights would move
     further than `max_offset` radii from its window's `centre` keeps its place, as
@@ -313,7 +313,7 @@ def refine_kernel(xy, corner, which, span, cut, points, centre, scale, max_offse
             xy[i, 1] = y
 
 
-@numba.njit(cache=True)
+@kernel
 def solve_window(sums, corner):
     """The junction (`corner`) or circle point of window `sums`, relative to their origin.
 
@@ -336,7 +336,7 @@ def solve_window(sums, corner):
     return x, y, max(c0 - (x * ux + y * uy), 0.0), True
 
 
-@numba.njit(cache=True)
+@kernel
 def _turns_both_ends(points, k):
     """Whether the contour turns the same way, by at least ``VERTEX_TURN``, at both ends of
     segment k (joining points k and k+1): a chord across a vertex, not noise on a wall."""
@@ -354,7 +354,7 @@ def _turns_both_ends(points, k):
             and (bx * cx + by * cy < 0 or second * second >= least * lb * (cx * cx + cy * cy)))
 
 
-@numba.njit(cache=True)
+@kernel
 def _vertex_chord(sums, x, y, first, last, points, ox, oy, sigma, scratch):
     """The window's junction without the chord across its vertex: ``(segment, x, y)``.
 
@@ -414,7 +414,7 @@ def _vertex_chord(sums, x, y, first, last, points, ox, oy, sigma, scratch):
     return cut, cx, cy
 
 
-@numba.njit(cache=True)
+@kernel
 def localize_kernel(centre, scale, sums, span, points, sigma, max_offset):
     """:func:`localize` on arrays, with the segment each junction leaves out (-1 for none)."""
     k = scale.shape[0]
@@ -506,7 +506,7 @@ def isolated_circles(candidates: Candidates, xy, corner, valid, bounds, free, ra
                     candidates.points, int(min_window_points))
 
 
-@numba.njit(cache=True)
+@kernel
 def _add_row(m, v, a, b, c, target):
     """Add the row ``(a, b, c) . p = target`` to the normal equations ``m p = v``."""
     m[0, 0] += a * a
@@ -522,7 +522,7 @@ def _add_row(m, v, a, b, c, target):
 
 # Inlined into the caller by numba: a compiled function of its own compiles the
 # machine code of all it calls once more for itself.
-@numba.njit(cache=True, inline="always")
+@kernel(inline="always")
 def _solve3(m, v):
     """Solution of the symmetric normal equations (upper triangle of `m`), and whether posed."""
     # LDL^T, written out for 3 x 3: numba's np.linalg takes seconds to compile.
@@ -547,7 +547,7 @@ def _solve3(m, v):
 
 
 # Inlined into its one caller: see lidarfeat._compile_notice.
-@numba.njit(cache=True, inline="always")
+@kernel(inline="always")
 def _circle_rss(x, y):
     """Geometric circle fit to points (x, y): ``(residual sum of squares, radius, ok)``."""
     n = x.shape[0]
@@ -580,7 +580,7 @@ def _circle_rss(x, y):
     return rss, abs(radius), True
 
 
-@numba.njit(cache=True)
+@kernel
 def _line_rss(pre, a, b):
     """Residual sum of squares of the total-least-squares line of points a..b-1, from
     the prefix sums `pre` of x, y, x^2, xy, y^2."""
@@ -592,7 +592,7 @@ def _line_rss(pre, a, b):
 
 
 # Inlined into its one caller: see lidarfeat._compile_notice.
-@numba.njit(cache=True, inline="always")
+@kernel(inline="always")
 def _two_lines_rss(x, y):
     """Smallest residual of two lines fitted to points (x, y), split at (and sharing) one point.
 
@@ -614,7 +614,7 @@ def _two_lines_rss(x, y):
 
 
 # Inlined, as _solve3: it calls both fits.
-@numba.njit(cache=True, inline="always")
+@kernel(inline="always")
 def _round(ranges, angles, start, stop, penalty):
     """Whether the raw returns start..stop-1 are a circle spanning its diameter."""
     # Relative to the first return, for the conditioning of the sums; loops
@@ -636,7 +636,7 @@ def _round(ranges, angles, start, stop, penalty):
     return abs(np.hypot(x[n - 1] - x[0], y[n - 1] - y[0]) - 2.0 * radius) <= ends
 
 
-@numba.njit(cache=True)
+@kernel
 def isolated_kernel(xy, corner, valid, centre, scale, sums, span, contour, bounds, free,
                     ranges, angles, sigma, max_offset, count, min_points):
     penalty = PARAMETER_PENALTY * sigma * sigma
@@ -709,7 +709,7 @@ def on_surface(candidates: Candidates, xy, corner, valid, ranges, angles, sigma_
                    np.cos(a), np.sin(a), float(sigma_r))
 
 
-@numba.njit(cache=True)
+@kernel
 def surface_kernel(xy, corner, valid, span, ranges, ux, uy, sigma):
     """:func:`on_surface` on arrays: `span` holds each window's first and last segment,
     `ux` and `uy` the cosines and sines of the bearings."""

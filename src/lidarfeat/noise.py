@@ -17,9 +17,9 @@ up to a centimetre at 1 degree resolution).
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 
+from ._kernel import kernel
 from .scan import Scan
 
 __all__ = ["estimate_range_noise", "NOISE_FLOOR", "NOISE_FALLBACK"]
@@ -59,7 +59,7 @@ def estimate_range_noise(scan: Scan, join_angle: float = np.radians(10.0)) -> fl
     return noise_kernel(scan.ranges, scan.angles, scan.beam, float(join_angle))
 
 
-@numba.njit(cache=True)
+@kernel
 def noise_kernel(r, angles, beam, join_angle):
     n = r.shape[0]
     if n < 3:
@@ -89,7 +89,7 @@ def noise_kernel(r, angles, beam, join_angle):
     return max(sigma, NOISE_FLOOR)
 
 
-@numba.njit(cache=True, inline="always")
+@kernel(inline="always")
 def increment_memory(values):
     """Room for the trigonometry of two bearing increments (see :func:`recall_increment`):
     per row the increment (NaN while unused), then `values` numbers."""
@@ -99,7 +99,7 @@ def increment_memory(values):
 
 
 # Inlined at both of its callers, the noise and the contours.
-@numba.njit(cache=True, inline="always")
+@kernel(inline="always")
 def recall_increment(trig, dphi):
     """Whether row 0 of `trig` holds the values of increment `dphi`; if not, row 0 is
     made free for them, with `dphi` as its increment, and the caller fills it.
@@ -120,7 +120,7 @@ def recall_increment(trig, dphi):
 
 
 # Inlined into its one caller: see lidarfeat._compile_notice.
-@numba.njit(cache=True, inline="always")
+@kernel(inline="always")
 def _median(values):
     """Median of `values` (not empty), which it reorders: the value of ``np.median``.
 
@@ -140,7 +140,7 @@ def _median(values):
 
 
 # Inlined into its one caller: see lidarfeat._compile_notice.
-@numba.njit(cache=True, inline="always")
+@kernel(inline="always")
 def _select(values, k):
     """The k-th smallest of `values` (from 0), reordering them so that none before index k
     is larger (Hoare's partition: runs of equal values, common here, split evenly)."""

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numba
 import numpy as np
+
+from ._kernel import kernel
 
 __all__ = ["Segments", "segment_normals", "line_residual"]
 
@@ -55,7 +56,7 @@ def segment_normals(points: np.ndarray) -> Segments:
     return Segments(*segment_kernel(np.ascontiguousarray(points, dtype=np.float64)))
 
 
-@numba.njit(cache=True)
+@kernel
 def segment_kernel(points):
     m = max(points.shape[0] - 1, 0)
     normal = np.zeros((m, 2))
@@ -79,7 +80,7 @@ def segment_kernel(points):
     return normal, length, midpoint
 
 
-@numba.njit(cache=True)
+@kernel
 def line_residual(sxx, sxy, syy):
     """Residual sum of squares of the total-least-squares line of points with centred
     second moments `sxx`, `sxy`, `syy`: the scatter's smaller eigenvalue, at least 0.

@@ -13,9 +13,9 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-import numba
 import numpy as np
 
+from ._kernel import kernel
 from .config import Config
 from .noise import noise_kernel
 
@@ -114,14 +114,14 @@ def params_of(config: Config) -> Params:
     return params
 
 
-@numba.njit(cache=True)
+@kernel
 def prior_length(beta, sigma_r, change):
     """Reach (metres) of a prior of weight `beta`: the curvature change or the turning angle."""
     return (beta * sigma_r**2) ** (1 / 6 if change else 1 / 4)
 
 
 # Inlined into its one caller: see lidarfeat._compile_notice.
-@numba.njit(cache=True, inline="always")
+@kernel(inline="always")
 def min_spacing(sigma, beta, change):
     """Spacing (metres) below which returns are merged, for range noise `sigma` and a prior
     of weight `beta` (the curvature change if `change`, else the turning angle).
@@ -134,7 +134,7 @@ def min_spacing(sigma, beta, change):
     return max(MERGE_NOISE * sigma, SHORTEST_STEP * prior_length(beta, sigma, change))
 
 
-@numba.njit(cache=True)
+@kernel
 def noise_terms(p, sigma):
     """The :class:`Noise` of range noise `sigma` (metres) under :class:`Params` `p`.
 
@@ -150,7 +150,7 @@ def noise_terms(p, sigma):
                  min_spacing(sigma, p.beta, p.change))
 
 
-@numba.njit(cache=True)
+@kernel
 def scan_noise(p, ranges, angles, beam):
     """The :class:`Noise` of one scan: at ``p.sigma_r``, or as measured on the scan if unset."""
     sigma = p.sigma_r

@@ -12,10 +12,10 @@ from __future__ import annotations
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 
 from . import _compile_notice  # noqa: F401  (before any kernel is compiled)
+from ._kernel import kernel
 from .config import Config
 from .contours import contour_kernel, free_ends
 from .covariance import covariance_kernel
@@ -120,7 +120,7 @@ def _sparse_flag(config: Config):
     return True if config.sparse_objects else None
 
 
-@numba.njit(cache=True)
+@kernel
 def _detect(ranges, angles, beam, n_beams, fields, sparse):
     """The features of one scan under the :class:`~lidarfeat.params.Params` of `fields`,
     as arrays: positions, scales, strengths, covariances and corner flags.
@@ -136,7 +136,10 @@ def _detect(ranges, angles, beam, n_beams, fields, sparse):
     ranges, angles, beam, n_beams, raw = merge_kernel(ranges, angles, beam, n_beams,
                                                       noise.spacing, noise.slack)
     sigma = noise.sigma
-    ux, uy = np.cos(angles), np.sin(angles)
+    # In one loop, each cosine and sine comes from one call of the C library's sincos.
+    ux, uy = np.empty(angles.shape[0]), np.empty(angles.shape[0])
+    for i in range(angles.shape[0]):
+        ux[i], uy[i] = np.cos(angles[i]), np.sin(angles[i])
     bounds = contour_kernel(ranges, angles, ux, uy, beam, p, noise, p.min_contour_points)
     r_hat, band, inv = smooth_scan(ranges, angles, ux, uy, raw, bounds, p, noise)
     points = np.empty((r_hat.shape[0], 2))
@@ -175,7 +178,7 @@ def _detect(ranges, angles, beam, n_beams, fields, sparse):
                     p.min_information)
 
 
-@numba.njit(cache=True)
+@kernel
 def _precise(xy, scale, strength, cov, judged, corner, max_std, min_information):
     """The features whose position deviation (the larger axis of the covariance ellipse)
     is at most `max_std` metres, less the corners whose strength over `judged` (the mean
@@ -378,7 +381,7 @@ def _stacked(ranges, angles, range_min, range_max):
             start, np.full(r.shape[0], r.shape[1], dtype=np.int64))
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel(nogil=True)
 def _detect_many(ranges, angles, beam, start, n_beams, fields, sparse):
     """:func:`_detect` of every scan of returns laid end to end (scan i from ``start[i]``
     to ``start[i + 1]``), as one table and the count of features of each scan."""

@@ -44,9 +44,9 @@ logs repeat more at the same density on every shared log
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 
+from ._kernel import kernel
 from .config import Config
 from .params import SHORTEST_STEP, noise_terms, params_of, prior_length
 
@@ -126,7 +126,7 @@ def smoothing_arguments(ranges, angles, bounds, config: Config) -> tuple:
             noise_terms(params, params.sigma_r))
 
 
-@numba.njit(cache=True)
+@kernel
 def smooth_scan(ranges, angles, ux_all, uy_all, count, bounds, p, noise):
     """Smoothed ranges of every contour, and the factor of each contour's normal matrix H.
 
@@ -156,105 +156,99 @@ def smooth_scan(ranges, angles, ux_all, uy_all, count, bounds, p, noise):
     change, huber, iterations = p.change, p.huber, p.iterations
     width = 4 if change else 3
     shortest = SHORTEST_STEP * length
-    # Work arrays for the longest contour, sliced for each: a scan has tens
-    # of contours, and allocating per contour and iteration cost a third of
-    # the smoothing's time.
-    half_all = np.empty(n_all, dtype=np.int64)
-    rhs_all, r_all, lam_all = np.empty(n_all), np.empty(n_all), np.empty(n_all)
-    weight_all = np.empty(n_all)
-    rows_all = np.empty((n_all, width))
+    # Work arrays for the longest contour, used from index 0 for each: a
+    # scan has tens of contours, and allocating per contour and iteration
+    # cost a third of the smoothing's time. The helpers take the contour's
+    # offset into the scan's arrays and its length rather than slices: each
+    # slice is a reference count taken and dropped, a tenth of the time.
+    half = np.empty(n_all, dtype=np.int64)
+    rhs, r, lam_w = np.empty(n_all), np.empty(n_all), np.empty(n_all)
+    weight = np.empty(n_all)
+    rows = np.empty((n_all, width))
     work = np.empty((4, n_all + 1))
     for c in range(bounds.shape[0]):
         start, stop = bounds[c, 0], bounds[c, 1]
         n = stop - start
         if n < width:
             continue
-        m = count[start:stop]
-        r, rhs = r_all[:n], rhs_all[:n]
+        n_rows = n - width + 1
         # Loops rather than slice assignments, whose shape check compiles
         # numba's string formatting for its error message (seconds).
         for i in range(n):
             r[i] = r_hat[start + i]
-            rhs[i] = m[i] * r[i]
-        ux, uy, half = ux_all[start:stop], uy_all[start:stop], half_all[:n]
-        contour_frame(r, angles[start:stop], length, half)
-        rows = rows_all[:n - width + 1]
-        weight = weight_all[:rows.shape[0]]
-        weight[:] = 1.0
-        lam_w = lam_all[:rows.shape[0]]
-        # All four columns, also for the three-wide turning-angle band (its
-        # last column stays zero): a slice of whole rows keeps numba's
-        # contiguous layout, which the inner loops index several times faster.
-        band, inv = band_out[start:stop], inv_out[start:stop]
+            rhs[i] = count[start + i] * r[i]
+        contour_frame(r, angles, start, n, length, half)
+        for q in range(n_rows):
+            weight[q] = 1.0
         for it in range(iterations):
-            prior_rows(r, ux, uy, half, change, shortest, rows, work)
+            prior_rows(r, ux_all, uy_all, start, n, half, change, shortest, rows, work)
             if it > 0 and huber:
-                huber_weights(rows, r, threshold, DENSE_ROW_NORM if change else 0.0, weight)
-            for i in range(lam_w.shape[0]):
-                lam_w[i] = lam * weight[i]
-            factor(rows, lam_w, m, band, inv)
-            substitute(band, inv, rhs, r)
+                huber_weights(rows, n_rows, r, threshold, DENSE_ROW_NORM if change else 0.0,
+                              weight)
+            for q in range(n_rows):
+                lam_w[q] = lam * weight[q]
+            factor(rows, n_rows, lam_w, count, start, band_out, inv_out)
+            substitute(band_out, inv_out, start, n, rhs, r)
         for i in range(n):
             r_hat[start + i] = r[i]
     return r_hat, band_out, inv_out
 
 
 # Inlined into its one caller: see lidarfeat._compile_notice.
-@numba.njit(cache=True, inline="always")
-def contour_frame(r0, angles, length, half):
-    """Averaging half-widths of one contour, into `half`.
+@kernel(inline="always")
+def contour_frame(r0, angles, o, n, length, half):
+    """Averaging half-widths of the contour of `n` returns from index `o` of `angles` (its
+    ranges `r0` from index 0), into `half`.
 
     Normals and spacings for the linearisation come from the estimate
     averaged over about one smoothing `length`: where the noise exceeds the
     spacing of the returns (dense scans of near walls), those of single
     points point anywhere and the iteration would fold the contour.
     """
-    n = r0.shape[0]
     for k in range(n):
         a, b = max(k - 1, 0), min(k + 1, n - 1)
-        spacing = r0[k] * (angles[b] - angles[a]) / (b - a)
+        spacing = r0[k] * (angles[o + b] - angles[o + a]) / (b - a)
         half[k] = min(k, n - 1 - k, np.ceil(length / max(spacing, 1e-6)))
 
 
 # Inlined into its one caller: see lidarfeat._compile_notice.
-@numba.njit(cache=True, inline="always")
-def prior_rows(r, ux, uy, half, change, shortest, rows, work):
-    """Fill `rows`: row q holds the prior's coefficients on r[q], r[q+1], ...; distances
-    between points count as at least `shortest` metres. `work` has four rows of at least
-    ``len(r) + 1``."""
-    n = r.shape[0]
-    gx, gy = work[0, :n], work[1, :n]
-    _box_mean(r, ux, uy, half, gx, gy, work[2], work[3])
+@kernel(inline="always")
+def prior_rows(r, ux, uy, o, n, half, change, shortest, rows, work):
+    """Fill `rows`: row q holds the prior's coefficients on r[q], r[q+1], ... of the contour
+    of `n` returns whose bearings' cosines and sines start at index `o` of `ux` and `uy`;
+    distances between points count as at least `shortest` metres. `work` has four rows of
+    at least ``n + 1``: the averaged points in rows 0 and 1, the steps between them in
+    row 2."""
+    _box_mean(r, ux, uy, o, n, half, work)
     # Distance from averaged point k to k + 1, at least `shortest`: each enters
     # up to four rows, and is computed once.
-    step_to = work[2, :n - 1]
     for k in range(n - 1):
-        dx, dy = gx[k + 1] - gx[k], gy[k + 1] - gy[k]
-        step_to[k] = max(np.sqrt(dx * dx + dy * dy), shortest)
+        dx, dy = work[0, k + 1] - work[0, k], work[1, k + 1] - work[1, k]
+        work[2, k] = max(np.sqrt(dx * dx + dy * dy), shortest)
     if change:
-        d0, d1, d2 = _curvature_row(gx, gy, ux, uy, 1, step_to)
-        for q in range(rows.shape[0]):
+        d0, d1, d2 = _curvature_row(work, ux, uy, o, 1)
+        for q in range(n - 3):
             j = q + 1
             c0, c1, c2 = d0, d1, d2  # the curvature at j, from the previous row
-            d0, d1, d2 = _curvature_row(gx, gy, ux, uy, j + 1, step_to)
-            per_step = 1.0 / step_to[j]
+            d0, d1, d2 = _curvature_row(work, ux, uy, o, j + 1)
+            per_step = 1.0 / work[2, j]
             rows[q, 0] = -c0 * per_step
             rows[q, 1] = (d0 - c1) * per_step
             rows[q, 2] = (d1 - c2) * per_step
             rows[q, 3] = d2 * per_step
     else:
-        for q in range(rows.shape[0]):
-            rows[q, 0], rows[q, 1], rows[q, 2] = _curvature_row(gx, gy, ux, uy, q + 1, step_to)
+        for q in range(n - 2):
+            rows[q, 0], rows[q, 1], rows[q, 2] = _curvature_row(work, ux, uy, o, q + 1)
 
 
 # Inlined into its one caller: see lidarfeat._compile_notice.
-@numba.njit(cache=True, inline="always")
-def huber_weights(rows, r, threshold, dense, weight):
-    """IRLS weights of the Huber penalty at the current estimate `r`; the threshold of a row
-    whose coefficients' norm exceeds `dense` (0: none) is lowered by the square root of the
-    ratio, to no less than ``DENSE_FLOOR`` of it."""
+@kernel(inline="always")
+def huber_weights(rows, n_rows, r, threshold, dense, weight):
+    """IRLS weights of the Huber penalty at the current estimate `r`, for the first `n_rows`
+    rows; the threshold of a row whose coefficients' norm exceeds `dense` (0: none) is
+    lowered by the square root of the ratio, to no less than ``DENSE_FLOOR`` of it."""
     least = DENSE_FLOOR * threshold
-    for q in range(rows.shape[0]):
+    for q in range(n_rows):
         v = 0.0
         for a in range(rows.shape[1]):
             v += rows[q, a] * r[q + a]
@@ -276,78 +270,82 @@ def huber_weights(rows, r, threshold, dense, weight):
 
 
 # Inlined into its one caller: see lidarfeat._compile_notice.
-@numba.njit(cache=True, inline="always")
-def _box_mean(r, ux, uy, half, gx, gy, cx, cy):
-    """Mean of the points r*u over k - half[k] .. k + half[k], for every k; `cx` and
-    `cy` (at least ``len(r) + 1``) hold the prefix sums."""
-    n = r.shape[0]
-    cx[0] = 0.0
-    cy[0] = 0.0
+@kernel(inline="always")
+def _box_mean(r, ux, uy, o, n, half, work):
+    """Mean of the points r*u over k - half[k] .. k + half[k], for every k < n, into rows 0
+    and 1 of `work`; rows 2 and 3 (at least ``n + 1``) hold the prefix sums."""
+    work[2, 0] = 0.0
+    work[3, 0] = 0.0
     for k in range(n):
-        cx[k + 1] = cx[k] + r[k] * ux[k]
-        cy[k + 1] = cy[k] + r[k] * uy[k]
+        work[2, k + 1] = work[2, k] + r[k] * ux[o + k]
+        work[3, k + 1] = work[3, k] + r[k] * uy[o + k]
     for k in range(n):
         h = half[k]
-        gx[k] = (cx[k + h + 1] - cx[k - h]) / (2 * h + 1)
-        gy[k] = (cy[k + h + 1] - cy[k - h]) / (2 * h + 1)
+        work[0, k] = (work[2, k + h + 1] - work[2, k - h]) / (2 * h + 1)
+        work[1, k] = (work[3, k + h + 1] - work[3, k - h]) / (2 * h + 1)
 
 
-@numba.njit(cache=True)
-def _curvature_row(gx, gy, ux, uy, j, step_to):
+@kernel
+def _curvature_row(work, ux, uy, o, j):
     """Coefficients of the curvature at j on r[j-1], r[j], r[j+1].
 
     The curvature is the normal component of the three-point second
-    derivative for uneven spacing; normal and spacings (`step_to`, from
-    each point to the next) come from the averaged geometry (gx, gy).
+    derivative for uneven spacing; normal and spacings (from each point to
+    the next) come from the averaged geometry in rows 0-2 of `work` (see
+    :func:`prior_rows`); the bearings from index `o` of `ux` and `uy`.
     """
-    a = step_to[j - 1]
-    b = step_to[j]
-    nx = -(gy[j + 1] - gy[j - 1])
-    ny = gx[j + 1] - gx[j - 1]
+    a = work[2, j - 1]
+    b = work[2, j]
+    nx = -(work[1, j + 1] - work[1, j - 1])
+    ny = work[0, j + 1] - work[0, j - 1]
     # One division for the three weights and the normal's length: divisions
     # and square roots are most of the smoothing's arithmetic.
     per = 2.0 / (max(np.sqrt(nx * nx + ny * ny), 1e-12) * (a * b * (a + b)))
     nx *= per
     ny *= per
-    return (b * (nx * ux[j - 1] + ny * uy[j - 1]),
-            -(a + b) * (nx * ux[j] + ny * uy[j]),
-            a * (nx * ux[j + 1] + ny * uy[j + 1]))
+    return (b * (nx * ux[o + j - 1] + ny * uy[o + j - 1]),
+            -(a + b) * (nx * ux[o + j] + ny * uy[o + j]),
+            a * (nx * ux[o + j + 1] + ny * uy[o + j + 1]))
 
 
 # Inlined into its one caller: see lidarfeat._compile_notice.
-@numba.njit(cache=True, inline="always")
-def factor(rows, weight, count, band, inv):
-    """Banded Cholesky factor of H = diag(count) + G^T diag(weight) G; row q of G starts at q.
+@kernel(inline="always")
+def factor(rows, n_rows, weight, count, o, band, inv):
+    """Banded Cholesky factor of H = diag(count) + G^T diag(weight) G for the contour from
+    index `o`, G the first `n_rows` of `rows` (row q starts at q).
 
-    Fills `band` (shape ``(n, 4)``) with ``band[i, d] = L[i, i - d]`` and `inv`
-    (shape ``(n,)``) with ``inv[i] = 1 / L[i, i]``, for :func:`substitute`.
+    Fills rows ``o..o+n`` of `band` (four columns, also for the three-wide
+    turning-angle prior, whose last stays zero) with ``band[o + i, d] =
+    L[i, i - d]`` and of `inv` with ``inv[o + i] = 1 / L[i, i]``, for
+    :func:`substitute`.
     """
     width = rows.shape[1]
-    n = rows.shape[0] + width - 1
-    for i in range(n):  # first A[i, i - d], then L in place
+    n = n_rows + width - 1
+    for i in range(o, o + n):  # first A[i, i - d], then L in place
         band[i, 0] = count[i]
         band[i, 1] = band[i, 2] = band[i, 3] = 0.0
     # Written out for the two widths (each entry takes one term per row q,
     # so the order of the sums is the loop's): short loops over a row's
     # coefficients cost more than their arithmetic.
     four = width == 4
-    for q in range(rows.shape[0]):
+    for q in range(n_rows):
         w = weight[q]
         g0, g1, g2 = rows[q, 0], rows[q, 1], rows[q, 2]
         w0, w1, w2 = w * g0, w * g1, w * g2
-        band[q, 0] += w0 * g0
-        band[q + 1, 1] += w1 * g0
-        band[q + 1, 0] += w1 * g1
-        band[q + 2, 2] += w2 * g0
-        band[q + 2, 1] += w2 * g1
-        band[q + 2, 0] += w2 * g2
+        i = o + q
+        band[i, 0] += w0 * g0
+        band[i + 1, 1] += w1 * g0
+        band[i + 1, 0] += w1 * g1
+        band[i + 2, 2] += w2 * g0
+        band[i + 2, 1] += w2 * g1
+        band[i + 2, 0] += w2 * g2
         if four:
             g3 = rows[q, 3]
             w3 = w * g3
-            band[q + 3, 3] += w3 * g0
-            band[q + 3, 2] += w3 * g1
-            band[q + 3, 1] += w3 * g2
-            band[q + 3, 0] += w3 * g3
+            band[i + 3, 3] += w3 * g0
+            band[i + 3, 2] += w3 * g1
+            band[i + 3, 1] += w3 * g2
+            band[i + 3, 0] += w3 * g3
     # Unrolled for the bandwidth of three the band's four columns hold (the
     # three-wide prior leaves the last zero, and subtracting its zero terms
     # changes no bit): loops whose bounds change per row cost more than the
@@ -356,7 +354,7 @@ def factor(rows, weight, count, band, inv):
     # loop (farthest column first), so the factor is the same to the bit.
     l1_1 = l2_1 = l1_2 = 0.0  # L[i-1, i-2], L[i-1, i-3], L[i-2, i-3]
     inv1 = inv2 = inv3 = 0.0  # 1 / L[j, j] for j = i-1, i-2, i-3
-    for i in range(n):
+    for i in range(o, o + n):
         l3 = band[i, 3] * inv3
         l2 = (band[i, 2] - l3 * l1_2) * inv2
         l1 = (band[i, 1] - l3 * l2_1 - l2 * l1_1) * inv1
@@ -368,21 +366,22 @@ def factor(rows, weight, count, band, inv):
 
 
 # Inlined into its one caller: see lidarfeat._compile_notice.
-@numba.njit(cache=True, inline="always")
-def substitute(band, inv, rhs, out):
-    """Solve H x = rhs into `out`, H factored by :func:`factor`."""
+@kernel(inline="always")
+def substitute(band, inv, o, n, rhs, out):
+    """Solve H x = rhs into `out` (both from index 0), H the `n` x `n` matrix factored by
+    :func:`factor` into `band` and `inv` from index `o`."""
     # Unrolled as in factor(): the solution's neighbours ride in locals, zero
     # beyond the contour's ends, so every row takes the same three terms.
-    n = rhs.shape[0]
     x1 = x2 = x3 = 0.0  # out[i-1], out[i-2], out[i-3]
     for i in range(n):
-        x = (rhs[i] - band[i, 3] * x3 - band[i, 2] * x2 - band[i, 1] * x1) * inv[i]
+        k = o + i
+        x = (rhs[i] - band[k, 3] * x3 - band[k, 2] * x2 - band[k, 1] * x1) * inv[k]
         out[i] = x
         x3, x2, x1 = x2, x1, x
     x1 = x2 = x3 = 0.0  # out[i+1], out[i+2], out[i+3]
     last = n - 1
     for i in range(last, -1, -1):
-        x = (out[i] - band[min(i + 1, last), 1] * x1 - band[min(i + 2, last), 2] * x2
-             - band[min(i + 3, last), 3] * x3) * inv[i]
+        x = (out[i] - band[o + min(i + 1, last), 1] * x1 - band[o + min(i + 2, last), 2] * x2
+             - band[o + min(i + 3, last), 3] * x3) * inv[o + i]
         out[i] = x
         x3, x2, x1 = x2, x1, x

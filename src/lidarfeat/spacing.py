@@ -39,9 +39,9 @@ unchanged, bit for bit.
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 
+from ._kernel import kernel
 from .config import Config
 from .params import MERGE_NOISE, min_spacing, params_of, scan_noise
 from .scan import Scan
@@ -89,7 +89,7 @@ def merge_close_returns(scan: Scan, config: Config) -> tuple[Scan, np.ndarray]:
     return merged, count
 
 
-@numba.njit(cache=True, inline="always")
+@kernel(inline="always")
 def _joins(r, angles, beam, i, j, offset, spacing, slack):
     """Whether return j joins the group grown from return i toward it, `offset` the sum of
     ``r - r[i]`` over the returns the group has taken so far: the next beam, within the
@@ -99,7 +99,7 @@ def _joins(r, angles, beam, i, j, offset, spacing, slack):
             and r[i] * abs(angles[j] - angles[i]) < spacing)
 
 
-@numba.njit(cache=True)
+@kernel
 def _any_close(r, angles, beam, spacing, slack):
     """Whether some two neighbouring returns are close enough to start a group, read
     either way (:func:`_group_starts`); most scans have none, and are left as they are."""
@@ -111,7 +111,7 @@ def _any_close(r, angles, beam, spacing, slack):
 
 
 # Inlined into its one caller: see lidarfeat._compile_notice.
-@numba.njit(cache=True, inline="always")
+@kernel(inline="always")
 def _group_starts(r, angles, beam, spacing, slack, from_first, out):
     """Mark in `out` (n + 1 values, False) where the groups of merged returns start
     (``out[k]``: a group starts at return k; ``out[n]`` is True), growing each group
@@ -134,7 +134,7 @@ def _group_starts(r, angles, beam, spacing, slack, from_first, out):
         i = j
 
 
-@numba.njit(cache=True)
+@kernel
 def _unevenness(starts, p, q):
     """The number of groups that `starts` makes of returns p..q-1, and the sum of their
     squared sizes: fewer and more even groups compare smaller."""
@@ -150,7 +150,7 @@ def _unevenness(starts, p, q):
     return groups, squares
 
 
-@numba.njit(cache=True)
+@kernel
 def merge_kernel(r, angles, beam, n_beams, spacing, slack):
     """Merged ``(ranges, angles, beam, n_beams, count)``; the inputs themselves, with counts
     of one, when no two returns are close."""

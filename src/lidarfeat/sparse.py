@@ -34,9 +34,9 @@ step 24).
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 
+from ._kernel import kernel
 from .config import Config
 from .contours import contour_kernel, free_ends
 from .features import Features
@@ -94,7 +94,7 @@ def sparse_circles(scan: Scan, config: Config) -> Features:
                     kind=np.full(len(scale), "circle"))
 
 
-@numba.njit(cache=True)
+@kernel
 def sparse_kernel(r, angles, beam, n_beams, p, noise):
     sigma, min_contour_points = noise.sigma, p.min_contour_points
     bounds = contour_kernel(r, angles, np.cos(angles), np.sin(angles), beam, p, noise, 2)

@@ -21,8 +21,9 @@ went 0.778 -> 0.801 at 4.85 -> 5.47 features per scan with survivors only,
 
 from __future__ import annotations
 
-import numba
 import numpy as np
+
+from ._kernel import kernel
 
 __all__ = ["suppress", "rank_kernel", "CENTRE_RADIUS", "POINT_RADIUS"]
 
@@ -75,7 +76,7 @@ def suppress(centre: np.ndarray, position: np.ndarray, scale: np.ndarray,
                                  scale[order])]
 
 
-@numba.njit(cache=True)
+@kernel
 def rank_kernel(score, scale, centre):
     """Candidates by decreasing score; equal scores by increasing scale, then by increasing
     range of the window centre, then by index.
@@ -110,7 +111,7 @@ def rank_kernel(score, scale, centre):
 
 
 # Inlined into its one caller: see lidarfeat._compile_notice.
-@numba.njit(cache=True, inline="always")
+@kernel(inline="always")
 def _ranks_before(a, b, score, scale, range2):
     """Whether candidate `a` ranks strictly before candidate `b` (see :func:`rank_kernel`)."""
     if _less(-score[a], -score[b]):
@@ -124,13 +125,13 @@ def _ranks_before(a, b, score, scale, range2):
     return _less(range2[a], range2[b])
 
 
-@numba.njit(cache=True)
+@kernel
 def _less(x, y):
     """``x < y`` with NaN after every number, as NumPy sorts."""
     return x < y or (np.isnan(y) and not np.isnan(x))
 
 
-@numba.njit(cache=True)
+@kernel
 def suppress_kernel(centre, position, scale):
     """Mask of the candidates (sorted best first) with no better survivor near them."""
     k = scale.shape[0]

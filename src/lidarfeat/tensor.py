@@ -42,9 +42,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 
+from ._kernel import kernel
 from .config import Config
 from .normals import Segments
 from .params import params_of
@@ -157,7 +157,7 @@ def window_candidates(points: np.ndarray, segments: Segments, bounds: np.ndarray
                       contour=contour, contour_points=points)
 
 
-@numba.njit(cache=True)
+@kernel
 def segment_terms(ax, ay, bx, by, ox, oy):
     """Chord, length, normal and midpoint (relative to (ox, oy)) of the segment from point a
     to point b; normal and midpoint are zero for a segment of length 0, which the window
@@ -170,7 +170,7 @@ def segment_terms(ax, ay, bx, by, ox, oy):
     return dx, dy, l, -dy * per, dx * per, ax + 0.5 * dx - ox, ay + 0.5 * dy - oy
 
 
-@numba.njit(cache=True)
+@kernel
 def add_segment(acc, l, nx, ny, mx, my):
     """Add one segment (length l, normal n, midpoint m) to the window sums `acc`."""
     nm = nx * mx + ny * my
@@ -187,7 +187,7 @@ def add_segment(acc, l, nx, ny, mx, my):
 
 
 # Inlined into its one caller: see lidarfeat._compile_notice.
-@numba.njit(cache=True, inline="always")
+@kernel(inline="always")
 def _prefix(normal, length, midpoint, start, stop, out, arc_mid):
     """Prefix sums of the window terms of segments start..stop-1, origin at midpoint[start],
     in rows start..stop of `out`, and the arc length to each segment's midpoint in `arc_mid`."""
@@ -204,7 +204,7 @@ def _prefix(normal, length, midpoint, start, stop, out, arc_mid):
 
 
 # Inlined into its one caller: see lidarfeat._compile_notice.
-@numba.njit(cache=True, inline="always")
+@kernel(inline="always")
 def _shift(raw, dx, dy, out):
     """Window sums moved from the prefix origin to an origin at (dx, dy) from it."""
     l, axx, axy, ayy = raw[0], raw[1], raw[2], raw[3]
@@ -222,12 +222,12 @@ def _shift(raw, dx, dy, out):
     out[9] = raw[9] - 2.0 * (mx * dx + my * dy) + l * (dx * dx + dy * dy)
 
 
-@numba.njit(cache=True)
+@kernel
 def _near(point, x, y, d2):
     return (point[0] - x) ** 2 + (point[1] - y) ** 2 < d2
 
 
-@numba.njit(cache=True)
+@kernel
 def _isotropy(pre, lo, hi):
     """lambda_min and half the trace of the tensor of segments lo..hi, from the prefix sums."""
     a = pre[hi + 1, 1] - pre[lo, 1]
@@ -238,12 +238,15 @@ def _isotropy(pre, lo, hi):
     return half_tr - disc, half_tr
 
 
-@numba.njit(cache=True)
+@kernel
 def window_kernel(points, normal, length, midpoint, bounds, free, p):
     scales, min_isotropy, min_points, min_arc = (p.scales, p.min_isotropy,
                                                  p.min_window_points, p.min_arc)
     n_scales = scales.shape[0]
     n = points.shape[0]
+    # A window scores below min_isotropy when the half-difference of its
+    # tensor's eigenvalues exceeds 1 - min_isotropy times their mean.
+    cut = (1.0 - min_isotropy) ** 2 * (1.0 + 1e-9) if min_isotropy <= 1.0 else 0.0
     # Every window's score decides which are local maxima, but only those few
     # need their strength, point count and shifted sums: they are computed
     # once the maxima are known, from the window's reach and the prefix sums
@@ -307,6 +310,17 @@ def window_kernel(points, normal, length, midpoint, bounds, free, p):
                     continue
                 l = pre[hi + 1, 0] - pre[lo, 0]
                 if l < min_arc * rho:
+                    continue
+                # Most windows lie on walls, far below min_isotropy: they are
+                # told by their squared eigenvalue spread, without the square
+                # root and division of their score, and keep the score -1.
+                # The margin is far above rounding, so every window that
+                # could pass gets its exact score.
+                a = pre[hi + 1, 1] - pre[lo, 1]
+                b = pre[hi + 1, 2] - pre[lo, 2]
+                d = pre[hi + 1, 3] - pre[lo, 3]
+                spread2 = 0.25 * (a - d) ** 2 + b * b
+                if cut > 0.0 and spread2 > cut * (0.5 * (a + d)) ** 2:
                     continue
                 lam, half_tr = _isotropy(pre, lo, hi)
                 score[si, c] = lam / max(half_tr, 1e-300)

@@ -45,9 +45,11 @@ def _handler(signum, frame) -> None:
         for child in multiprocessing.active_children():
             child.kill()
             child.join(timeout=5)
-    notice = sys.modules.get("lidarfeat._compile_notice")
-    if notice is not None:
-        notice.kill_helpers()
+    # A signal during numba's import finds the notice module half imported,
+    # before it defines kill_helpers: it has started no helper then.
+    kill_helpers = getattr(sys.modules.get("lidarfeat._compile_notice"), "kill_helpers", None)
+    if kill_helpers is not None:
+        kill_helpers()
     writers = sys.modules.get("lidarfeat.writers")
     partial = set(writers.PARTIAL) if writers else set()
     for planned in list(writers.PLANNED) if writers else ():

@@ -1,0 +1,14 @@
+"""The decorator of the detector's compiled functions."""
+
+from __future__ import annotations
+
+import functools
+
+import numba
+
+#: ``numba.njit`` with the detector's options: cached on disk, and numpy's
+#: error model, under which a division by zero gives the IEEE infinity or
+#: NaN (which the precision filter rejects as a defect) rather than raising
+#: Python's ZeroDivisionError. Python's model tests every divisor before
+#: the division: 6 % of the time per scan on Intel, and no feature changes.
+kernel = functools.partial(numba.njit, cache=True, error_model="numpy")
