@@ -16,10 +16,12 @@ What keeps the compile short: numba compiles every compiled function a
 kernel calls, and every signature it is called with, on its own, and then
 the machine code of all of it again for each caller. So ``smooth_scan`` is
 the smoothing loop itself rather than a wrapper around it, helpers with one
-compiled caller and the circle fit's wrappers are inlined into it
-(``inline="always"``; inlined at every call site, the helpers called from
-many places cost more than they saved, and ``scan_noise``, which the stage
-functions also call from Python, would compile once more for them),
+compiled caller, the small ones called from two places inside loops, and the
+circle fit's wrappers are inlined into it (``inline="always"``; inlined at
+every call site, the helpers called from many places cost more than they
+saved, and ``scan_noise``, which the stage functions also call from Python,
+would compile once more for them; the small helpers' calls, with the
+reference counts of their array arguments, cost 3 % of the time per scan),
 ``_group_starts`` takes its
 direction as a run-time value (a literal ``True`` and ``False`` were two
 compiles), the ranking and the noise median are a few lines each rather

@@ -122,14 +122,14 @@ def _gap_limit(near, sin_dphi, sin_rest, slack, join_min):
     return max(near * sin_dphi / sin_rest + slack, join_min)
 
 
-@kernel
+@kernel(inline="always")
 def _step(r, ux, uy, i):
     """Vector from return i-1 to return i (`ux`, `uy`: the cosines and sines of the
     bearings)."""
     return r[i] * ux[i] - r[i - 1] * ux[i - 1], r[i] * uy[i] - r[i - 1] * uy[i - 1]
 
 
-@kernel
+@kernel(inline="always")
 def _continues(r, ux, uy, beam, i, j):
     """Whether step j (beam-adjacent returns) runs within STEP_ALIGNMENT of step i."""
     if j < 1 or j >= r.shape[0] or beam[j] - beam[j - 1] != 1:

@@ -139,7 +139,7 @@ def _window_segments(px, py, first, last, cut, ox, oy, junction, x, y, table, ba
             add_segment(whole, l, nx, ny, mx, my)
 
 
-@kernel
+@kernel(inline="always")
 def _add_chord(acc, ax, ay, bx, by, ox, oy, weight):
     """Add the segment from point a to point b, times `weight`, to the window sums `acc`,
     origin (ox, oy)."""
@@ -344,7 +344,7 @@ def covariance_kernel(centre, xy, segments, contour, corner, cut, ranges, ux_all
     return cov, judged
 
 
-@kernel
+@kernel(inline="always")
 def _residual_term(sums, corner, segments):
     """The least-squares covariance of the fit of window `sums` from its residual, over
     `segments` segments: ``(xx, xy, yy)``."""

@@ -336,7 +336,7 @@ def solve_window(sums, corner):
     return x, y, max(c0 - (x * ux + y * uy), 0.0), True
 
 
-@kernel
+@kernel(inline="always")
 def _turns_both_ends(points, k):
     """Whether the contour turns the same way, by at least ``VERTEX_TURN``, at both ends of
     segment k (joining points k and k+1): a chord across a vertex, not noise on a wall."""
@@ -354,7 +354,7 @@ def _turns_both_ends(points, k):
             and (bx * cx + by * cy < 0 or second * second >= least * lb * (cx * cx + cy * cy)))
 
 
-@kernel
+@kernel(inline="always")
 def _vertex_chord(sums, x, y, first, last, points, ox, oy, sigma, scratch):
     """The window's junction without the chord across its vertex: ``(segment, x, y)``.
 
@@ -580,7 +580,7 @@ def _circle_rss(x, y):
     return rss, abs(radius), True
 
 
-@kernel
+@kernel(inline="always")
 def _line_rss(pre, a, b):
     """Residual sum of squares of the total-least-squares line of points a..b-1, from
     the prefix sums `pre` of x, y, x^2, xy, y^2."""

@@ -285,7 +285,7 @@ def _box_mean(r, ux, uy, o, n, half, work):
         work[1, k] = (work[3, k + h + 1] - work[3, k - h]) / (2 * h + 1)
 
 
-@kernel
+@kernel(inline="always")
 def _curvature_row(work, ux, uy, o, j):
     """Coefficients of the curvature at j on r[j-1], r[j], r[j+1].
 

@@ -99,7 +99,7 @@ def _joins(r, angles, beam, i, j, offset, spacing, slack):
             and r[i] * abs(angles[j] - angles[i]) < spacing)
 
 
-@kernel
+@kernel(inline="always")
 def _any_close(r, angles, beam, spacing, slack):
     """Whether some two neighbouring returns are close enough to start a group, read
     either way (:func:`_group_starts`); most scans have none, and are left as they are."""
@@ -134,7 +134,7 @@ def _group_starts(r, angles, beam, spacing, slack, from_first, out):
         i = j
 
 
-@kernel
+@kernel(inline="always")
 def _unevenness(starts, p, q):
     """The number of groups that `starts` makes of returns p..q-1, and the sum of their
     squared sizes: fewer and more even groups compare smaller."""

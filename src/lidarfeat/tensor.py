@@ -222,12 +222,12 @@ def _shift(raw, dx, dy, out):
     out[9] = raw[9] - 2.0 * (mx * dx + my * dy) + l * (dx * dx + dy * dy)
 
 
-@kernel
+@kernel(inline="always")
 def _near(point, x, y, d2):
     return (point[0] - x) ** 2 + (point[1] - y) ** 2 < d2
 
 
-@kernel
+@kernel(inline="always")
 def _isotropy(pre, lo, hi):
     """lambda_min and half the trace of the tensor of segments lo..hi, from the prefix sums."""
     a = pre[hi + 1, 1] - pre[lo, 1]
