@@ -52,7 +52,7 @@ import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
-from stages import STAGES, stage_times  # noqa: E402  (beside this script)
+from stages import STAGES, compiled_stage_times, stage_times  # noqa: E402  (beside this script)
 
 import lidarfeat  # noqa: E402
 import lidarfeat.datasets  # noqa: E402
@@ -179,6 +179,7 @@ def main(argv=None) -> int:
     subset = scans[::5]
     scales = {k: stats(time_scans(subset, scale_configs[k], args.repeats)) for k in N_SCALES}
     by_stage = stage_times(scans, default, args.repeats)
+    compiled = compiled_stage_times(scans[::5], default)
     peers = peer_times(args.peers)
     fixed = fixed_cost()
 
@@ -207,11 +208,14 @@ def main(argv=None) -> int:
         print(f"  {k:>6}{scale_configs[k].scales[-1]:>11.1f}{s['median_us']:>11.1f}"
               f"{s['p90_us']:>10.1f}{s['median_us'] / scales[1]['median_us']:>6.1f}x")
 
-    print(f"\nStages, {args.log.name}: median us per scan, each kernel called on its own")
+    print(f"\nStages, {args.log.name}: median us per scan; each stage's kernels called one at "
+          f"a time from Python, and\nin compiled code alone (every 5th scan, each call "
+          f"repeated in a compiled loop: numba's dispatch left out)")
+    print(f"  {'stage':<16}{'from Python':>12}{'compiled':>10}")
     for name in STAGES:
-        print(f"  {name:<16}{by_stage[name]:>8.1f}")
-    print(f"  {'sum':<16}{sum(by_stage.values()):>8.1f}  (whole pipeline "
-          f"{intel['median_us']:.1f}: each call from Python adds its own cost)")
+        print(f"  {name:<16}{by_stage[name]:>12.1f}{compiled[name]:>10.1f}")
+    print(f"  {'sum':<16}{sum(by_stage.values()):>12.1f}{sum(compiled.values()):>10.1f}"
+          f"  (whole pipeline {intel['median_us']:.1f})")
 
     print("\nFixed cost per call, a scan of 180 beams without returns "
           "(fastest of 30 blocks of 2,000 calls)")
@@ -224,7 +228,7 @@ def main(argv=None) -> int:
             "pinning": pinning, "repeats": args.repeats,
             "intel": {"log": args.log.name, "scans": len(scans), **intel},
             "beams": {str(n): beams[n] for n in BEAMS},
-            "stages_us": by_stage,
+            "stages_us": by_stage, "stages_compiled_us": compiled,
             "scales": {str(k): {"radii_m": list(scale_configs[k].scales), **scales[k]}
                        for k in N_SCALES},
             "peers_measured_elsewhere": [

@@ -17,6 +17,7 @@ import gc
 import time
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 import lidarfeat
@@ -70,8 +71,10 @@ class Replay:
 
 
 def replay(scan: lidarfeat.Scan, config: lidarfeat.Config | None = None,
-           times: dict | None = None) -> Replay:
-    """Run the detector on `scan` one stage at a time; add each stage's seconds to `times`."""
+           times: dict | None = None, calls: list | None = None) -> Replay:
+    """Run the detector on `scan` one stage at a time; add each stage's seconds to `times`,
+    and append each compiled call to `calls` as ``(stage, kernel, arguments)``, the
+    arguments copied as the kernel got them (for :func:`compiled_stage_times`)."""
     config = lidarfeat.Config() if config is None else config
     p = params_of(config)
     marks = [time.perf_counter()]
@@ -79,46 +82,52 @@ def replay(scan: lidarfeat.Scan, config: lidarfeat.Config | None = None,
     def done():
         marks.append(time.perf_counter())
 
-    noise = scan_noise(p, scan.ranges, scan.angles, scan.beam)
+    def run(kernel, *args):
+        if calls is not None:
+            calls.append((STAGES[len(marks) - 1], kernel,
+                          tuple(a.copy() if isinstance(a, np.ndarray) else a for a in args)))
+        return kernel(*args)
+
+    noise = run(scan_noise, p, scan.ranges, scan.angles, scan.beam)
     done()
-    ranges, angles, beam, n_beams, raw = merge_kernel(scan.ranges, scan.angles, scan.beam,
-                                                      scan.n_beams, noise.spacing, noise.slack)
+    ranges, angles, beam, n_beams, raw = run(merge_kernel, scan.ranges, scan.angles, scan.beam,
+                                             scan.n_beams, noise.spacing, noise.slack)
     done()
     sigma = noise.sigma
     ux, uy = np.cos(angles), np.sin(angles)
-    bounds = contour_kernel(ranges, angles, ux, uy, beam, p, noise, p.min_contour_points)
-    free = free_ends(ranges, beam, n_beams, bounds)
+    bounds = run(contour_kernel, ranges, angles, ux, uy, beam, p, noise, p.min_contour_points)
+    free = run(free_ends, ranges, beam, n_beams, bounds)
     done()
-    r_hat, band, inv = smooth_scan(ranges, angles, ux, uy, raw, bounds, p, noise)
+    r_hat, band, inv = run(smooth_scan, ranges, angles, ux, uy, raw, bounds, p, noise)
     done()
     points = np.column_stack((r_hat * ux, r_hat * uy))
-    normal, seg_length, midpoint = segment_kernel(points)
+    normal, seg_length, midpoint = run(segment_kernel, points)
     done()
-    centre, scale_index, strength, score, count, sums, span, contour = window_kernel(
-        points, normal, seg_length, midpoint, bounds, free & p.allow_free, p)
+    centre, scale_index, strength, score, count, sums, span, contour = run(
+        window_kernel, points, normal, seg_length, midpoint, bounds, free & p.allow_free, p)
     done()
     centre_xy = points[centre]
     scale = p.scales[scale_index]
-    xy, corner, valid, cut = localize_kernel(centre_xy, scale, sums, span, points, sigma,
-                                             MAX_OFFSET)
-    isolated_kernel(xy, corner, valid, centre_xy, scale, sums, span, contour, bounds, free,
-                    ranges, angles, sigma, MAX_OFFSET, count, p.min_window_points)
-    surface_kernel(xy, corner, valid, span, ranges, ux, uy, sigma)
+    xy, corner, valid, cut = run(localize_kernel, centre_xy, scale, sums, span, points, sigma,
+                                 MAX_OFFSET)
+    run(isolated_kernel, xy, corner, valid, centre_xy, scale, sums, span, contour, bounds, free,
+        ranges, angles, sigma, MAX_OFFSET, count, p.min_window_points)
+    run(surface_kernel, xy, corner, valid, span, ranges, ux, uy, sigma)
     done()
-    order = rank_kernel(score, scale, centre_xy)
+    order = run(rank_kernel, score, scale, centre_xy)
     order = order[valid[order]]
-    order = order[suppress_kernel(centre_xy[order], xy[order], scale[order])]
+    order = order[run(suppress_kernel, centre_xy[order], xy[order], scale[order])]
     done()
-    refine_kernel(xy, corner, order, span, cut, points, centre_xy, scale, MAX_OFFSET)
+    run(refine_kernel, xy, corner, order, span, cut, points, centre_xy, scale, MAX_OFFSET)
     done()
-    cov, judged = covariance_kernel(centre_xy[order], xy[order], span[order], contour[order],
-                                    corner[order], cut[order], r_hat, ux, uy, raw, bounds, band,
-                                    inv, sigma)
+    cov, judged = run(covariance_kernel, centre_xy[order], xy[order], span[order],
+                      contour[order], corner[order], cut[order], r_hat, ux, uy, raw, bounds,
+                      band, inv, sigma)
     done()
     out_xy, out_scale, out_strength, out_corner = (xy[order], scale[order], strength[order],
                                                    corner[order])
     if config.sparse_objects:
-        s_xy, s_scale, s_cov = sparse_kernel(ranges, angles, beam, n_beams, p, noise)
+        s_xy, s_scale, s_cov = run(sparse_kernel, ranges, angles, beam, n_beams, p, noise)
         out_xy = np.concatenate((out_xy, s_xy))
         out_scale = np.concatenate((out_scale, s_scale))
         out_strength = np.concatenate((out_strength, np.zeros_like(s_scale)))
@@ -129,8 +138,8 @@ def replay(scan: lidarfeat.Scan, config: lidarfeat.Config | None = None,
     # The filter's own function, given each feature's index in place of its scale (which
     # it passes through untested): the indices it returns are the features it keeps.
     index = np.arange(out_xy.shape[0], dtype=np.float64)
-    kept = _precise(out_xy, index, out_strength, cov, judged, out_corner, p.max_position_std,
-                    p.min_information)[1].astype(np.int64)
+    kept = run(_precise, out_xy, index, out_strength, cov, judged, out_corner,
+               p.max_position_std, p.min_information)[1].astype(np.int64)
     done()
     if times is not None:
         for name, start, stop in zip(STAGES, marks, marks[1:]):
@@ -156,4 +165,37 @@ def stage_times(scans, config=None, repeats: int = 3) -> dict:
                     per_scan[name][i] = min(per_scan[name][i], seconds)
     finally:
         gc.enable()
+    return {name: float(np.median(t)) * 1e6 for name, t in per_scan.items()}
+
+
+@numba.njit
+def _repeat(kernel, times, args):
+    for _ in range(times):
+        kernel(*args)
+
+
+def compiled_stage_times(scans, config=None, times: int = 20, repeats: int = 3) -> dict:
+    """Median over scans of each stage's microseconds in compiled code alone.
+
+    Each compiled call of :func:`replay` is made again `times` times in a row
+    from a compiled loop (the fastest of `repeats` such loops per call), so
+    that neither numba's dispatch from Python (a few microseconds a call,
+    most of it typing the parameter tuples) nor the NumPy between the stages
+    counts: what the stages cost inside ``lidarfeat.pipeline._detect``. A
+    kernel that changes its arguments in place (localization, refinement)
+    gets its own copies, and each time after the first starts from what the
+    one before left.
+    """
+    per_scan = {name: np.zeros(len(scans)) for name in STAGES}
+    for i, scan in enumerate(scans):
+        calls: list = []
+        replay(scan, config, calls=calls)
+        for stage, kernel, args in calls:
+            _repeat(kernel, 1, args)  # compiled for these types before it is timed
+            best = np.inf
+            for _ in range(repeats):
+                start = time.perf_counter()
+                _repeat(kernel, times, args)
+                best = min(best, (time.perf_counter() - start) / times)
+            per_scan[stage][i] += best
     return {name: float(np.median(t)) * 1e6 for name, t in per_scan.items()}

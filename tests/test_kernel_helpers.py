@@ -41,9 +41,10 @@ def test_the_noise_median_is_numpys_to_the_bit(n):
 @pytest.mark.parametrize("width", [3, 4])
 @pytest.mark.parametrize("n", [4, 5, 6, 9, 60])
 def test_the_banded_factor_and_solve_are_numpys_cholesky_and_solve(width, n):
-    """The smoothing's written-out banded Cholesky: H = diag(m) + G^T diag(w) G, G's row q
-    holding `width` coefficients from column q, over contours as short as one row, placed
-    in the scan's arrays at an offset and leaving the rest of them as they were."""
+    """The smoothing's written-out banded Cholesky and its two triangular solves: H =
+    diag(m) + G^T diag(w) G, G's row q holding `width` coefficients from column q, over
+    contours as short as one row, placed in the scan's arrays at an offset and leaving the
+    rest of them as they were."""
     rng = np.random.default_rng(n * width)
     o, spare = 3, 2  # the contour's offset in the scan, and returns after it
     n_rows = n - width + 1
@@ -55,7 +56,9 @@ def test_the_banded_factor_and_solve_are_numpys_cholesky_and_solve(width, n):
         g[q, q:q + width] = rows[q]
     h = np.diag(count[o:o + n]) + g.T @ np.diag(weight[:n_rows]) @ g
     band, inv = np.full((o + n + spare, 4), np.nan), np.full(o + n + spare, np.nan)
-    factor(rows, n_rows, weight, count, o, band, inv)
+    rhs = np.r_[rng.standard_normal(n), np.full(spare, np.nan)]
+    out = np.full(n + spare, np.nan)
+    factor(rows, n_rows, weight, count, o, band, inv, rhs, out)
     assert np.isnan(band[:o]).all() and np.isnan(band[o + n:]).all()
     assert np.isnan(inv[:o]).all() and np.isnan(inv[o + n:]).all()
     band, inv = band[o:o + n], inv[o:o + n]
@@ -66,10 +69,10 @@ def test_the_banded_factor_and_solve_are_numpys_cholesky_and_solve(width, n):
         np.testing.assert_allclose(band[:, d], np.r_[np.zeros(d), np.diag(lower, -d)],
                                    rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(inv, 1.0 / np.diag(lower), rtol=1e-12)
-    rhs = np.r_[rng.standard_normal(n), np.full(spare, np.nan)]
-    out = np.full(n + spare, np.nan)
+    assert np.isnan(out[n:]).all()
+    np.testing.assert_allclose(out[:n], np.linalg.solve(lower, rhs[:n]), rtol=1e-10, atol=1e-12)
     substitute(np.vstack((np.full((o, 4), np.nan), band)), np.r_[np.full(o, np.nan), inv], o, n,
-               rhs, out)
+               out)
     assert np.isnan(out[n:]).all()
     np.testing.assert_allclose(out[:n], np.linalg.solve(h, rhs[:n]), rtol=1e-10, atol=1e-12)
 

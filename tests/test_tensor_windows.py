@@ -114,3 +114,26 @@ def test_windows_match_a_direct_reading_of_the_rules(seed, resolution, config):
     np.testing.assert_allclose(got.strength, rows[:, 2], rtol=0, atol=1e-9)
     np.testing.assert_allclose(got.score, rows[:, 3], rtol=0, atol=1e-9)
     np.testing.assert_allclose(got.sums, sums, rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("stretch", [1e-3, 0.3])
+def test_a_window_scoring_exactly_min_isotropy_stays_a_candidate(stretch):
+    """Windows far below ``min_isotropy`` are told apart without their score; one whose score
+    is the threshold itself, to the bit, must still be kept, however close to 1 it lies."""
+    # Right angles whose second arm's spacing is stretched by 1e-9 to 4e-8 put the best
+    # window's isotropy within rounding-sized steps of 1.
+    for bend in [stretch] + [1e-9 * k for k in range(1, 41)]:
+        arm = np.arange(100, 0, -1) * 0.01
+        points = np.r_[np.c_[arm, np.zeros(100)],
+                       np.c_[np.zeros(101), np.arange(101) * 0.01 * (1 + bend)]]
+        segments = segment_normals(points)
+        bounds = np.array([[0, len(points)]])
+        probe = window_candidates(points, segments, bounds,
+                                  lidarfeat.Config(scales=(0.5,), min_isotropy=0.0))
+        best = float(probe.score.max())
+        at = window_candidates(points, segments, bounds,
+                               lidarfeat.Config(scales=(0.5,), min_isotropy=best))
+        assert len(at) >= 1 and float(at.score.max()) == best, bend
+        above = window_candidates(points, segments, bounds, lidarfeat.Config(
+            scales=(0.5,), min_isotropy=float(np.nextafter(best, 2.0))))
+        assert len(above) == 0, bend

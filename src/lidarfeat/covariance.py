@@ -201,9 +201,10 @@ def _chamfer(table, first, last, cut, sums):
 # Inlined into its one caller: see lidarfeat._compile_notice.
 @kernel(inline="always")
 def _substitute_pair(band, inv, gx, gy, hx, hy, lead):
-    """:func:`lidarfeat.smoothing.substitute` of two right-hand sides in one pass.
+    """H x = g for two right-hand sides, H factored by :func:`lidarfeat.smoothing.factor`:
+    its forward solve, then :func:`lidarfeat.smoothing.substitute`, in one pass each.
 
-    Each solution gets the operations of ``substitute``, in its order, so
+    Each solution gets the operations of those solves, in their order, so
     the values are the same to the bit; the pair shares the loop and the
     loads of the factor. `gx` and `gy` must be zero before index `lead`:
     there the forward pass is zero too (the factor's diagonal is positive)
@@ -212,8 +213,8 @@ def _substitute_pair(band, inv, gx, gy, hx, hy, lead):
     n = gx.shape[0]
     hx[:lead] = 0.0
     hy[:lead] = 0.0
-    # Written out as substitute() is: the neighbours ride in locals, zero
-    # before `lead` and beyond the contour's ends.
+    # Written out as the smoothing's solves are: the neighbours ride in
+    # locals, zero before `lead` and beyond the contour's ends.
     x1 = x2 = x3 = y1 = y2 = y3 = 0.0
     for i in range(lead, n):
         b1, b2, b3 = band[i, 1], band[i, 2], band[i, 3]

@@ -187,8 +187,8 @@ def smooth_scan(ranges, angles, ux_all, uy_all, count, bounds, p, noise):
                               weight)
             for q in range(n_rows):
                 lam_w[q] = lam * weight[q]
-            factor(rows, n_rows, lam_w, count, start, band_out, inv_out)
-            substitute(band_out, inv_out, start, n, rhs, r)
+            factor(rows, n_rows, lam_w, count, start, band_out, inv_out, rhs, r)
+            substitute(band_out, inv_out, start, n, r)
         for i in range(n):
             r_hat[start + i] = r[i]
     return r_hat, band_out, inv_out
@@ -310,51 +310,62 @@ def _curvature_row(work, ux, uy, o, j):
 
 # Inlined into its one caller: see lidarfeat._compile_notice.
 @kernel(inline="always")
-def factor(rows, n_rows, weight, count, o, band, inv):
-    """Banded Cholesky factor of H = diag(count) + G^T diag(weight) G for the contour from
-    index `o`, G the first `n_rows` of `rows` (row q starts at q).
+def factor(rows, n_rows, weight, count, o, band, inv, rhs, out):
+    """Banded Cholesky factor H = L L^T of H = diag(count) + G^T diag(weight) G for the
+    contour from index `o`, G the first `n_rows` of `rows` (row q starts at q), and the
+    solution y of L y = rhs into `out` (both from index 0).
 
     Fills rows ``o..o+n`` of `band` (four columns, also for the three-wide
     turning-angle prior, whose last stays zero) with ``band[o + i, d] =
     L[i, i - d]`` and of `inv` with ``inv[o + i] = 1 / L[i, i]``, for
     :func:`substitute`.
     """
+    # One pass: row i of H is complete once G's row i is added (the rows
+    # after it start further on), so each row is summed, factored and
+    # solved for in turn. The factor is a chain of a square root and a
+    # division per row; the sums and the solve, which do not feed it, run
+    # beside it rather than in passes of their own. Each entry takes its
+    # terms in the order of the rows q, and the factor and the solve the
+    # operations of the textbook loops, so the result is the same to the bit.
     width = rows.shape[1]
     n = n_rows + width - 1
-    for i in range(o, o + n):  # first A[i, i - d], then L in place
+    four = width == 4
+    for i in range(o, o + min(width - 1, n)):  # A[i, i - d] of the rows row 0 reaches
         band[i, 0] = count[i]
         band[i, 1] = band[i, 2] = band[i, 3] = 0.0
-    # Written out for the two widths (each entry takes one term per row q,
-    # so the order of the sums is the loop's): short loops over a row's
-    # coefficients cost more than their arithmetic.
-    four = width == 4
-    for q in range(n_rows):
-        w = weight[q]
-        g0, g1, g2 = rows[q, 0], rows[q, 1], rows[q, 2]
-        w0, w1, w2 = w * g0, w * g1, w * g2
-        i = o + q
-        band[i, 0] += w0 * g0
-        band[i + 1, 1] += w1 * g0
-        band[i + 1, 0] += w1 * g1
-        band[i + 2, 2] += w2 * g0
-        band[i + 2, 1] += w2 * g1
-        band[i + 2, 0] += w2 * g2
-        if four:
-            g3 = rows[q, 3]
-            w3 = w * g3
-            band[i + 3, 3] += w3 * g0
-            band[i + 3, 2] += w3 * g1
-            band[i + 3, 1] += w3 * g2
-            band[i + 3, 0] += w3 * g3
-    # Unrolled for the bandwidth of three the band's four columns hold (the
-    # three-wide prior leaves the last zero, and subtracting its zero terms
-    # changes no bit): loops whose bounds change per row cost more than the
-    # arithmetic. The previous rows' factors ride in locals, zero before
-    # the first row; the terms are subtracted in the order of the textbook
-    # loop (farthest column first), so the factor is the same to the bit.
     l1_1 = l2_1 = l1_2 = 0.0  # L[i-1, i-2], L[i-1, i-3], L[i-2, i-3]
     inv1 = inv2 = inv3 = 0.0  # 1 / L[j, j] for j = i-1, i-2, i-3
-    for i in range(o, o + n):
+    y1 = y2 = y3 = 0.0  # y[i-1], y[i-2], y[i-3]
+    for q in range(n):
+        i = o + q
+        if q + width - 1 < n:  # the last row that G's row q reaches, first met here
+            last = i + width - 1
+            band[last, 0] = count[last]
+            band[last, 1] = band[last, 2] = band[last, 3] = 0.0
+        if q < n_rows:
+            # Written out for the two widths: short loops over a row's
+            # coefficients cost more than their arithmetic.
+            w = weight[q]
+            g0, g1, g2 = rows[q, 0], rows[q, 1], rows[q, 2]
+            w0, w1, w2 = w * g0, w * g1, w * g2
+            band[i, 0] += w0 * g0
+            band[i + 1, 1] += w1 * g0
+            band[i + 1, 0] += w1 * g1
+            band[i + 2, 2] += w2 * g0
+            band[i + 2, 1] += w2 * g1
+            band[i + 2, 0] += w2 * g2
+            if four:
+                g3 = rows[q, 3]
+                w3 = w * g3
+                band[i + 3, 3] += w3 * g0
+                band[i + 3, 2] += w3 * g1
+                band[i + 3, 1] += w3 * g2
+                band[i + 3, 0] += w3 * g3
+        # Unrolled for the bandwidth of three the band's four columns hold
+        # (the three-wide prior leaves the last zero, and subtracting its
+        # zero terms changes no bit); the previous rows' factors ride in
+        # locals, zero before the first row, and the terms are subtracted
+        # farthest column first.
         l3 = band[i, 3] * inv3
         l2 = (band[i, 2] - l3 * l1_2) * inv2
         l1 = (band[i, 1] - l3 * l2_1 - l2 * l1_1) * inv1
@@ -363,21 +374,18 @@ def factor(rows, n_rows, weight, count, o, band, inv):
         inv3, inv2, inv1 = inv2, inv1, 1.0 / np.sqrt(s)
         inv[i] = inv1
         l1_2, l2_1, l1_1 = l1_1, l2, l1
+        y = (rhs[q] - l3 * y3 - l2 * y2 - l1 * y1) * inv1
+        out[q] = y
+        y3, y2, y1 = y2, y1, y
 
 
 # Inlined into its one caller: see lidarfeat._compile_notice.
 @kernel(inline="always")
-def substitute(band, inv, o, n, rhs, out):
-    """Solve H x = rhs into `out` (both from index 0), H the `n` x `n` matrix factored by
-    :func:`factor` into `band` and `inv` from index `o`."""
+def substitute(band, inv, o, n, out):
+    """Solve L^T x = y in place in `out` (from index 0; y as :func:`factor` leaves it), L the
+    `n` x `n` factor in `band` and `inv` from index `o`: `out` then holds H^-1 rhs."""
     # Unrolled as in factor(): the solution's neighbours ride in locals, zero
-    # beyond the contour's ends, so every row takes the same three terms.
-    x1 = x2 = x3 = 0.0  # out[i-1], out[i-2], out[i-3]
-    for i in range(n):
-        k = o + i
-        x = (rhs[i] - band[k, 3] * x3 - band[k, 2] * x2 - band[k, 1] * x1) * inv[k]
-        out[i] = x
-        x3, x2, x1 = x2, x1, x
+    # beyond the contour's end, so every row takes the same three terms.
     x1 = x2 = x3 = 0.0  # out[i+1], out[i+2], out[i+3]
     last = n - 1
     for i in range(last, -1, -1):

@@ -245,8 +245,10 @@ def window_kernel(points, normal, length, midpoint, bounds, free, p):
     n_scales = scales.shape[0]
     n = points.shape[0]
     # A window scores below min_isotropy when the half-difference of its
-    # tensor's eigenvalues exceeds 1 - min_isotropy times their mean.
-    cut = (1.0 - min_isotropy) ** 2 * (1.0 + 1e-9) if min_isotropy <= 1.0 else 0.0
+    # tensor's eigenvalues exceeds 1 - min_isotropy times their mean. The
+    # score is rounded to about 1e-16 of the mean, whatever min_isotropy, so
+    # the margin has a part of its own beside the relative one.
+    cut = ((1.0 - min_isotropy) * (1.0 + 1e-9) + 1e-12) ** 2 if min_isotropy <= 1.0 else 0.0
     # Every window's score decides which are local maxima, but only those few
     # need their strength, point count and shifted sums: they are computed
     # once the maxima are known, from the window's reach and the prefix sums
@@ -314,13 +316,16 @@ def window_kernel(points, normal, length, midpoint, bounds, free, p):
                 # Most windows lie on walls, far below min_isotropy: they are
                 # told by their squared eigenvalue spread, without the square
                 # root and division of their score, and keep the score -1.
-                # The margin is far above rounding, so every window that
-                # could pass gets its exact score.
+                # The margin is far above the score's rounding, so every
+                # window that could pass gets its exact score; so do windows
+                # too small for their squares (never met: returns closer than
+                # the noise are merged).
                 a = pre[hi + 1, 1] - pre[lo, 1]
                 b = pre[hi + 1, 2] - pre[lo, 2]
                 d = pre[hi + 1, 3] - pre[lo, 3]
                 spread2 = 0.25 * (a - d) ** 2 + b * b
-                if cut > 0.0 and spread2 > cut * (0.5 * (a + d)) ** 2:
+                mean2 = (0.5 * (a + d)) ** 2
+                if cut > 0.0 and mean2 > 1e-280 and spread2 > cut * mean2:
                     continue
                 lam, half_tr = _isotropy(pre, lo, hi)
                 score[si, c] = lam / max(half_tr, 1e-300)

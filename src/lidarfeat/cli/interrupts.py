@@ -51,6 +51,10 @@ def _handler(signum, frame) -> None:
     if kill_helpers is not None:
         kill_helpers()
     writers = sys.modules.get("lidarfeat.writers")
+    # Absent, or still importing (its last name used here not yet defined):
+    # then it has written nothing.
+    if not hasattr(writers, "partial_files"):
+        writers = None
     partial = set(writers.PARTIAL) if writers else set()
     for planned in list(writers.PLANNED) if writers else ():
         for output in (planned, writers.sidecar_path(planned)):
