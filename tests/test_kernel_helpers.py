@@ -41,7 +41,7 @@ def test_the_noise_median_is_numpys_to_the_bit(n):
 @pytest.mark.parametrize("width", [3, 4])
 @pytest.mark.parametrize("n", [4, 5, 6, 9, 60])
 def test_the_banded_factor_and_solve_are_numpys_cholesky_and_solve(width, n):
-    """The smoothing's written-out banded Cholesky and its two triangular solves: H =
+    """The smoothing's written-out banded L D L^T factorisation and its two solves: H =
     diag(m) + G^T diag(w) G, G's row q holding `width` coefficients from column q, over
     contours as short as one row, placed in the scan's arrays at an offset and leaving the
     rest of them as they were."""
@@ -62,13 +62,15 @@ def test_the_banded_factor_and_solve_are_numpys_cholesky_and_solve(width, n):
     assert np.isnan(band[:o]).all() and np.isnan(band[o + n:]).all()
     assert np.isnan(inv[:o]).all() and np.isnan(inv[o + n:]).all()
     band, inv = band[o:o + n], inv[o:o + n]
-    lower = np.linalg.cholesky(h)
+    # H = L D L^T from NumPy's Cholesky factor C = L D^(1/2).
+    chol = np.linalg.cholesky(h)
+    lower, diag = chol / np.diag(chol), np.diag(chol) ** 2
     # Column 0 keeps H's diagonal; column d the d-th subdiagonal of L, zero above row d.
     np.testing.assert_allclose(band[:, 0], np.diag(h), rtol=1e-15)
     for d in range(1, 4):
         np.testing.assert_allclose(band[:, d], np.r_[np.zeros(d), np.diag(lower, -d)],
                                    rtol=1e-12, atol=1e-12)
-    np.testing.assert_allclose(inv, 1.0 / np.diag(lower), rtol=1e-12)
+    np.testing.assert_allclose(inv, 1.0 / diag, rtol=1e-12)
     assert np.isnan(out[n:]).all()
     np.testing.assert_allclose(out[:n], np.linalg.solve(lower, rhs[:n]), rtol=1e-10, atol=1e-12)
     substitute(np.vstack((np.full((o, 4), np.nan), band)), np.r_[np.full(o, np.nan), inv], o, n,

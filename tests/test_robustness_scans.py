@@ -28,8 +28,9 @@ def half_circle(ranges):
 @pytest.mark.parametrize("near", [0.001, 0.005, 0.02])
 @pytest.mark.parametrize("count", [4, 5])
 def test_returns_millimetres_from_the_sensor_leave_the_rest_of_the_scan_intact(near, count):
-    # Dust on the window: the smoothing's Cholesky factor used to divide by a
-    # zero pivot (or turn the contour into NaN) here.
+    # Dust on the window: returns so close that the smoothing's prior rows are
+    # huge, where a factorisation can meet a zero pivot (or turn the contour
+    # into NaN).
     r = np.full(181, 3.0)
     r[60:60 + count] = near
     feats = lidarfeat.extract(half_circle(r))

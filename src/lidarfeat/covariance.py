@@ -218,8 +218,8 @@ def _substitute_pair(band, inv, gx, gy, hx, hy, lead):
     x1 = x2 = x3 = y1 = y2 = y3 = 0.0
     for i in range(lead, n):
         b1, b2, b3 = band[i, 1], band[i, 2], band[i, 3]
-        x = (gx[i] - b3 * x3 - b2 * x2 - b1 * x1) * inv[i]
-        y = (gy[i] - b3 * y3 - b2 * y2 - b1 * y1) * inv[i]
+        x = gx[i] - b3 * x3 - b2 * x2 - b1 * x1
+        y = gy[i] - b3 * y3 - b2 * y2 - b1 * y1
         hx[i], hy[i] = x, y
         x3, x2, x1 = x2, x1, x
         y3, y2, y1 = y2, y1, y
@@ -227,8 +227,8 @@ def _substitute_pair(band, inv, gx, gy, hx, hy, lead):
     last = n - 1
     for i in range(last, -1, -1):
         b1, b2, b3 = band[min(i + 1, last), 1], band[min(i + 2, last), 2], band[min(i + 3, last), 3]
-        x = (hx[i] - b1 * x1 - b2 * x2 - b3 * x3) * inv[i]
-        y = (hy[i] - b1 * y1 - b2 * y2 - b3 * y3) * inv[i]
+        x = hx[i] * inv[i] - b1 * x1 - b2 * x2 - b3 * x3
+        y = hy[i] * inv[i] - b1 * y1 - b2 * y2 - b3 * y3
         hx[i], hy[i] = x, y
         x3, x2, x1 = x2, x1, x
         y3, y2, y1 = y2, y1, y

@@ -135,8 +135,8 @@ def smooth_scan(ranges, angles, ux_all, uy_all, count, bounds, p, noise):
     number of raw returns each range stands for (``m_i``); `p` is a
     :class:`~lidarfeat.params.Params`, `noise` the scan's
     :class:`~lidarfeat.params.Noise` (the prior's weight, length and Huber
-    threshold). Returns ``(r_hat, band, inv)``: the Cholesky factor of each
-    contour's final H is left in ``band[start:stop]`` and ``inv[start:stop]``
+    threshold). Returns ``(r_hat, band, inv)``: the factors L D L^T of each
+    contour's final H are left in ``band[start:stop]`` and ``inv[start:stop]``
     (see :func:`factor`), for the covariance; contours too short to smooth,
     and all of them with ``beta = 0``, keep their ranges and H = diag(m).
     """
@@ -149,7 +149,7 @@ def smooth_scan(ranges, angles, ux_all, uy_all, count, bounds, p, noise):
     inv_out = np.empty(n_all)
     for i in range(n_all):
         band_out[i, 0] = count[i]
-        inv_out[i] = 1.0 / np.sqrt(count[i])
+        inv_out[i] = 1.0 / count[i]
     if not p.beta > 0:
         return r_hat, band_out, inv_out
     lam, length, threshold = noise.weight, noise.length, noise.threshold
@@ -311,22 +311,21 @@ def _curvature_row(work, ux, uy, o, j):
 # Inlined into its one caller: see lidarfeat._compile_notice.
 @kernel(inline="always")
 def factor(rows, n_rows, weight, count, o, band, inv, rhs, out):
-    """Banded Cholesky factor H = L L^T of H = diag(count) + G^T diag(weight) G for the
-    contour from index `o`, G the first `n_rows` of `rows` (row q starts at q), and the
-    solution y of L y = rhs into `out` (both from index 0).
+    """Banded factors H = L D L^T (L unit lower triangular, D diagonal) of H = diag(count)
+    + G^T diag(weight) G for the contour from index `o`, G the first `n_rows` of `rows`
+    (row q starts at q), and the solution y of L y = rhs into `out` (both from index 0).
 
     Fills rows ``o..o+n`` of `band` (four columns, also for the three-wide
     turning-angle prior, whose last stays zero) with ``band[o + i, d] =
-    L[i, i - d]`` and of `inv` with ``inv[o + i] = 1 / L[i, i]``, for
+    L[i, i - d]`` and of `inv` with ``inv[o + i] = 1 / D[i]``, for
     :func:`substitute`.
     """
     # One pass: row i of H is complete once G's row i is added (the rows
     # after it start further on), so each row is summed, factored and
-    # solved for in turn. The factor is a chain of a square root and a
-    # division per row; the sums and the solve, which do not feed it, run
-    # beside it rather than in passes of their own. Each entry takes its
-    # terms in the order of the rows q, and the factor and the solve the
-    # operations of the textbook loops, so the result is the same to the bit.
+    # solved for in turn. The factor is a chain of one division per row
+    # (L D L^T rather than Cholesky's L L^T, which adds a square root to
+    # it: 6 % of the time per scan); the sums and the solve, which do not
+    # feed it, run beside it rather than in passes of their own.
     width = rows.shape[1]
     n = n_rows + width - 1
     four = width == 4
@@ -334,7 +333,7 @@ def factor(rows, n_rows, weight, count, o, band, inv, rhs, out):
         band[i, 0] = count[i]
         band[i, 1] = band[i, 2] = band[i, 3] = 0.0
     l1_1 = l2_1 = l1_2 = 0.0  # L[i-1, i-2], L[i-1, i-3], L[i-2, i-3]
-    inv1 = inv2 = inv3 = 0.0  # 1 / L[j, j] for j = i-1, i-2, i-3
+    inv1 = inv2 = inv3 = 0.0  # 1 / D[j] for j = i-1, i-2, i-3
     y1 = y2 = y3 = 0.0  # y[i-1], y[i-2], y[i-3]
     for q in range(n):
         i = o + q
@@ -365,16 +364,19 @@ def factor(rows, n_rows, weight, count, o, band, inv, rhs, out):
         # (the three-wide prior leaves the last zero, and subtracting its
         # zero terms changes no bit); the previous rows' factors ride in
         # locals, zero before the first row, and the terms are subtracted
-        # farthest column first.
-        l3 = band[i, 3] * inv3
-        l2 = (band[i, 2] - l3 * l1_2) * inv2
-        l1 = (band[i, 1] - l3 * l2_1 - l2 * l1_1) * inv1
-        s = band[i, 0] - l3 * l3 - l2 * l2 - l1 * l1
+        # farthest column first; e_d is L[i, i - d] D[i - d].
+        e3 = band[i, 3]
+        l3 = e3 * inv3
+        e2 = band[i, 2] - e3 * l1_2
+        l2 = e2 * inv2
+        e1 = band[i, 1] - e3 * l2_1 - e2 * l1_1
+        l1 = e1 * inv1
+        s = band[i, 0] - e3 * l3 - e2 * l2 - e1 * l1
         band[i, 1], band[i, 2], band[i, 3] = l1, l2, l3
-        inv3, inv2, inv1 = inv2, inv1, 1.0 / np.sqrt(s)
+        inv3, inv2, inv1 = inv2, inv1, 1.0 / s
         inv[i] = inv1
         l1_2, l2_1, l1_1 = l1_1, l2, l1
-        y = (rhs[q] - l3 * y3 - l2 * y2 - l1 * y1) * inv1
+        y = rhs[q] - l3 * y3 - l2 * y2 - l1 * y1
         out[q] = y
         y3, y2, y1 = y2, y1, y
 
@@ -382,14 +384,15 @@ def factor(rows, n_rows, weight, count, o, band, inv, rhs, out):
 # Inlined into its one caller: see lidarfeat._compile_notice.
 @kernel(inline="always")
 def substitute(band, inv, o, n, out):
-    """Solve L^T x = y in place in `out` (from index 0; y as :func:`factor` leaves it), L the
-    `n` x `n` factor in `band` and `inv` from index `o`: `out` then holds H^-1 rhs."""
+    """Solve D L^T x = y in place in `out` (from index 0; y as :func:`factor` leaves it), L
+    and D the `n` x `n` factors in `band` and `inv` from index `o`: `out` then holds
+    H^-1 rhs."""
     # Unrolled as in factor(): the solution's neighbours ride in locals, zero
     # beyond the contour's end, so every row takes the same three terms.
     x1 = x2 = x3 = 0.0  # out[i+1], out[i+2], out[i+3]
     last = n - 1
     for i in range(last, -1, -1):
-        x = (out[i] - band[o + min(i + 1, last), 1] * x1 - band[o + min(i + 2, last), 2] * x2
-             - band[o + min(i + 3, last), 3] * x3) * inv[o + i]
+        x = (out[i] * inv[o + i] - band[o + min(i + 1, last), 1] * x1
+             - band[o + min(i + 2, last), 2] * x2 - band[o + min(i + 3, last), 3] * x3)
         out[i] = x
         x3, x2, x1 = x2, x1, x
