@@ -168,7 +168,7 @@ def stage_times(scans, config=None, repeats: int = 3) -> dict:
     return {name: float(np.median(t)) * 1e6 for name, t in per_scan.items()}
 
 
-@numba.njit
+@numba.njit(cache=True)
 def _repeat(kernel, times, args):
     for _ in range(times):
         kernel(*args)

@@ -83,3 +83,14 @@ def test_the_breakdown_draws_a_peers_missed_keypoints(tmp_path):
     out = tmp_path / "missed.png"
     breakdown.draw_peer_misses([scan], feats, misses, out)
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_the_compiled_replay_times_every_stage_that_calls_a_kernel():
+    scan = _scans()[1]
+    calls = []
+    stages.replay(scan, calls=calls)
+    # Each call is recorded under its stage, with copies of what the kernel was given.
+    assert {stage for stage, _, _ in calls} == set(stages.STAGES) - {"sparse objects"}
+    times = stages.compiled_stage_times([scan], times=2, repeats=1)
+    assert set(times) == set(stages.STAGES) and times["sparse objects"] == 0.0
+    assert all(times[s] > 0 for s in stages.STAGES if s != "sparse objects")
