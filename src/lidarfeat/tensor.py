@@ -228,14 +228,19 @@ def _near(point, x, y, d2):
 
 
 @kernel(inline="always")
-def _isotropy(pre, lo, hi):
-    """lambda_min and half the trace of the tensor of segments lo..hi, from the prefix sums."""
+def _spread(pre, lo, hi):
+    """Half the trace of the tensor of segments lo..hi, and the square of half the
+    difference of its eigenvalues, from the prefix sums."""
     a = pre[hi + 1, 1] - pre[lo, 1]
     b = pre[hi + 1, 2] - pre[lo, 2]
     d = pre[hi + 1, 3] - pre[lo, 3]
-    half_tr = 0.5 * (a + d)
-    disc = np.sqrt(0.25 * (a - d) ** 2 + b * b)
-    return half_tr - disc, half_tr
+    return 0.5 * (a + d), 0.25 * (a - d) ** 2 + b * b
+
+
+@kernel(inline="always")
+def _lambda_min(half_tr, spread2):
+    """The smaller eigenvalue of a tensor, from :func:`_spread`."""
+    return half_tr - np.sqrt(spread2)
 
 
 @kernel
@@ -320,14 +325,11 @@ def window_kernel(points, normal, length, midpoint, bounds, free, p):
                 # window that could pass gets its exact score; so do windows
                 # too small for their squares (never met: returns closer than
                 # the noise are merged).
-                a = pre[hi + 1, 1] - pre[lo, 1]
-                b = pre[hi + 1, 2] - pre[lo, 2]
-                d = pre[hi + 1, 3] - pre[lo, 3]
-                spread2 = 0.25 * (a - d) ** 2 + b * b
-                mean2 = (0.5 * (a + d)) ** 2
+                half_tr, spread2 = _spread(pre, lo, hi)
+                mean2 = half_tr ** 2
                 if cut > 0.0 and mean2 > 1e-280 and spread2 > cut * mean2:
                     continue
-                lam, half_tr = _isotropy(pre, lo, hi)
+                lam = _lambda_min(half_tr, spread2)
                 score[si, c] = lam / max(half_tr, 1e-300)
                 reach[si, c, 0] = lo
                 reach[si, c, 1] = hi
@@ -366,7 +368,8 @@ def window_kernel(points, normal, length, midpoint, bounds, free, p):
             lo, hi = reach[si, c, 0], reach[si, c, 1]
             for q in range(N_SUMS):
                 raw[q] = pre[hi + 1, q] - pre[lo, q]
-            lam, _ = _isotropy(pre, lo, hi)
+            half_tr, spread2 = _spread(pre, lo, hi)
+            lam = _lambda_min(half_tr, spread2)
             centre[j] = c
             scale_index[j] = si
             out_strength[j] = lam / (2.0 * scales[si])
